@@ -1,0 +1,134 @@
+"""Analytic test scenes with exact per-pixel ``dI/dp`` (DESIGN §6).
+
+A planar polygon ``Q(p)`` of constant radiance ``E`` over a background of radiance ``B`` gives
+``I_j(p) = B + (E − B) ∫_{π(Q(p))} h_j(s) ds``.  By Reynolds' theorem in the image plane,
+
+    dI_j/dp = (E − B) ∮_{∂π(Q)} h_j(s) ⟨u(s), n(s)⟩ dl,
+
+with ``u`` the image velocity of the material point of the edge at ``s`` and ``n`` the outward
+image normal.  A projected edge is a straight segment; the integrand is smooth between the
+half-integer lines ``s_x, s_y ∈ ℤ + ½`` where the tent has its kinks, so the segment is cut
+there and each piece is integrated by 5-point Gauss–Legendre (exact to ~1e-12 per piece).
+
+The scenes: an emitting square moving in x and moving in depth over black (interior term only),
+and a black square moving over an emitting background (boundary term only).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .camera import PinholeCamera
+from .film import Film
+from .scene import Camera, FDStates, Material, Mesh, Scene
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+_GL_X = 0.5 * (_GL_X + 1.0)
+_GL_W = 0.5 * _GL_W
+
+
+def polygon_flux(cam: PinholeCamera, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``∮ h_j ⟨u, n⟩ dl`` (H, W) for the planar world polygon with corners ``X`` (K,3) moving
+    with corner velocities ``V`` (K,3), seen by ``cam`` (the polygon must be in front of it)."""
+    film = Film(cam.width, cam.height, 1)
+    acc = film.new_image(2)
+    acc[:, 1] = 1.0                       # exact quadrature: the weight is 1
+    s, z = cam.project(X)
+    if np.any(z <= 0):
+        raise ValueError("the polygon must lie in front of the camera")
+    area2 = np.sum(s[:, 0] * np.roll(s[:, 1], -1) - np.roll(s[:, 0], -1) * s[:, 1])
+    orient = 1.0 if area2 > 0 else -1.0
+    K = len(X)
+    for k in range(K):
+        a, b = k, (k + 1) % K
+        e = s[b] - s[a]
+        length = float(np.hypot(*e))
+        if length == 0:
+            continue
+        n = orient * np.array([e[1], -e[0]]) / length
+        # cut the image segment where it crosses the tent's kink lines (half-integers)
+        cuts = [0.0, 1.0]
+        for c in (0, 1):
+            if e[c] != 0:
+                lo, hi = sorted((s[a, c], s[b, c]))
+                ks = np.arange(np.ceil(lo - 0.5), np.floor(hi - 0.5) + 1) + 0.5
+                cuts.extend(((ks - s[a, c]) / e[c]).tolist())
+        cuts = np.unique(np.clip(cuts, 0, 1))
+        t0, dt = cuts[:-1], np.diff(cuts)
+        tau = (t0[:, None] + dt[:, None] * _GL_X[None]).ravel()
+        wq = (dt[:, None] * _GL_W[None]).ravel() * length
+        # image parameter τ -> material parameter t on the world edge (perspective division)
+        t = tau * z[a] / (tau * z[a] + (1 - tau) * z[b])
+        Xt = (1 - t)[:, None] * X[a] + t[:, None] * X[b]
+        Vt = (1 - t)[:, None] * V[a] + t[:, None] * V[b]
+        st = (1 - tau)[:, None] * s[a] + tau[:, None] * s[b]
+        un = cam.image_velocity(Xt, Vt) @ n
+        inside = (st[:, 0] > -1) & (st[:, 0] < cam.width + 1) & (st[:, 1] > -1) & (st[:, 1] < cam.height + 1)
+        idx, w, _, _ = film.footprint(st[inside])
+        film.splat(acc[:, :1], idx, w, (wq * un)[inside, None])
+    return film.finish(acc)[..., 0]
+
+
+@dataclass
+class AnalyticScene:
+    """A scene as a function of ``p`` with its exact ``dI/dp`` at ``p0``."""
+
+    name: str
+    at: Callable[[float], Scene]          # the scene state at p (velocities filled in)
+    p0: float
+    exact: Callable[[], np.ndarray]       # (H, W, 3) exact dI/dp at p0
+    what: str = ""
+
+    def scene(self, fd_step: float | None = None) -> Scene:
+        """The state at ``p0``; with ``fd_step``, the ``fd`` states at ``p0 ± h`` attached."""
+        s = self.at(self.p0)
+        if fd_step is not None:
+            s.fd_states = FDStates(fd_step, self.at(self.p0 - fd_step), self.at(self.p0 + fd_step))
+        return s
+
+
+def _look_down_camera(width, height, height_above=4.0, lens=50.0):
+    m = np.eye(4)
+    m[2, 3] = height_above
+    return Camera(lens=lens, resolution_x=width, resolution_y=height, matrix_world=m, name="Camera")
+
+
+def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> AnalyticScene:
+    """Unit square, rotated 0.3 rad, in the plane z = 0 under a camera at z = 4 looking down.
+
+    ``kind``: ``"x"`` emitting square moving along x; ``"depth"`` emitting square moving towards
+    the camera; ``"occluder"`` black square moving along x over an emitting background.
+    """
+    E = np.array([1.0, 0.5, 0.25])
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    R = np.array([[c, -s_], [s_, c]])
+    corners = (np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) @ R.T) + [0.1, 0.05]
+    X0 = np.column_stack([corners, np.zeros(4)])
+    vel = {"x": [0.5, 0.0, 0.0], "depth": [0.0, 0.0, 1.0], "occluder": [0.5, 0.2, 0.0]}[kind]
+    V = np.tile(np.asarray(vel, float), (4, 1))
+    emitter = kind != "occluder"
+    p0 = 0.0
+
+    def at(p):
+        mesh = Mesh("Square", X0 + (p - p0) * V, [[0, 1, 2], [0, 2, 3]], velocity=V)
+        mat = Material("Emitter" if emitter else "Black", albedo=np.zeros(3),
+                       emission=E if emitter else np.zeros(3))
+        return Scene(_look_down_camera(width, height), [mesh], [mat],
+                     background=np.zeros(3) if emitter else E, p0=p)
+
+    def exact():
+        cam = PinholeCamera(_look_down_camera(width, height))
+        flux = polygon_flux(cam, X0, V)
+        return flux[..., None] * (E if emitter else -E)
+
+    what = {"x": "emitting square moving in x over black (interior term only)",
+            "depth": "emitting square moving in depth over black (interior term only)",
+            "occluder": "black square moving over an emitting background (boundary term only)"}[kind]
+    return AnalyticScene(f"square_{kind}", at, p0, exact, what)
+
+
+ANALYTIC_SCENES = {"square_x": lambda: moving_square("x"),
+                   "square_depth": lambda: moving_square("depth"),
+                   "square_occluder": lambda: moving_square("occluder")}

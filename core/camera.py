@@ -1,0 +1,118 @@
+"""Pinhole camera that matches Blender's render exactly (DESIGN §2).
+
+Image coordinates ``s = (s_x, s_y)`` are in pixels, ``s_x`` along columns from the left edge,
+``s_y`` along rows *downward* from the top edge; pixel (row ``i``, column ``c``) has its centre
+at ``(c + 0.5, i + 0.5)``.  Images are stored top row first, as EXR stores them.
+
+Blender's view plane (``BKE_camera_params_compute_viewplane``, and Cycles'
+``blender_camera_viewplane``, which agrees): with ``W×H`` pixels of aspect ``a_x:a_y``,
+
+* the fit is HORIZONTAL if ``a_x W ≥ a_y H`` under AUTO, else as set;
+* the sensor size is ``sensor_height`` only for an explicit VERTICAL fit, else ``sensor_width``;
+* ``ycor = a_y / a_x``; ``viewfac = W`` for a horizontal fit, ``ycor·H`` for a vertical one;
+* one pixel spans ``pixsize = sensor / (lens · viewfac)`` in x at unit depth, ``ycor·pixsize``
+  in y; the shift moves the plane by ``shift · viewfac`` x-pixels.
+
+So a camera-space direction (camera looks along −Z, +Y up) of pixel position ``s`` is
+
+    q = ( (s_x − W/2 + shift_x·viewfac)·pixsize,  ((H/2 − s_y)·ycor + shift_y·viewfac)·pixsize,  −1 ).
+
+The camera's rotation is ``matrix_world``'s 3×3 part with its scale removed (as Cycles does).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import Camera
+
+
+def _unit_columns(m, dm):
+    """Columns of ``m`` normalised, and the derivative of that normalisation along ``dm``."""
+    n = np.linalg.norm(m, axis=0)
+    u = m / n
+    du = dm / n - u * (np.sum(u * dm, axis=0) / n)
+    return u, du
+
+
+class PinholeCamera:
+    """Rays, projection and projection derivatives of a :class:`core.scene.Camera`."""
+
+    def __init__(self, cam: Camera):
+        self.cam = cam
+        self.width, self.height = int(cam.resolution_x), int(cam.resolution_y)
+        W, H = self.width, self.height
+        ax, ay = cam.pixel_aspect_x, cam.pixel_aspect_y
+        fit = cam.sensor_fit
+        if fit == "AUTO":
+            fit = "HORIZONTAL" if ax * W >= ay * H else "VERTICAL"
+        sensor = cam.sensor_height if cam.sensor_fit == "VERTICAL" else cam.sensor_width
+        self.ycor = ay / ax
+        self.viewfac = W if fit == "HORIZONTAL" else self.ycor * H
+        self.sensor = sensor
+        self.R, self.dR = _unit_columns(cam.matrix_world[:3, :3], cam.d_matrix_world[:3, :3])
+        self.C = cam.matrix_world[:3, 3].copy()
+        self.dC = cam.d_matrix_world[:3, 3].copy()
+        # pixsize = sensor / (lens · viewfac); d log pixsize / dp = −lens'/lens
+        self.pixsize = sensor / (cam.lens * self.viewfac)
+        self.dlog_pixsize = -cam.d_lens / cam.lens
+        # principal point (pixel coordinates of the optical axis)
+        self.cx = 0.5 * W - cam.shift_x * self.viewfac
+        self.cy = 0.5 * H + cam.shift_y * self.viewfac / self.ycor
+        self.fx = 1.0 / self.pixsize                     # px per unit tangent, along x
+        self.fy = 1.0 / (self.pixsize * self.ycor)       # px per unit tangent, along y
+
+    # ----------------------------------------------------------------- rays
+    def ray_directions(self, s: np.ndarray) -> np.ndarray:
+        """Unit world-space directions through image points ``s`` (N,2)."""
+        q = np.empty((len(s), 3))
+        q[:, 0] = (s[:, 0] - self.cx) / self.fx
+        q[:, 1] = (self.cy - s[:, 1]) / self.fy
+        q[:, 2] = -1.0
+        d = q @ self.R.T
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    # ----------------------------------------------------------------- projection
+    def to_camera(self, X: np.ndarray) -> np.ndarray:
+        return (X - self.C) @ self.R
+
+    def project(self, X: np.ndarray):
+        """Image points ``s`` (N,2) of world points ``X`` and their depth ``z = −q_z`` (N,)."""
+        q = self.to_camera(X)
+        z = -q[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.stack([self.cx + self.fx * q[:, 0] / z, self.cy - self.fy * q[:, 1] / z], axis=1)
+        return s, z
+
+    def image_velocity(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """``ṡ = d/dp π_p(X(p))`` (N,2) in px per unit p for points moving with velocity ``V``.
+
+        ``q = Rᵀ(X − C)`` gives ``q̇ = Ṙᵀ(X − C) + Rᵀ(V − Ċ)``; with ``f = 1/pixsize``,
+        ``s_x = c_x + f_x q_x/z``, so ``ṡ_x = f_x (q̇_x/z + q_x ż/z²) + ḟ_x q_x/z`` (``ż = −q̇_z``)
+        and likewise for ``s_y`` (sign flipped, rows go down).  Shift is taken as constant.
+        """
+        Xc = X - self.C
+        q = Xc @ self.R
+        qd = Xc @ self.dR + (V - self.dC) @ self.R
+        z, zd = -q[:, 2], -qd[:, 2]
+        tx, ty = q[:, 0] / z, q[:, 1] / z
+        txd = qd[:, 0] / z - tx * zd / z
+        tyd = qd[:, 1] / z - ty * zd / z
+        k = -self.dlog_pixsize          # d log f / dp
+        return np.stack([self.fx * (txd + k * tx), -self.fy * (tyd + k * ty)], axis=1)
+
+    def dpi_dA(self, X: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """``|dπ/dA|`` in px²/m²: image area per surface area at ``X`` with unit normal ``n``.
+
+        ``f_x f_y |cos θ_s| / (r² cos³ θ_c)`` (DESIGN §3), ``θ_s`` between ``n`` and the ray,
+        ``θ_c`` between the ray and the optical axis.
+        """
+        Xc = X - self.C
+        r2 = np.sum(Xc * Xc, axis=1)
+        r = np.sqrt(r2)
+        cos_s = np.abs(np.sum(Xc * n, axis=1)) / r
+        cos_c = -(Xc @ self.R[:, 2]) / r
+        return self.fx * self.fy * cos_s / (r2 * cos_c ** 3)
+
+    @property
+    def forward(self) -> np.ndarray:
+        return -self.R[:, 2]

@@ -1,0 +1,111 @@
+"""Image samples and the tent pixel filter (DESIGN §2).
+
+The filter of pixel ``j`` is ``h_j(s) = t(s_x − c_jx) t(s_y − c_jy)`` with ``t(d) = max(0, 1 − |d|)``;
+it integrates to 1, so a pixel value is ``I_j = ∫ h_j(s) L(s) ds``.  Samples are stratified over
+the image extended by 1 px on every side (each filter support is covered): ``spp`` samples in
+every cell of the ``(W+2)×(H+2)`` grid, on a jittered ``n×n`` grid when ``spp = n²``, uniformly in
+the cell otherwise.  With density ``spp`` per px², ``I_j ≈ Σ_s h_j(s) L(s) / spp``; the film divides by the weight
+``Σ_s h_j(s)`` itself instead of its expectation ``spp`` (:meth:`Film.finish`).
+
+Samples are generated in *tiles* of rows, each with its own seeded generator, so the samples do
+not depend on how tiles are spread over threads: same seed, same image.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def tent(d):
+    return np.maximum(0.0, 1.0 - np.abs(d))
+
+
+@dataclass(frozen=True)
+class Tile:
+    index: int
+    row0: int      # first row of cells (in the extended grid, row 0 = one px above the image)
+    row1: int
+
+
+class Film:
+    """Sample layout and splatting for a ``width × height`` image at ``spp`` samples/px²."""
+
+    def __init__(self, width: int, height: int, spp: int, seed: int = 0, tile_samples: int = 1 << 16):
+        if spp < 1:
+            raise ValueError(f"spp must be at least 1, got {spp}")
+        self.width, self.height, self.spp, self.seed = int(width), int(height), int(spp), int(seed)
+        self.ew, self.eh = self.width + 2, self.height + 2
+        rows = max(1, tile_samples // (self.ew * self.spp))
+        self.tiles = [Tile(i, r, min(r + rows, self.eh)) for i, r in enumerate(range(0, self.eh, rows))]
+
+    @property
+    def n_samples(self) -> int:
+        return self.ew * self.eh * self.spp
+
+    def samples(self, tile: Tile, stream: int = 0) -> np.ndarray:
+        """Image positions (N,2) of the tile's samples; ``stream`` selects an independent set."""
+        rng = np.random.default_rng([self.seed, stream, tile.index])
+        nrow = tile.row1 - tile.row0
+        cy, cx = np.meshgrid(np.arange(tile.row0, tile.row1), np.arange(self.ew), indexing="ij")
+        cx = np.repeat(cx.ravel(), self.spp)
+        cy = np.repeat(cy.ravel(), self.spp)
+        n = int(round(np.sqrt(self.spp)))
+        u = rng.random((nrow * self.ew * self.spp, 2))
+        if n * n == self.spp:
+            k = np.tile(np.arange(self.spp), nrow * self.ew)
+            u = (np.stack([k % n, k // n], axis=1) + u) / n
+        # extended cell (cx, cy) covers image [cx-1, cx] x [cy-1, cy]
+        return np.stack([cx - 1.0 + u[:, 0], cy - 1.0 + u[:, 1]], axis=1)
+
+    @property
+    def stride(self) -> int:
+        return self.width + 4
+
+    def new_image(self, channels: int = 3) -> np.ndarray:
+        """Accumulator with a 2 px border, so every sample's 2×2 footprint lands inside."""
+        return np.zeros(((self.height + 4) * self.stride, channels))
+
+    def tile_rows(self, tile: Tile):
+        """Rows ``[r0, r1)`` of the bordered accumulator that the tile's footprints reach."""
+        return tile.row0, min(tile.row1 + 2, self.height + 4)
+
+    def footprint(self, s: np.ndarray):
+        """The 2×2 pixels each sample touches: flat indices into :meth:`new_image` and weights.
+
+        Returns ``(idx (N,4), w (N,4), gx (N,4), gy (N,4))`` with ``w = h_j(s)`` and
+        ``(gx, gy) = ∇_s h_j(s)``.
+        """
+        c0x = np.floor(s[:, 0] - 0.5).astype(np.int64)   # left pixel whose centre is ≤ s_x
+        c0y = np.floor(s[:, 1] - 0.5).astype(np.int64)
+        idx, w, gx, gy = [], [], [], []
+        for oy in (0, 1):
+            for ox in (0, 1):
+                px, py = c0x + ox, c0y + oy
+                dx = s[:, 0] - (px + 0.5)
+                dy = s[:, 1] - (py + 0.5)
+                tx, ty = tent(dx), tent(dy)
+                idx.append((py + 2) * self.stride + (px + 2))
+                w.append(tx * ty)
+                gx.append(-np.sign(dx) * (np.abs(dx) < 1) * ty)
+                gy.append(-np.sign(dy) * (np.abs(dy) < 1) * tx)
+        return (np.stack(idx, 1), np.stack(w, 1), np.stack(gx, 1), np.stack(gy, 1))
+
+    def splat(self, acc: np.ndarray, idx: np.ndarray, weight: np.ndarray, value: np.ndarray,
+              offset: int = 0) -> None:
+        """``acc[idx − offset] += weight · value`` over every footprint pixel (bincount)."""
+        flat = idx.ravel() - offset
+        for c in range(acc.shape[1]):
+            acc[:, c] += np.bincount(flat, weights=(weight * value[:, c:c + 1]).ravel(),
+                                     minlength=acc.shape[0])
+
+    def finish(self, acc: np.ndarray) -> np.ndarray:
+        """Drop the border and normalise: (H, W, C−1), top row first.
+
+        The last channel of ``acc`` holds ``W_j = Σ_s h_j(s)``, the filter weight each pixel
+        received; dividing by it (rather than by ``spp``, its expectation) makes a constant
+        radiance exact and changes nothing else: ``W_j`` depends on the samples only, not on
+        ``p``, so it scales every estimator of a pixel alike (as pbrt's film does).
+        """
+        img = acc.reshape(self.height + 4, self.width + 4, -1)[2:-2, 2:-2]
+        return img[..., :-1] / img[..., -1:]

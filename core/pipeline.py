@@ -1,0 +1,114 @@
+"""The main job: plan the passes a request needs, run them, and report (DESIGN §1, §8).
+
+``compute`` is what the Blender operator and the core CLI call.  It renders only what was asked
+and what the scene needs, and the report says what was left out and why.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fd import fd_gradient
+from .render import SceneState, StageTimer
+from .scene import Scene, SceneError
+
+ESTIMATORS = ("FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL")
+IMPLEMENTED = ("FD",)
+PASS_OF = {"FD": "grad_fd", "PATHWARP": "grad_pathwarp", "INTERIOR": "grad_interior",
+           "BOUNDARY": "grad_boundary", "TOTAL": "grad_total"}
+
+
+@dataclass
+class Result:
+    passes: dict = field(default_factory=dict)     # name -> (H, W, 3) float32, top row first
+    report: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+
+def scene_summary(scene: Scene) -> dict:
+    cam = scene.camera
+    return {
+        "resolution": [int(cam.resolution_x), int(cam.resolution_y)],
+        "meshes": len(scene.meshes),
+        "triangles": int(sum(len(m.triangles) for m in scene.meshes)),
+        "moving_meshes": [m.name for m in scene.meshes if m.moves],
+        "camera_moves": cam.moves,
+        "point_lights": len(scene.point_lights),
+        "sun_lights": len(scene.sun_lights),
+        "emissive_materials": [m.name for m in scene.materials if np.any(m.emission > 0)],
+        "extent": scene.extent,
+    }
+
+
+def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, max_bounces: int = 0,
+            threads=None, progress=None, cancel=None) -> Result:
+    """Render ``radiance`` and the requested gradient estimators of ``scene``.
+
+    ``progress(fraction, message)`` is called between stages; ``cancel()`` returning True stops
+    the job with :class:`core.render.Cancelled`.
+    """
+    if int(spp) != spp or spp < 1:
+        raise SceneError(f"spp must be a positive integer, got {spp}")
+    if int(max_bounces) != max_bounces or max_bounces < 0:
+        raise SceneError(f"max_bounces must be a non-negative integer, got {max_bounces}")
+    unknown = [e for e in estimators if e not in ESTIMATORS]
+    if unknown:
+        raise SceneError(f"unknown estimator(s) {unknown}; choose from {list(ESTIMATORS)}")
+    progress = progress or (lambda f, m: None)
+    scene.validate()
+    timer = StageTimer()
+    res = Result()
+    left_out = []
+    warnings = list(scene.info.get("warnings", []))
+
+    if max_bounces > 0:
+        left_out.append(f"bounces 1..{max_bounces}: only direct light (max_bounces = 0) is implemented yet")
+    if any(np.any(m.emission > 0) for m in scene.materials):
+        warnings.append("emissive meshes are seen directly but do not light other surfaces yet")
+    if np.any(scene.background > 0):
+        warnings.append("the background is seen by camera rays but does not light surfaces")
+    for e in estimators:
+        if e not in IMPLEMENTED:
+            left_out.append(f"estimator {e} ({PASS_OF[e]}): not implemented yet")
+    if "FD" not in estimators:
+        left_out.append("fd renders: FD not asked")
+
+    wall = {}
+    t0 = time.perf_counter()
+    progress(0.0, "radiance")
+    state = SceneState(scene, timer)
+    warnings += state.warnings
+    res.passes["radiance"] = state.render(spp, seed, threads, cancel).astype(np.float32)
+    wall["radiance"] = time.perf_counter() - t0
+
+    if "FD" in estimators:
+        if scene.fd_states is None:
+            raise SceneError("estimator FD needs the scene states at p0 ± h (Scene.fd_states);"
+                             " export them with the fd step set")
+        progress(0.5, "grad_fd")
+        t0 = time.perf_counter()
+        res.passes["grad_fd"] = fd_gradient(scene.fd_states, spp, seed, threads, timer, cancel).astype(np.float32)
+        wall["grad_fd"] = time.perf_counter() - t0
+    progress(1.0, "done")
+
+    res.warnings = warnings
+    res.report = {
+        "settings": {"estimators": list(estimators), "spp": int(spp), "seed": int(seed),
+                     "max_bounces": int(max_bounces), "threads": threads,
+                     "fd_step": None if scene.fd_states is None else scene.fd_states.h},
+        "p0": scene.p0,
+        "scene": scene_summary(scene),
+        "seconds": {"wall": wall, "stages_thread_sum": dict(timer.seconds)},
+        "passes": {k: pass_stats(v) for k, v in res.passes.items()},
+        "warnings": warnings,
+        "left_out": left_out,
+        "exporter": scene.info,
+    }
+    return res
+
+
+def pass_stats(img: np.ndarray) -> dict:
+    return {"min": float(img.min()), "max": float(img.max()),
+            "rms": float(np.sqrt(np.mean(np.square(img, dtype=np.float64))))}

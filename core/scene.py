@@ -1,0 +1,307 @@
+"""The core scene model: plain numpy arrays, no Blender (DESIGN §2, §9).
+
+A :class:`Scene` is the state of the scene at one parameter value ``p`` together with the
+derivatives w.r.t. ``p`` of everything that can move: per-vertex velocities ``V = ∂H/∂p``
+(world units per unit ``p``, linear inside each triangle), and the derivatives of the camera,
+light and material quantities.  Everything is world space, float64.
+
+Conventions (DESIGN §2):
+
+* Meshes are triangle soups per object, exactly what Blender renders (evaluated, world space).
+  Faces are flat: every geometric quantity uses the face's geometric normal, whose orientation is
+  the counter-clockwise winding of ``triangles``.  ``corner_normals`` are for shading only.
+* Point light of power ``P`` W has radiant intensity ``P/(4π)`` W/sr; a sun's ``strength`` is
+  irradiance in W/m² on a surface facing it; ``direction`` is the direction the light travels
+  (Blender's sun local −Z).
+* Materials are diffuse ``albedo/π`` plus emitted radiance ``emission`` (colour × strength).
+* ``background`` is the radiance seen by rays that miss everything (it lights nothing).
+
+:func:`Scene.validate` checks shapes, dtypes and finiteness and names the offending object.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
+
+
+class SceneError(ValueError):
+    """Bad input: the message names the object or setting that is wrong."""
+
+
+def _vec(x, n=3):
+    return np.asarray(x, dtype=np.float64).reshape(n)
+
+
+@dataclass
+class Camera:
+    """A Blender perspective camera (``bpy.types.Camera`` + render settings).
+
+    ``matrix_world`` is the camera object's world matrix (its scale is ignored, as in Cycles);
+    the camera looks along its local −Z with +Y up.  ``resolution_x/y`` are the rendered pixel
+    counts (resolution percentage already applied).  ``d_matrix_world`` and ``d_lens`` are
+    derivatives w.r.t. ``p``.
+    """
+
+    lens: float = 50.0
+    sensor_width: float = 36.0
+    sensor_height: float = 24.0
+    sensor_fit: str = "AUTO"
+    shift_x: float = 0.0
+    shift_y: float = 0.0
+    resolution_x: int = 64
+    resolution_y: int = 64
+    pixel_aspect_x: float = 1.0
+    pixel_aspect_y: float = 1.0
+    matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    d_matrix_world: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
+    d_lens: float = 0.0
+    name: str = "Camera"
+
+    def __post_init__(self):
+        self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64)
+        self.d_matrix_world = np.asarray(self.d_matrix_world, dtype=np.float64)
+
+    @property
+    def moves(self) -> bool:
+        return bool(np.any(self.d_matrix_world != 0) or self.d_lens != 0)
+
+
+@dataclass
+class Mesh:
+    """One evaluated mesh object in world space.
+
+    ``vertices`` (V,3) float64, ``triangles`` (T,3) int, ``material`` (T,) index into
+    ``Scene.materials``, ``velocity`` (V,3) = ∂H/∂p per vertex.  ``corner_normals`` (T,3,3) and
+    ``smooth`` (T,) are optional shading normals: a smooth triangle interpolates its corner
+    normals barycentrically, a flat one uses its face normal.
+    """
+
+    name: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    material: Optional[np.ndarray] = None
+    velocity: Optional[np.ndarray] = None
+    corner_normals: Optional[np.ndarray] = None
+    smooth: Optional[np.ndarray] = None
+
+    def __post_init__(self):
+        self.vertices = np.asarray(self.vertices, dtype=np.float64)
+        self.triangles = np.asarray(self.triangles)
+        if self.material is None:
+            self.material = np.zeros(len(self.triangles), dtype=np.int32)
+        self.material = np.asarray(self.material)
+        if self.velocity is None:
+            self.velocity = np.zeros_like(self.vertices)
+        self.velocity = np.asarray(self.velocity, dtype=np.float64)
+        if self.corner_normals is not None:
+            self.corner_normals = np.asarray(self.corner_normals, dtype=np.float64)
+        if self.smooth is not None:
+            self.smooth = np.asarray(self.smooth, dtype=bool)
+
+    @property
+    def moves(self) -> bool:
+        return bool(np.any(self.velocity != 0))
+
+
+@dataclass
+class Material:
+    """Diffuse reflectance ``albedo`` (BSDF ``albedo/π``) and emitted radiance ``emission``."""
+
+    name: str = "Material"
+    albedo: np.ndarray = field(default_factory=lambda: np.full(3, 0.8))
+    emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_albedo: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for k in ("albedo", "emission", "d_albedo", "d_emission"):
+            setattr(self, k, _vec(getattr(self, k)))
+
+
+@dataclass
+class PointLight:
+    """Isotropic point light: radiant intensity ``power·color/(4π)`` W/sr."""
+
+    name: str = "Light"
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    power: float = 1000.0
+    color: np.ndarray = field(default_factory=lambda: np.ones(3))
+    d_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_power: float = 0.0
+    d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for k in ("position", "color", "d_position", "d_color"):
+            setattr(self, k, _vec(getattr(self, k)))
+        self.power, self.d_power = float(self.power), float(self.d_power)
+
+
+@dataclass
+class SunLight:
+    """Distant light travelling along unit ``direction``; irradiance ``strength·color`` W/m²."""
+
+    name: str = "Sun"
+    direction: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
+    strength: float = 1.0
+    color: np.ndarray = field(default_factory=lambda: np.ones(3))
+    d_direction: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_strength: float = 0.0
+    d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for k in ("direction", "color", "d_direction", "d_color"):
+            setattr(self, k, _vec(getattr(self, k)))
+        self.strength, self.d_strength = float(self.strength), float(self.d_strength)
+
+
+@dataclass
+class FDStates:
+    """Full scene states at ``p0 − h`` and ``p0 + h`` for the ``fd`` estimator (DESIGN §5)."""
+
+    h: float
+    minus: "Scene"
+    plus: "Scene"
+
+
+@dataclass
+class Scene:
+    """The scene at ``p0`` with its derivatives; optionally the ``fd`` states around it.
+
+    ``info`` is free-form JSON-able metadata from the exporter (parameter description, velocity
+    error estimate, warnings); the core does not interpret it.
+    """
+
+    camera: Optional[Camera]
+    meshes: list = field(default_factory=list)
+    materials: list = field(default_factory=lambda: [Material()])
+    point_lights: list = field(default_factory=list)
+    sun_lights: list = field(default_factory=list)
+    background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    p0: float = 0.0
+    info: dict = field(default_factory=dict)
+    fd_states: Optional[FDStates] = None
+
+    def __post_init__(self):
+        self.background = _vec(self.background)
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> "Scene":
+        """Check shapes, dtypes, ranges and finiteness; raise :class:`SceneError` naming what."""
+        cam = self.camera
+        if cam is None:
+            raise SceneError("the scene has no camera")
+        if not isinstance(cam, Camera):
+            raise SceneError(f"camera must be a Camera, got {type(cam).__name__}")
+        if cam.sensor_fit not in SENSOR_FITS:
+            raise SceneError(f"camera '{cam.name}': sensor_fit {cam.sensor_fit!r} is not one of {SENSOR_FITS}")
+        for k in ("lens", "sensor_width", "sensor_height", "pixel_aspect_x", "pixel_aspect_y"):
+            v = getattr(cam, k)
+            if not (np.isfinite(v) and v > 0):
+                raise SceneError(f"camera '{cam.name}': {k} must be a positive finite number, got {v}")
+        for k in ("shift_x", "shift_y", "d_lens"):
+            if not np.isfinite(getattr(cam, k)):
+                raise SceneError(f"camera '{cam.name}': {k} is not finite")
+        for k in ("resolution_x", "resolution_y"):
+            v = getattr(cam, k)
+            if int(v) != v or v < 1:
+                raise SceneError(f"camera '{cam.name}': {k} must be a positive integer, got {v}")
+        for k in ("matrix_world", "d_matrix_world"):
+            m = getattr(cam, k)
+            if m.shape != (4, 4):
+                raise SceneError(f"camera '{cam.name}': {k} must be 4x4, got shape {m.shape}")
+            if not np.all(np.isfinite(m)):
+                raise SceneError(f"camera '{cam.name}': {k} is not finite (NaN or Inf)")
+        if abs(np.linalg.det(cam.matrix_world[:3, :3])) < 1e-300:
+            raise SceneError(f"camera '{cam.name}': matrix_world is singular")
+        if not self.materials:
+            raise SceneError("the scene has no materials (at least one is needed)")
+        for m in self.materials:
+            for k in ("albedo", "emission", "d_albedo", "d_emission"):
+                if not np.all(np.isfinite(getattr(m, k))):
+                    raise SceneError(f"material '{m.name}': {k} is not finite")
+        for i, mesh in enumerate(self.meshes):
+            _validate_mesh(mesh, len(self.materials))
+        for l in self.point_lights:
+            for k in ("position", "color", "d_position", "d_color", "power", "d_power"):
+                if not np.all(np.isfinite(getattr(l, k))):
+                    raise SceneError(f"point light '{l.name}': {k} is not finite")
+        for l in self.sun_lights:
+            for k in ("direction", "color", "d_direction", "d_color", "strength", "d_strength"):
+                if not np.all(np.isfinite(getattr(l, k))):
+                    raise SceneError(f"sun light '{l.name}': {k} is not finite")
+            if abs(np.linalg.norm(l.direction) - 1.0) > 1e-6:
+                raise SceneError(f"sun light '{l.name}': direction must be a unit vector")
+        if not np.all(np.isfinite(self.background)):
+            raise SceneError("background is not finite")
+        if not np.isfinite(self.p0):
+            raise SceneError("p0 is not finite")
+        if self.fd_states is not None:
+            h = self.fd_states.h
+            if not (np.isfinite(h) and h > 0):
+                raise SceneError(f"fd step h must be positive and finite, got {h}")
+            for tag, s in (("p0-h", self.fd_states.minus), ("p0+h", self.fd_states.plus)):
+                try:
+                    s.validate()
+                except SceneError as e:
+                    raise SceneError(f"fd state at {tag}: {e}") from None
+        return self
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def extent(self) -> float:
+        """Diagonal of the bounding box of geometry, lights and camera: the scene's length scale."""
+        pts = [self.camera.matrix_world[:3, 3][None]] if self.camera is not None else []
+        pts += [m.vertices for m in self.meshes if len(m.vertices)]
+        pts += [l.position[None] for l in self.point_lights]
+        if not pts:
+            return 1.0
+        p = np.concatenate(pts)
+        d = float(np.linalg.norm(p.max(0) - p.min(0)))
+        return d if d > 0 else 1.0
+
+    def mesh(self, name: str) -> Mesh:
+        for m in self.meshes:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def copy(self, **changes) -> "Scene":
+        return replace(self, **changes)
+
+
+def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
+    who = f"mesh '{mesh.name}'"
+    v, t = mesh.vertices, mesh.triangles
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise SceneError(f"{who}: vertices must have shape (V, 3), got {v.shape}")
+    if t.ndim != 2 or t.shape[1] != 3:
+        raise SceneError(f"{who}: triangles must have shape (T, 3), got {t.shape}")
+    if not np.issubdtype(t.dtype, np.integer):
+        raise SceneError(f"{who}: triangles must be integers, got {t.dtype}")
+    bad = ~np.all(np.isfinite(v), axis=1)
+    if bad.any():
+        raise SceneError(f"{who}: vertex {int(np.flatnonzero(bad)[0])} is not finite (NaN or Inf)"
+                         f" ({int(bad.sum())} such vertices)")
+    if t.size and (t.min() < 0 or t.max() >= len(v)):
+        raise SceneError(f"{who}: triangle indices out of range [0, {len(v)})")
+    if mesh.material.shape != (len(t),):
+        raise SceneError(f"{who}: material must have shape ({len(t)},), got {mesh.material.shape}")
+    if len(t) and (mesh.material.min() < 0 or mesh.material.max() >= n_materials):
+        raise SceneError(f"{who}: material index out of range [0, {n_materials})")
+    if mesh.velocity.shape != v.shape:
+        raise SceneError(f"{who}: velocity must have shape {v.shape}, got {mesh.velocity.shape}")
+    bad = ~np.all(np.isfinite(mesh.velocity), axis=1)
+    if bad.any():
+        raise SceneError(f"{who}: velocity of vertex {int(np.flatnonzero(bad)[0])} is not finite")
+    if mesh.corner_normals is not None:
+        if mesh.corner_normals.shape != (len(t), 3, 3):
+            raise SceneError(f"{who}: corner_normals must have shape ({len(t)}, 3, 3),"
+                             f" got {mesh.corner_normals.shape}")
+        if not np.all(np.isfinite(mesh.corner_normals)):
+            raise SceneError(f"{who}: corner_normals are not finite")
+    if mesh.smooth is not None and mesh.smooth.shape != (len(t),):
+        raise SceneError(f"{who}: smooth must have shape ({len(t)},), got {mesh.smooth.shape}")

@@ -1,0 +1,120 @@
+"""Scene model, .npz files, determinism and bad input (core/scene.py, core/scenefile.py)."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from core.analytic import moving_square
+from core.pipeline import compute
+from core.render import render_radiance
+from core.scene import Camera, Material, Mesh, PointLight, Scene, SceneError, SunLight
+from core.scenefile import load_scene, save_scene
+
+
+def lit_scene():
+    m = np.eye(4); m[2, 3] = 3
+    floor = Mesh("Floor", [[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]], [[0, 1, 2], [0, 2, 3]])
+    box = Mesh("Box", [[0, 0, 0.5], [0.5, 0, 0.5], [0, 0.5, 0.5]], [[0, 1, 2]], material=[1],
+               velocity=[[1, 0, 0]] * 3)
+    return Scene(Camera(resolution_x=24, resolution_y=16, matrix_world=m), [floor, box],
+                 [Material("a"), Material("b", albedo=[0.2, 0.4, 0.6])],
+                 [PointLight("L", [0.5, 0.5, 2], 200)], [SunLight("S", [0, 0, -1], 0.5)])
+
+
+def test_npz_round_trip_with_fd_states(tmp_path):
+    scene = moving_square("x").scene(fd_step=0.02)
+    scene.info = {"parameter": "FRAME", "warnings": ["w"]}
+    p = tmp_path / "s.npz"
+    save_scene(p, scene)
+    back = load_scene(p)
+    assert back.fd_states.h == 0.02 and back.info == scene.info
+    np.testing.assert_array_equal(back.fd_states.plus.meshes[0].vertices, scene.fd_states.plus.meshes[0].vertices)
+    np.testing.assert_array_equal(back.meshes[0].velocity, scene.meshes[0].velocity)
+    np.testing.assert_array_equal(render_radiance(back, 4), render_radiance(scene, 4))
+    s2 = lit_scene()
+    save_scene(p, s2)
+    b2 = load_scene(p)
+    assert b2.materials[1].name == "b" and b2.sun_lights[0].strength == 0.5
+    np.testing.assert_array_equal(render_radiance(b2, 4), render_radiance(s2, 4))
+
+
+def test_same_seed_same_image_whatever_the_threads():
+    s = lit_scene()
+    a = render_radiance(s, 9, seed=5, threads=1)
+    b = render_radiance(s, 9, seed=5, threads=2)
+    c = render_radiance(s, 9, seed=6, threads=2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("mutate, message", [
+    (lambda s: s.meshes[0].vertices.__setitem__((2, 1), np.nan), "mesh 'Floor': vertex 2 is not finite"),
+    (lambda s: setattr(s, "camera", None), "no camera"),
+    (lambda s: setattr(s.meshes[0], "triangles", np.array([[0, 1]])), "mesh 'Floor': triangles must have shape"),
+    (lambda s: setattr(s.meshes[0], "triangles", np.array([[0, 1, 7]])), "mesh 'Floor': triangle indices out of range"),
+    (lambda s: setattr(s.meshes[1], "velocity", np.zeros((2, 3))), "mesh 'Box': velocity must have shape"),
+    (lambda s: s.meshes[1].velocity.__setitem__((0, 0), np.inf), "mesh 'Box': velocity of vertex 0"),
+    (lambda s: setattr(s.camera, "lens", 0.0), "camera 'Camera': lens"),
+    (lambda s: setattr(s.camera, "sensor_fit", "FOO"), "sensor_fit"),
+    (lambda s: setattr(s.point_lights[0], "power", float("nan")), "point light 'L': power"),
+    (lambda s: setattr(s.sun_lights[0], "direction", np.array([0, 0, -2.0])), "sun light 'S': direction"),
+    (lambda s: setattr(s.meshes[1], "material", np.array([5])), "mesh 'Box': material index"),
+])
+def test_bad_input_names_what_is_wrong(mutate, message):
+    s = lit_scene()
+    mutate(s)
+    with pytest.raises(SceneError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        render_radiance(s, 1)
+
+
+def test_empty_scene_renders_the_background():
+    m = np.eye(4)
+    s = Scene(Camera(resolution_x=8, resolution_y=8, matrix_world=m), [], background=[0.1, 0.2, 0.3])
+    img = render_radiance(s, 4)
+    np.testing.assert_allclose(img, np.broadcast_to([0.1, 0.2, 0.3], img.shape))
+
+
+def test_degenerate_triangles_are_left_out_with_a_warning():
+    s = lit_scene()
+    f = s.meshes[0]
+    f.vertices = np.vstack([f.vertices, [[1, 1, 0], [1, 1, 0], [2, 2, 0]]])
+    f.triangles = np.vstack([f.triangles, [[4, 5, 6], [4, 4, 4]]])
+    f.material = np.zeros(4, np.int32)
+    f.velocity = np.zeros_like(f.vertices)
+    res = compute(s, estimators=(), spp=4)
+    assert np.all(np.isfinite(res.passes["radiance"]))
+    assert any("Floor': 2 degenerate" in w for w in res.warnings)
+
+
+def test_fd_without_states_is_a_clear_error():
+    with pytest.raises(SceneError, match="FD needs the scene states"):
+        compute(lit_scene(), estimators=("FD",), spp=1)
+
+
+def test_compute_reports_what_was_left_out():
+    res = compute(moving_square("x").scene(fd_step=0.01), estimators=("FD", "BOUNDARY"), spp=4,
+                  max_bounces=2)
+    assert set(res.passes) == {"radiance", "grad_fd"}
+    lo = " ".join(res.report["left_out"])
+    assert "BOUNDARY" in lo and "bounces" in lo
+    assert res.report["seconds"]["wall"]["grad_fd"] > 0
+
+
+def test_cli_renders_a_saved_scene(tmp_path):
+    p = tmp_path / "sq.npz"
+    r = subprocess.run([sys.executable, "-m", "core", "demo", str(p), "--kind", "occluder"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "core", "render", str(p), "--spp", "4", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    pytest.importorskip("OpenImageIO", reason="EXR writing needs OpenImageIO")
+    from core.imageio import read_exr
+    g = read_exr(out / "grad_fd.exr")
+    assert g.shape == (32, 32, 3) and np.abs(g).max() > 0
+    assert (out / "radiance.png").exists() and (out / "report.json").exists()
+    r = subprocess.run([sys.executable, "-m", "core", "render", str(tmp_path / "nope.npz")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "not a readable .npz" in r.stderr
