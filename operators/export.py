@@ -1,0 +1,477 @@
+"""Exporter: the Blender scene as it is *now* → plain numpy arrays → ``core.scene.Scene``.
+
+DESIGN §2 (conventions), §8 (leave out what is not needed), §9 (data flows one way).
+
+:func:`gather` reads one evaluation of the depsgraph into a :class:`RawState` (numpy only, no bpy
+references kept), :func:`build_scene` turns a raw state (plus optional derivatives) into a core
+:class:`Scene`.  What Blender has and the core does not model is *not* silently dropped: every
+approximation adds a warning (once per material / light / object, see :class:`ExportLog`) and
+every object left out is recorded with the reason, for the report.
+
+* Geometry: what the viewport depsgraph evaluates (modifiers, shape keys, armatures, geometry
+  nodes, instances), triangulated through ``loop_triangles``, world space, with corner normals
+  and smooth flags for shading.  Objects hidden in the viewport or disabled for rendering are
+  left out (§8).
+* Rigid objects (a plain mesh without modifiers, shape keys, deforming parent or animated mesh
+  data) keep their object-space vertices; their per-vertex motion then comes from
+  ``d(matrix_world)/dp`` alone (§8: no mesh evaluation per step).
+* Materials: diffuse albedo from Principled BSDF *Base Color* or Diffuse BSDF *Color*, emitted
+  radiance = colour × strength (Principled *Emission Color* × *Emission Strength*, or an Emission
+  node); no material → grey 0.8.
+* Lights: point (radius > 0 rendered as a point, warned) and sun (angle > 0 rendered hard,
+  warned); spot and area lights are left out with a warning.  Power includes ``exposure``.
+* Camera: the scene camera, perspective only (anything else is an :class:`ExportError`).
+* World: a plain Background node gives ``Scene.background`` = colour × strength.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core import scene as cs
+
+DEFAULT_MATERIAL = "PathWarp default grey"
+DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
+MESHLIKE = {"MESH", "CURVE", "SURFACE", "FONT", "META"}
+
+
+class ExportError(ValueError):
+    """The scene cannot be exported; the message names the object or setting."""
+
+
+class ExportLog:
+    """Warnings (deduplicated, in order) and what was left out, for the report."""
+
+    def __init__(self):
+        self.warnings: list[str] = []
+        self.left_out: list[dict] = []
+        self._seen: set = set()
+
+    def warn(self, msg: str, key=None):
+        key = msg if key is None else key
+        if key not in self._seen:
+            self._seen.add(key)
+            self.warnings.append(msg)
+
+    def leave_out(self, name: str, kind: str, reason: str):
+        item = {"name": name, "kind": kind, "reason": reason}
+        if item not in self.left_out:
+            self.left_out.append(item)
+
+
+@dataclass
+class RawMesh:
+    key: str                 # stable identity across evaluations
+    name: str
+    matrix: np.ndarray       # (4,4) world matrix
+    local: np.ndarray        # (V,3) object-space vertices (float64 of Blender's float32)
+    triangles: np.ndarray    # (T,3) int32
+    materials: list          # (T,) global material names, as list of str per slot
+    slot_index: np.ndarray   # (T,) index into ``materials``
+    corner_normals: np.ndarray  # (T,3,3) object space
+    smooth: np.ndarray       # (T,) bool
+    rigid: bool
+
+    def world(self) -> np.ndarray:
+        return self.local @ self.matrix[:3, :3].T + self.matrix[:3, 3]
+
+
+@dataclass
+class RawState:
+    """One evaluation of the scene, plain numpy."""
+
+    p: float
+    camera: dict
+    meshes: dict = field(default_factory=dict)       # key -> RawMesh
+    materials: dict = field(default_factory=dict)    # name -> {"albedo", "emission"}
+    points: dict = field(default_factory=dict)       # name -> {"position", "power", "color"}
+    suns: dict = field(default_factory=dict)         # name -> {"direction", "strength", "color"}
+    background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    # -------- the quantities that may depend on p, flattened (for velocities / checks)
+    def quantities(self, with_vertices=True) -> dict:
+        """``{name: float64 array}`` of everything that can move with ``p``."""
+        q = {"camera/matrix": self.camera["matrix"], "camera/lens": np.array([self.camera["lens"]])}
+        for k, m in self.meshes.items():
+            q[f"mesh/{k}/matrix"] = m.matrix
+            if with_vertices and not m.rigid:
+                q[f"mesh/{k}/world"] = m.world()
+        for n, d in self.materials.items():
+            q[f"material/{n}/albedo"] = d["albedo"]
+            q[f"material/{n}/emission"] = d["emission"]
+        for n, d in self.points.items():
+            q[f"point/{n}/position"] = d["position"]
+            q[f"point/{n}/power"] = np.array([d["power"]])
+            q[f"point/{n}/color"] = d["color"]
+        for n, d in self.suns.items():
+            q[f"sun/{n}/direction"] = d["direction"]
+            q[f"sun/{n}/strength"] = np.array([d["strength"]])
+            q[f"sun/{n}/color"] = d["color"]
+        return q
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _rgb(v) -> np.ndarray:
+    return np.array(tuple(v)[:3], dtype=np.float64)
+
+
+def _normalized_rotation(M: np.ndarray) -> np.ndarray:
+    """World matrix without scale (columns of the 3x3 normalised): cameras and suns ignore it."""
+    M = np.array(M, dtype=np.float64)
+    n = np.linalg.norm(M[:3, :3], axis=0)
+    if np.any(n < 1e-300):
+        return M
+    M[:3, :3] /= n
+    return M
+
+
+def _matrix(m) -> np.ndarray:
+    return np.array(m, dtype=np.float64).reshape(4, 4)
+
+
+def is_rigid(obj) -> bool:
+    """True when the object's evaluated mesh is its mesh data unchanged (only matrix_world moves).
+
+    Conservative: any modifier, shape keys, a deforming parent (armature/lattice parenting),
+    animated mesh data or a non-mesh type counts as deforming (DESIGN §8).
+    """
+    if obj.type != "MESH":
+        return False
+    if len(obj.modifiers) or obj.data is None:
+        return False
+    if obj.data.shape_keys is not None:
+        return False
+    if obj.parent is not None and obj.parent_type in {"ARMATURE", "LATTICE"}:
+        return False
+    if obj.data.animation_data is not None:
+        return False
+    return True
+
+
+# ---------------------------------------------------------------------------------- materials
+def _socket(node, *names):
+    for n in names:
+        s = node.inputs.get(n)
+        if s is not None:
+            return s
+    return None
+
+
+def _input_value(node, names, log: ExportLog, mat_name: str, what: str, default):
+    s = _socket(node, *names) if isinstance(names, tuple) else _socket(node, names)
+    if s is None:
+        return default
+    if s.is_linked:
+        log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked (texture or node "
+                 f"input); its unlinked value is used", key=("linked", mat_name, what))
+    v = s.default_value
+    try:
+        return np.array(tuple(v)[:3], dtype=np.float64)
+    except TypeError:
+        return float(v)
+
+
+def _output_node(tree, kind):
+    outs = [n for n in tree.nodes if n.bl_idname == kind]
+    if not outs:
+        return None
+    for n in outs:
+        if getattr(n, "is_active_output", False) and getattr(n, "target", "ALL") in ("ALL", "CYCLES"):
+            return n
+    return outs[0]
+
+
+def material_values(mat, log: ExportLog) -> dict:
+    """``{"albedo", "emission"}`` of a (possibly evaluated) material, warning about what is ignored."""
+    name = mat.original.name if mat.original is not None else mat.name
+    albedo, emission = np.array(DEFAULT_ALBEDO), np.zeros(3)
+    tree = mat.node_tree
+    if tree is None:
+        return {"albedo": _rgb(mat.diffuse_color), "emission": emission}
+    out = _output_node(tree, "ShaderNodeOutputMaterial")
+    if out is None or not out.inputs["Surface"].is_linked:
+        log.warn(f"material '{name}': no connected Material Output; rendered black", key=("noout", name))
+        return {"albedo": np.zeros(3), "emission": emission}
+    if out.inputs.get("Volume") is not None and out.inputs["Volume"].is_linked:
+        log.warn(f"material '{name}': volume shader ignored", key=("vol", name))
+    if out.inputs.get("Displacement") is not None and out.inputs["Displacement"].is_linked:
+        log.warn(f"material '{name}': displacement ignored", key=("disp", name))
+    node = out.inputs["Surface"].links[0].from_node
+    kind = node.bl_idname
+    if kind == "ShaderNodeBsdfPrincipled":
+        albedo = _input_value(node, ("Base Color",), log, name, "Base Color", albedo)
+        ec = _input_value(node, ("Emission Color", "Emission"), log, name, "Emission Color", np.zeros(3))
+        es = _input_value(node, ("Emission Strength",), log, name, "Emission Strength", 1.0)
+        emission = np.asarray(ec) * float(es)
+        ignored = []
+        s = node.inputs.get("Specular IOR Level")
+        if s is None or s.is_linked or float(s.default_value) > 0:
+            ignored.append("specular")
+        for sock, label in (("Metallic", "metallic"), ("Transmission Weight", "transmission"),
+                            ("Coat Weight", "coat"), ("Sheen Weight", "sheen"),
+                            ("Subsurface Weight", "subsurface")):
+            s = node.inputs.get(sock)
+            if s is not None and (s.is_linked or float(s.default_value) > 0):
+                ignored.append(label)
+        s = node.inputs.get("Alpha")
+        if s is not None and (s.is_linked or float(s.default_value) < 1):
+            ignored.append("alpha")
+        if any(node.inputs.get(n) is not None and node.inputs[n].is_linked for n in ("Normal",)):
+            ignored.append("normal map")
+        if ignored:
+            log.warn(f"material '{name}': Principled BSDF rendered as diffuse Base Color + emission; "
+                     f"ignored: {', '.join(ignored)}", key=("principled", name))
+    elif kind == "ShaderNodeBsdfDiffuse":
+        albedo = _input_value(node, ("Color",), log, name, "Color", albedo)
+        r = node.inputs.get("Roughness")
+        if r is not None and (r.is_linked or float(r.default_value) > 0):
+            log.warn(f"material '{name}': Diffuse BSDF roughness > 0 (Oren-Nayar) rendered as "
+                     f"Lambertian", key=("rough", name))
+    elif kind == "ShaderNodeEmission":
+        c = _input_value(node, ("Color",), log, name, "Color", np.ones(3))
+        s = _input_value(node, ("Strength",), log, name, "Strength", 1.0)
+        albedo, emission = np.zeros(3), np.asarray(c) * float(s)
+    else:
+        log.warn(f"material '{name}': surface shader '{node.name}' ({kind}) is not supported; "
+                 f"rendered as diffuse grey 0.8", key=("unsupported", name))
+    return {"albedo": np.asarray(albedo, dtype=np.float64), "emission": np.asarray(emission, dtype=np.float64)}
+
+
+# ---------------------------------------------------------------------------------- meshes
+def _mesh_arrays(me):
+    """Vertices, loop triangles, corner normals and smooth flags via ``foreach_get`` (vectorised)."""
+    nv = len(me.vertices)
+    co = np.empty(nv * 3, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    lt = me.loop_triangles
+    nt = len(lt)
+    tri = np.empty(nt * 3, dtype=np.int32)
+    lt.foreach_get("vertices", tri)
+    loops = np.empty(nt * 3, dtype=np.int32)
+    lt.foreach_get("loops", loops)
+    mat = np.empty(nt, dtype=np.int32)
+    lt.foreach_get("material_index", mat)
+    smooth = np.empty(nt, dtype=bool)
+    lt.foreach_get("use_smooth", smooth)
+    cn = np.empty(len(me.loops) * 3, dtype=np.float32)
+    me.corner_normals.foreach_get("vector", cn)
+    cn = cn.reshape(-1, 3)[loops].reshape(nt, 3, 3)
+    return (co.reshape(nv, 3).astype(np.float64), tri.reshape(nt, 3), mat, smooth,
+            cn.astype(np.float64))
+
+
+def _instance_key(inst) -> tuple[str, str]:
+    obj = inst.object.original
+    if not inst.is_instance:
+        return obj.name, obj.name
+    parent = inst.parent.original.name if inst.parent is not None else "?"
+    pid = ",".join(str(i) for i in inst.persistent_id if i != 0x7FFFFFFF)
+    return f"{parent}/{obj.name}/{pid}", f"{obj.name} (instance {pid} of {parent})"
+
+
+# ---------------------------------------------------------------------------------- gather
+def camera_values(bscene, log: ExportLog) -> dict:
+    cam_obj = bscene.camera
+    if cam_obj is None:
+        raise ExportError("the scene has no camera: set Scene > Camera")
+    if cam_obj.type != "CAMERA":
+        raise ExportError(f"scene camera '{cam_obj.name}' is not a camera object")
+    cam = cam_obj.data
+    if cam.type != "PERSP":
+        raise ExportError(f"camera '{cam_obj.name}' is of type {cam.type}; only perspective "
+                          f"cameras are supported (set Camera > Type to Perspective)")
+    if cam.dof.use_dof:
+        log.warn(f"camera '{cam_obj.name}': depth of field ignored (pinhole)", key=("dof",))
+    r = bscene.render
+    pct = r.resolution_percentage / 100.0
+    if r.use_border:
+        log.warn("render region (border) ignored: the whole frame is rendered", key=("border",))
+    return {"name": cam_obj.name, "lens": float(cam.lens), "sensor_width": float(cam.sensor_width),
+            "sensor_height": float(cam.sensor_height), "sensor_fit": cam.sensor_fit,
+            "shift_x": float(cam.shift_x), "shift_y": float(cam.shift_y),
+            "resolution_x": max(1, int(r.resolution_x * pct)),
+            "resolution_y": max(1, int(r.resolution_y * pct)),
+            "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
+            "matrix": _normalized_rotation(_matrix(cam_obj.matrix_world))}
+
+
+def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None) -> RawState:
+    """Read the evaluated scene now.  ``rigid_cache`` (key → RawMesh from ``p0``) skips the mesh
+    evaluation of rigid objects: only their matrix is read (DESIGN §8)."""
+    depsgraph = context.evaluated_depsgraph_get()
+    bscene = context.scene
+    state = RawState(p=p, camera=camera_values(bscene, log))
+    # world
+    world = bscene.world
+    if world is not None:
+        wt = world.node_tree
+        bg = None
+        if wt is not None:
+            out = _output_node(wt, "ShaderNodeOutputWorld")
+            if out is not None and out.inputs["Surface"].is_linked:
+                node = out.inputs["Surface"].links[0].from_node
+                if node.bl_idname == "ShaderNodeBackground":
+                    we = world.evaluated_get(depsgraph)
+                    node = we.node_tree.nodes[node.name]
+                    c = _input_value(node, ("Color",), log, f"world {world.name}", "Color", np.zeros(3))
+                    s = _input_value(node, ("Strength",), log, f"world {world.name}", "Strength", 1.0)
+                    bg = np.asarray(c) * float(s)
+                else:
+                    log.warn(f"world '{world.name}': surface is '{node.name}', not a plain Background "
+                             f"node; the background is black", key=("worldnode",))
+                    bg = np.zeros(3)
+            else:
+                bg = np.zeros(3)
+        if bg is None:
+            bg = _rgb(world.color)
+        state.background = bg   # the core warns that it lights nothing
+    mat_cache = {}
+
+    def material_name(m):
+        if m is None:
+            if DEFAULT_MATERIAL not in state.materials:
+                state.materials[DEFAULT_MATERIAL] = {"albedo": np.array(DEFAULT_ALBEDO), "emission": np.zeros(3)}
+            return DEFAULT_MATERIAL
+        n = m.original.name
+        if n not in state.materials:
+            me = m.evaluated_get(depsgraph) if not m.is_evaluated else m
+            state.materials[n] = material_values(me, log)
+        return n
+
+    vl = context.view_layer
+    for ob in bscene.objects:
+        if (ob.type in MESHLIKE or ob.type == "LIGHT") and not ob.visible_get(view_layer=vl):
+            log.leave_out(ob.name, ob.type.lower(), "hidden in the viewport / view layer")
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        orig = obj.original
+        if obj.type not in MESHLIKE and obj.type != "LIGHT":
+            continue
+        if orig.hide_render or (inst.parent is not None and inst.parent.original.hide_render):
+            log.leave_out(orig.name, obj.type.lower(), "disabled in renders (hide_render)")
+            continue
+        key, name = _instance_key(inst)
+        M = _matrix(inst.matrix_world)
+        if obj.type == "LIGHT":
+            _gather_light(state, obj, orig, name, M, log)
+            continue
+        if not getattr(obj, "visible_camera", True):
+            log.warn(f"object '{orig.name}': hidden from camera rays in Cycles but rendered here",
+                     key=("viscam", orig.name))
+        rigid = is_rigid(orig)
+        cached = rigid_cache.get(key) if rigid_cache is not None else None
+        names = [material_name(s.material) for s in obj.material_slots] or [material_name(None)]
+        if cached is not None:
+            state.meshes[key] = RawMesh(key, name, M, cached.local, cached.triangles, names,
+                                        cached.slot_index, cached.corner_normals, cached.smooth, True)
+            continue
+        for md in orig.modifiers:
+            if md.show_viewport != md.show_render:
+                log.warn(f"object '{orig.name}': modifier '{md.name}' differs between viewport and "
+                         f"render; the viewport evaluation is exported", key=("modvis", orig.name, md.name))
+            lv = getattr(md, "levels", None)
+            if lv is not None and hasattr(md, "render_levels") and md.render_levels != lv:
+                log.warn(f"object '{orig.name}': modifier '{md.name}' uses viewport levels {lv}, "
+                         f"render levels {md.render_levels}; viewport levels are exported",
+                         key=("modlev", orig.name, md.name))
+        if obj.type == "MESH":
+            me, clear = obj.data, False
+        else:
+            me, clear = obj.to_mesh(), True
+        try:
+            if me is None or len(me.vertices) == 0:
+                continue
+            co, tri, slot, smooth, cn = _mesh_arrays(me)
+        finally:
+            if clear:
+                obj.to_mesh_clear()
+        slot = np.clip(slot, 0, len(names) - 1)
+        state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid)
+    if not state.materials:
+        material_name(None)
+    return state
+
+
+def _gather_light(state: RawState, obj, orig, name: str, M: np.ndarray, log: ExportLog):
+    light = obj.data
+    power = float(light.energy) * 2.0 ** float(getattr(light, "exposure", 0.0))
+    color = _rgb(light.color)
+    if getattr(light, "use_nodes", False) and light.node_tree is not None:
+        log.warn(f"light '{name}': light nodes ignored", key=("lnodes", name))
+    if hasattr(light, "use_shadow") and not light.use_shadow:
+        log.warn(f"light '{name}': 'cast shadow' is off in Blender but shadows are traced", key=("lshadow", name))
+    if light.type == "POINT":
+        if light.shadow_soft_size > 0:
+            log.warn(f"point light '{name}': radius {light.shadow_soft_size:g} > 0 is rendered as a "
+                     f"point (hard shadows)", key=("radius", name))
+        state.points[name] = {"position": M[:3, 3].copy(), "power": power, "color": color}
+    elif light.type == "SUN":
+        if light.angle > 0:
+            log.warn(f"sun light '{name}': angle {math.degrees(light.angle):g}° > 0 is rendered "
+                     f"hard (a single direction)", key=("angle", name))
+        d = -M[:3, 2]
+        d = d / np.linalg.norm(d)
+        state.suns[name] = {"direction": d, "strength": power, "color": color}
+    else:
+        log.warn(f"{light.type.lower()} light '{name}' is not supported yet and is left out",
+                 key=("ltype", name))
+        log.leave_out(name, f"{light.type.lower()} light", "light type not supported by the core")
+
+
+# ---------------------------------------------------------------------------------- build
+def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = None) -> cs.Scene:
+    """Core :class:`Scene` of a raw state; ``deriv`` maps quantity names (see
+    :meth:`RawState.quantities`) to their derivatives w.r.t. ``p`` (missing → 0)."""
+    deriv = deriv or {}
+
+    def d(name, like):
+        v = deriv.get(name)
+        return np.zeros_like(np.asarray(like, dtype=np.float64)) if v is None else v
+
+    c = raw.camera
+    cam = cs.Camera(lens=c["lens"], sensor_width=c["sensor_width"], sensor_height=c["sensor_height"],
+                    sensor_fit=c["sensor_fit"], shift_x=c["shift_x"], shift_y=c["shift_y"],
+                    resolution_x=c["resolution_x"], resolution_y=c["resolution_y"],
+                    pixel_aspect_x=c["pixel_aspect_x"], pixel_aspect_y=c["pixel_aspect_y"],
+                    matrix_world=c["matrix"], d_matrix_world=d("camera/matrix", c["matrix"]),
+                    d_lens=float(d("camera/lens", [0.0])[0]), name=c["name"])
+    mat_names = list(raw.materials)
+    mat_index = {n: i for i, n in enumerate(mat_names)}
+    materials = [cs.Material(name=n, albedo=v["albedo"], emission=v["emission"],
+                             d_albedo=d(f"material/{n}/albedo", v["albedo"]),
+                             d_emission=d(f"material/{n}/emission", v["emission"]))
+                 for n, v in raw.materials.items()]
+    meshes = []
+    for k, m in raw.meshes.items():
+        world = m.world()
+        if m.rigid:
+            dM = deriv.get(f"mesh/{k}/matrix")
+            vel = (np.zeros_like(world) if dM is None else m.local @ dM[:3, :3].T + dM[:3, 3])
+        else:
+            vel = d(f"mesh/{k}/world", world)
+        A = m.matrix[:3, :3]
+        try:
+            N = np.linalg.inv(A).T
+        except np.linalg.LinAlgError:
+            N = A
+        cn = m.corner_normals @ N.T
+        ln = np.linalg.norm(cn, axis=2, keepdims=True)
+        cn = np.where(ln > 0, cn / np.where(ln > 0, ln, 1.0), 0.0)
+        lut = np.array([mat_index[n] for n in m.materials], dtype=np.int32)
+        meshes.append(cs.Mesh(name=m.name, vertices=world, triangles=m.triangles,
+                              material=lut[m.slot_index], velocity=vel, corner_normals=cn,
+                              smooth=m.smooth))
+    points = [cs.PointLight(name=n, position=v["position"], power=v["power"], color=v["color"],
+                            d_position=d(f"point/{n}/position", v["position"]),
+                            d_power=float(d(f"point/{n}/power", [0.0])[0]),
+                            d_color=d(f"point/{n}/color", v["color"]))
+              for n, v in raw.points.items()]
+    suns = [cs.SunLight(name=n, direction=v["direction"], strength=v["strength"], color=v["color"],
+                        d_direction=d(f"sun/{n}/direction", v["direction"]),
+                        d_strength=float(d(f"sun/{n}/strength", [0.0])[0]),
+                        d_color=d(f"sun/{n}/color", v["color"]))
+            for n, v in raw.suns.items()]
+    return cs.Scene(camera=cam, meshes=meshes, materials=materials, point_lights=points,
+                    sun_lights=suns, background=raw.background, p0=raw.p, info=dict(info or {}))

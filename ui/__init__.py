@@ -1,0 +1,1 @@
+"""bpy side: settings, panel and image datablocks (DESIGN §9)."""

@@ -1,0 +1,50 @@
+"""Result passes as float image datablocks ``PathWarp <pass>`` (issue 3 §5, DESIGN §1).
+
+Core images are (H, W, 3) top row first; Blender pixels are RGBA bottom row first.  Radiance is
+scene linear (``Linear Rec.709``); every other pass is data (``Non-Color``).  Non-finite values
+never go in silently: they are set to 0 and reported.
+"""
+import bpy
+import numpy as np
+
+PREFIX = "PathWarp "
+
+
+def image_name(pass_name: str) -> str:
+    return PREFIX + pass_name
+
+
+def set_image(pass_name: str, data: np.ndarray) -> tuple:
+    """Create or update ``PathWarp <pass_name>``; returns ``(image, n_nonfinite)``."""
+    data = np.asarray(data, dtype=np.float32)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    H, W, C = data.shape
+    bad = ~np.isfinite(data)
+    n_bad = int(bad.any(axis=2).sum())
+    if n_bad:
+        data = np.where(bad, 0.0, data).astype(np.float32)
+    rgba = np.ones((H, W, 4), dtype=np.float32)
+    rgba[:, :, :min(C, 3)] = data[:, :, :3]
+    if C == 1:
+        rgba[:, :, 1] = rgba[:, :, 2] = data[:, :, 0]
+    name = image_name(pass_name)
+    img = bpy.data.images.get(name)
+    if img is not None and (tuple(img.size) != (W, H) or not img.is_float):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, W, H, alpha=True, float_buffer=True)
+    img.colorspace_settings.name = "Linear Rec.709" if pass_name == "radiance" else "Non-Color"
+    img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
+    img.update()
+    return img, n_bad
+
+
+def get_image(pass_name: str) -> np.ndarray:
+    """(H, W, 3) float32, top row first, of ``PathWarp <pass_name>`` (for tests and scripts)."""
+    img = bpy.data.images[image_name(pass_name)]
+    W, H = img.size
+    a = np.empty(W * H * 4, dtype=np.float32)
+    img.pixels.foreach_get(a)
+    return a.reshape(H, W, 4)[::-1, :, :3].copy()
