@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .dual import absolute, dot, matvec_rows, param, sqrt
 from .scene import Camera
 
 
@@ -60,6 +61,8 @@ class PinholeCamera:
         self.cy = 0.5 * H + cam.shift_y * self.viewfac / self.ycor
         self.fx = 1.0 / self.pixsize                     # px per unit tangent, along x
         self.fy = 1.0 / (self.pixsize * self.ycor)       # px per unit tangent, along y
+        #: the camera rotates or zooms: directions (the background) move in the image
+        self.turns = bool(np.any(self.dR != 0) or cam.d_lens != 0)
 
     # ----------------------------------------------------------------- rays
     def ray_directions(self, s: np.ndarray) -> np.ndarray:
@@ -112,6 +115,31 @@ class PinholeCamera:
         cos_s = np.abs(np.sum(Xc * n, axis=1)) / r
         cos_c = -(Xc @ self.R[:, 2]) / r
         return self.fx * self.fy * cos_s / (r2 * cos_c ** 3)
+
+    # ----------------------------------------------------------------- on duals
+    def pose(self, pk):
+        """Camera centre, rotation and focal scale as duals along the parameter tangents ``pk``."""
+        return (param(self.C, self.dC, pk), param(self.R, self.dR, pk),
+                param(1.0, -self.dlog_pixsize, pk))
+
+    def project_dual(self, X, pk):
+        """:meth:`project` on duals: ``s`` (N,2) following ``X`` and the camera's own motion."""
+        C, R, k = self.pose(pk)
+        q = matvec_rows(X - C, R)
+        z = -q[:, 2]
+        sx = (q[:, 0] / z) * k * self.fx + self.cx
+        sy = self.cy - (q[:, 1] / z) * k * self.fy
+        return sx, sy
+
+    def dpi_dA_dual(self, X, n, pk):
+        """:meth:`dpi_dA` on duals (``n`` the face normal, dual as well)."""
+        C, R, k = self.pose(pk)
+        Xc = X - C
+        r2 = dot(Xc, Xc)
+        r = sqrt(r2)
+        cos_s = absolute(dot(Xc, n)) / r
+        cos_c = -dot(Xc, R[:, 2]) / r
+        return cos_s * k * k * (self.fx * self.fy) / (r2 * cos_c * cos_c * cos_c)
 
     @property
     def forward(self) -> np.ndarray:

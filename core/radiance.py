@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dual import Dual, dot, param, sqrt, where
 from .geometry import Geometry
 from .scene import Scene
 from .tracer import Tracer
@@ -46,12 +47,19 @@ def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
 
 
 class DirectLighting:
-    """Point and sun lights with hard shadows, diffuse ``ρ/π`` reflection and emission."""
+    """Point and sun lights with hard shadows, diffuse ``ρ/π`` reflection and emission.
+
+    :meth:`shade` is written once on duals: with ``pk = None`` it is the plain radiance, with
+    parameter tangents it also differentiates lights, albedo and emission (visibility is
+    evaluated at ``p0`` and held fixed, DESIGN §3).
+    """
 
     def __init__(self, scene: Scene, geom: Geometry, tracer: Tracer):
         self.scene, self.geom, self.tracer = scene, geom, tracer
         self.albedo = np.array([m.albedo for m in scene.materials])
         self.emission = np.array([m.emission for m in scene.materials])
+        self.d_albedo = np.array([m.d_albedo for m in scene.materials])
+        self.d_emission = np.array([m.d_emission for m in scene.materials])
 
     def radiance(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
         """Radiance (N,3) along camera rays ``o + t d``."""
@@ -61,38 +69,41 @@ class DirectLighting:
         if not hits.hit.any():
             return L
         sp = surface_points(self.geom, o, d, hits)
-        L[sp.idx] = self.emission[self.geom.material[sp.prim]] + self.reflected(sp)
+        L[sp.idx] = self.shade(Dual(sp.x), Dual(sp.ng), Dual(sp.ns), sp.prim).v
         return L
 
-    def reflected(self, sp: SurfacePoints) -> np.ndarray:
-        """``(ρ/π) Σ_lights E_light`` at the surface points (shadow rays included)."""
-        rho = self.albedo[self.geom.material[sp.prim]]
-        E = np.zeros((len(sp.prim), 3))
-        lit = np.any(rho > 0, axis=1)
-        if not lit.any():
-            return E
-        x, ng, ns = sp.x[lit], sp.ng[lit], sp.ns[lit]
-        origin = x + self.tracer.offset * ng
-        El = np.zeros((len(x), 3))
+    def emitted(self, prim, pk=None) -> Dual:
+        m = self.geom.material[prim]
+        return param(self.emission[m], self.d_emission[m], pk)
+
+    def shade(self, x: Dual, ng: Dual, ns: Dual, prim: np.ndarray, pk=None) -> Dual:
+        """``L_e + (ρ/π) Σ_lights E_light`` (M,3) at surface points, shadow rays included."""
+        return self.emitted(prim, pk) + self.reflected(x, ng, ns, prim, pk)
+
+    def reflected(self, x: Dual, ng: Dual, ns: Dual, prim: np.ndarray, pk=None) -> Dual:
+        """``(ρ/π) Σ_lights E_light`` (M,3): the diffuse reflection of point and sun lights."""
+        m = self.geom.material[prim]
+        rho = param(self.albedo[m], self.d_albedo[m], pk)
+        E = Dual(np.zeros((len(prim), 3)))
+        origin = x.v + self.tracer.offset * ng.v
         for light in self.scene.point_lights:
-            to = light.position - x
-            r2 = np.sum(to * to, axis=1)
-            r = np.sqrt(r2)
-            w = to / r[:, None]
-            cos = np.sum(ns * w, axis=1)
-            ok = (cos > 0) & (np.sum(ng * w, axis=1) > 0) & (r > self.tracer.offset)
+            to = param(light.position, light.d_position, pk) - x
+            r2 = dot(to, to)
+            w = to / sqrt(r2).col()
+            cos = dot(ns, w)
+            ok = (cos.v > 0) & (np.sum(ng.v * w.v, axis=1) > 0) & (r2.v > self.tracer.offset ** 2)
             if ok.any():
-                vis = ~self.tracer.occluded(origin[ok], w[ok], r[ok] - 2 * self.tracer.offset)
-                k = np.flatnonzero(ok)[vis]
-                El[k] += (light.power / (4 * np.pi)) * light.color * (cos[k] / r2[k])[:, None]
+                r = np.sqrt(r2.v[ok])
+                ok[ok] = ~self.tracer.occluded(origin[ok], w.v[ok], r - 2 * self.tracer.offset)
+            intensity = param(light.power * light.color, light.d_power * light.color + light.power * light.d_color, pk)
+            E = E + where(ok[:, None], (cos / r2).col() * intensity * (1 / (4 * np.pi)), 0.0)
         for sun in self.scene.sun_lights:
-            w = np.broadcast_to(-sun.direction, x.shape)
-            cos = ns @ -sun.direction
-            ok = (cos > 0) & (ng @ -sun.direction > 0)
+            w = -param(sun.direction, sun.d_direction, pk)
+            cos = dot(ns, w)
+            ok = (cos.v > 0) & (ng.v @ w.v > 0)
             if ok.any():
-                vis = ~self.tracer.occluded(origin[ok], np.ascontiguousarray(w[ok]),
-                                            np.full(int(ok.sum()), np.inf))
-                k = np.flatnonzero(ok)[vis]
-                El[k] += sun.strength * sun.color * cos[k, None]
-        E[lit] = INV_PI * rho[lit] * El
-        return E
+                ok[ok] = ~self.tracer.occluded(origin[ok], np.ascontiguousarray(np.broadcast_to(w.v, (int(ok.sum()), 3))),
+                                               np.full(int(ok.sum()), np.inf))
+            irradiance = param(sun.strength * sun.color, sun.d_strength * sun.color + sun.strength * sun.d_color, pk)
+            E = E + where(ok[:, None], cos.col() * irradiance, 0.0)
+        return rho * E * INV_PI

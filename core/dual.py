@@ -1,0 +1,214 @@
+"""Forward-mode dual numbers over numpy arrays, with several tangent directions at once.
+
+A :class:`Dual` is a value array ``v`` (shape ``S``) and tangents ``d`` (shape ``(K,) + S``):
+``d[k]`` is the derivative of ``v`` along the k-th direction.  Shading is written once on duals
+(DESIGN §3) and yields, in one pass, the value and e.g. ``d/dp`` following the material, the
+Eulerian ``∂/∂p`` and the directional derivatives along a face frame (``∂/∂t1``, ``∂/∂t2``).
+
+``d = None`` means "no tangents" (a constant): operations then cost what plain numpy costs, so
+the plain radiance pass runs the same code.  Broadcasting follows numpy on the value shapes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _val(x):
+    return x.v if isinstance(x, Dual) else np.asarray(x, dtype=np.float64)
+
+
+def _tan(x, ndim):
+    """Tangents of ``x`` with axes inserted so they broadcast against values of rank ``ndim``."""
+    if not isinstance(x, Dual) or x.d is None:
+        return None
+    d = x.d
+    extra = ndim - (d.ndim - 1)
+    if extra > 0:
+        d = d.reshape(d.shape[:1] + (1,) * extra + d.shape[1:])
+    return d
+
+
+def _add(a, b):
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return a + b
+
+
+class Dual:
+    __slots__ = ("v", "d")
+    __array_priority__ = 1000          # so ndarray (op) Dual defers to Dual
+
+    def __init__(self, v, d=None):
+        self.v = np.asarray(v, dtype=np.float64)
+        self.d = None if d is None else np.asarray(d, dtype=np.float64)
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def seed(cls, v, tangents):
+        """A variable with the given tangents (sequence of arrays shaped like ``v``)."""
+        return cls(v, np.stack([np.broadcast_to(t, np.shape(v)) for t in tangents]))
+
+    @classmethod
+    def const(cls, v):
+        return cls(v, None)
+
+    @property
+    def shape(self):
+        return self.v.shape
+
+    @property
+    def ndim(self):
+        return self.v.ndim
+
+    def __len__(self):
+        return len(self.v)
+
+    def tangent(self, k=0):
+        """``d[k]``, zeros when there are no tangents."""
+        return np.zeros_like(self.v) if self.d is None else self.d[k]
+
+    # ---------------------------------------------------------------- arithmetic
+    def __add__(self, o):
+        v = self.v + _val(o)
+        return Dual(v, _add(_tan(self, v.ndim), _tan(o, v.ndim)))
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Dual(-self.v, None if self.d is None else -self.d)
+
+    def __sub__(self, o):
+        return self + (-o if isinstance(o, Dual) else -_val(o))
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        ov = _val(o)
+        v = self.v * ov
+        da, db = _tan(self, v.ndim), _tan(o, v.ndim)
+        return Dual(v, _add(None if da is None else da * ov, None if db is None else db * self.v))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        ov = _val(o)
+        v = self.v / ov
+        da, db = _tan(self, v.ndim), _tan(o, v.ndim)
+        d = _add(None if da is None else da / ov, None if db is None else -db * (v / ov))
+        return Dual(v, d)
+
+    def __rtruediv__(self, o):
+        v = _val(o) / self.v
+        da, db = _tan(o, v.ndim), _tan(self, v.ndim)
+        d = _add(None if da is None else da / self.v, None if db is None else -db * (v / self.v))
+        return Dual(v, d)
+
+    def __getitem__(self, idx):
+        if self.d is None:
+            return Dual(self.v[idx])
+        idx = idx if isinstance(idx, tuple) else (idx,)
+        return Dual(self.v[idx], self.d[(slice(None),) + idx])
+
+    def __repr__(self):
+        return f"Dual(v={self.v!r}, d={self.d!r})"
+
+    # ---------------------------------------------------------------- vector helpers
+    def col(self):
+        """``x[..., None]``: a scalar field as a column, to scale vectors."""
+        return Dual(self.v[..., None], None if self.d is None else self.d[..., None])
+
+    def sum(self, axis=-1):
+        ax = axis if axis < 0 else axis + 1
+        return Dual(self.v.sum(axis), None if self.d is None else self.d.sum(ax))
+
+
+PARAMETER_KINDS = ("material", "eulerian")
+
+
+def parameter_mask(kinds) -> np.ndarray:
+    """1 for the tangent directions along which ``p`` changes, 0 for spatial ones (see
+    :mod:`core.surface` for the kinds)."""
+    return np.array([1.0 if k in PARAMETER_KINDS else 0.0 for k in kinds])
+
+
+def param(value, derivative, pk) -> "Dual":
+    """A scene quantity that depends on ``p`` only: tangent ``pk[k] · derivative``."""
+    value = np.asarray(value, dtype=np.float64)
+    if pk is None:
+        return Dual(value)
+    return Dual(value, np.multiply.outer(pk, np.asarray(derivative, dtype=np.float64)))
+
+
+def lift(x) -> Dual:
+    return x if isinstance(x, Dual) else Dual(x)
+
+
+def dot(a, b) -> Dual:
+    """``⟨a, b⟩`` over the last axis."""
+    return (lift(a) * b).sum(-1)
+
+
+def cross(a, b) -> Dual:
+    a, b = lift(a), lift(b)
+    v = np.cross(a.v, b.v)
+    d = None
+    if a.d is not None:
+        d = np.cross(a.d, np.broadcast_to(b.v, a.d.shape[:1] + np.broadcast_shapes(a.v.shape, b.v.shape)))
+    if b.d is not None:
+        db = np.cross(np.broadcast_to(a.v, b.d.shape[:1] + np.broadcast_shapes(a.v.shape, b.v.shape)), b.d)
+        d = db if d is None else d + db
+    return Dual(v, d)
+
+
+def sqrt(a) -> Dual:
+    a = lift(a)
+    v = np.sqrt(a.v)
+    return Dual(v, None if a.d is None else a.d * (0.5 / np.where(v > 0, v, np.inf)))
+
+
+def norm(a) -> Dual:
+    return sqrt(dot(a, a))
+
+
+def normalize(a) -> Dual:
+    return a / norm(a).col()
+
+
+def absolute(a) -> Dual:
+    a = lift(a)
+    s = np.sign(a.v)
+    return Dual(np.abs(a.v), None if a.d is None else a.d * s)
+
+
+def where(mask, a, b) -> Dual:
+    """``mask ? a : b`` elementwise (the derivative of the chosen branch)."""
+    a, b = lift(a), lift(b)
+    v = np.where(mask, a.v, b.v)
+    if a.d is None and b.d is None:
+        return Dual(v)
+    K = (a.d if a.d is not None else b.d).shape[0]
+    da = a.d if a.d is not None else np.zeros((K,) + a.v.shape)
+    db = b.d if b.d is not None else np.zeros((K,) + b.v.shape)
+    return Dual(v, np.where(mask, da, db))
+
+
+def positive_part(a) -> Dual:
+    """``max(0, a)``; its derivative is taken as 0 where ``a ≤ 0``."""
+    a = lift(a)
+    return where(a.v > 0, a, 0.0)
+
+
+def matvec_rows(X, M) -> Dual:
+    """Row vectors ``X`` (N,3) times matrix ``M`` (3,3): ``X @ M``, either may be dual."""
+    X, M = lift(X), lift(M)
+    v = X.v @ M.v
+    d = None
+    if X.d is not None:
+        d = X.d @ M.v
+    if M.d is not None:
+        dm = np.einsum("nj,kji->kni", X.v, M.d)
+        d = dm if d is None else d + dm
+    return Dual(v, d)

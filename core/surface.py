@@ -1,0 +1,84 @@
+"""Path vertices on the mesh as dual numbers (DESIGN §3-4).
+
+A material point is fixed by its triangle and barycentrics ``b``: ``x(p) = Σ_v b_v X_v(p)``.
+Each tangent direction of the duals is one of
+
+* ``"material"`` — ``D/Dp``: corners move with their velocities ``V_v`` (the interior term);
+* ``"eulerian"`` — ``∂/∂p`` of the seed: corners move with the normal part ``⟨V_v, n_f⟩ n_f``
+  only, so points do not slide along the surface;
+* ``"t1"``, ``"t2"`` — the point slides along the face frame at fixed geometry (directional
+  derivatives of the seed's §3.7, eq. 10): ``∂b_v/∂t = ⟨∇φ_v, t⟩``.
+
+The first two are *parameter* directions (lights, camera and materials move along them too);
+the last two are spatial.  Shading normals ride with their face: each corner normal is kept
+fixed in the face's frame, which is exact for rigid motion and for flat faces.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .divergence import face_frame, grad_phi
+from .dual import Dual, cross, normalize
+from .geometry import Geometry
+
+@dataclass
+class SurfaceVertex:
+    x: Dual            # (M,3) position
+    ng: Dual           # (M,3) geometric normal, facing the incoming ray
+    ns: Dual           # (M,3) shading normal, flipped like ng
+    V: Dual            # (M,3) velocity field V(x) = Σ b_v V_v (dual along t1/t2)
+    gphi: np.ndarray   # (M,3,3) ∇φ_v at p0
+    t1: np.ndarray     # (M,3) face frame at p0
+    t2: np.ndarray
+    flip: np.ndarray   # (M,1) ±1: orientation towards the viewer
+
+
+def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming: np.ndarray,
+                   kinds=None) -> SurfaceVertex:
+    """The dual vertex of the hits ``(prim, bary)`` reached along directions ``incoming``."""
+    a0, b0, c0 = geom.corners(prim)
+    gphi = grad_phi(a0, b0, c0)
+    nf0 = geom.face_normal[prim]
+    t1, t2 = face_frame(nf0, a0, b0)
+    tri = geom.triangles[prim]
+    Vc = geom.velocity[tri]                                   # (M,3 corners,3)
+    flip = np.where(np.sum(nf0 * incoming, axis=1) > 0, -1.0, 1.0)[:, None]
+    if kinds is None:
+        corners = [Dual(a0), Dual(b0), Dual(c0)]
+        bd = Dual(bary)
+    else:
+        tang_c, tang_b = [], []
+        for k in kinds:
+            if k == "material":
+                tang_c.append(Vc); tang_b.append(np.zeros_like(bary))
+            elif k == "eulerian":
+                tang_c.append(np.sum(Vc * nf0[:, None], axis=2, keepdims=True) * nf0[:, None])
+                tang_b.append(np.zeros_like(bary))
+            elif k in ("t1", "t2"):
+                t = t1 if k == "t1" else t2
+                tang_c.append(np.zeros_like(Vc)); tang_b.append(np.einsum("mkd,md->mk", gphi, t))
+            else:
+                raise ValueError(f"unknown tangent kind {k!r}")
+        tc = np.stack(tang_c)                                 # (K,M,3,3)
+        corners = [Dual(c, tc[:, :, i]) for i, c in enumerate((a0, b0, c0))]
+        bd = Dual(bary, np.stack(tang_b))
+    a, b, c = corners
+    x = a * bd[:, 0:1] + b * bd[:, 1:2] + c * bd[:, 2:3]
+    nf = normalize(cross(b - a, c - a))
+    if kinds is None:
+        ns = Dual(geom.shading_normal(prim, bary))
+    else:
+        # corner normals in the face frame at p0, carried by the moving frame
+        cn = geom.corner_normals[prim]                        # (M,3,3)
+        T1 = normalize(b - a)
+        T2 = cross(nf, T1)
+        n_interp = (cn * bary[:, :, None]).sum(1)
+        coef = [np.sum(n_interp * e, axis=1, keepdims=True) for e in (t1, t2, nf0)]
+        # the interpolation itself varies along t1/t2: add Σ ∂b_v/∂t N_v through bd
+        n_lin = (Dual(cn[:, 0]) * bd[:, 0:1] + Dual(cn[:, 1]) * bd[:, 1:2] + Dual(cn[:, 2]) * bd[:, 2:3])
+        n_rot = T1 * coef[0] + T2 * coef[1] + nf * coef[2]
+        ns = normalize(n_rot + (n_lin - n_interp))
+    V = (Dual(Vc[:, 0]) * bd[:, 0:1] + Dual(Vc[:, 1]) * bd[:, 1:2] + Dual(Vc[:, 2]) * bd[:, 2:3])
+    return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip)
