@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .fd import fd_gradient
+from .passes import MOTION_PASSES, render_passes
 from .render import SceneState, StageTimer
 from .scene import Scene, SceneError
 
 ESTIMATORS = ("FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL")
-IMPLEMENTED = ("FD",)
+IMPLEMENTED = ("FD", "PATHWARP", "INTERIOR")
 PASS_OF = {"FD": "grad_fd", "PATHWARP": "grad_pathwarp", "INTERIOR": "grad_interior",
            "BOUNDARY": "grad_boundary", "TOTAL": "grad_total"}
 
@@ -39,6 +40,20 @@ def scene_summary(scene: Scene) -> dict:
         "sun_lights": len(scene.sun_lights),
         "emissive_materials": [m.name for m in scene.materials if np.any(m.emission > 0)],
         "extent": scene.extent,
+    }
+
+
+def what_moves(scene: Scene) -> dict:
+    """Which parts of the scene depend on ``p`` (DESIGN §8: plan the passes from this)."""
+    cam = scene.camera
+    return {
+        "meshes": [m.name for m in scene.meshes if m.moves],
+        "camera": cam.moves,
+        "lights": [l.name for l in scene.point_lights
+                   if np.any(l.d_position != 0) or l.d_power != 0 or np.any(l.d_color != 0)]
+                  + [l.name for l in scene.sun_lights
+                     if np.any(l.d_direction != 0) or l.d_strength != 0 or np.any(l.d_color != 0)],
+        "materials": [m.name for m in scene.materials if np.any(m.d_albedo != 0) or np.any(m.d_emission != 0)],
     }
 
 
@@ -75,13 +90,38 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     if "FD" not in estimators:
         left_out.append("fd renders: FD not asked")
 
+    moves = what_moves(scene)
+    moves_anything = any(bool(v) for v in moves.values())
+    wanted = set()
+    if "INTERIOR" in estimators:
+        wanted.add("grad_interior")
+    if "PATHWARP" in estimators:
+        wanted |= {"grad_pathwarp", "divergence_gv"}
+    if wanted:
+        wanted |= set(MOTION_PASSES)
+    else:
+        left_out.append("velocity, flow and divergence passes: no PATHWARP or INTERIOR asked")
+
     wall = {}
     t0 = time.perf_counter()
-    progress(0.0, "radiance")
+    progress(0.0, "radiance" + (" and " + ", ".join(sorted(wanted)) if wanted else ""))
     state = SceneState(scene, timer)
     warnings += state.warnings
-    res.passes["radiance"] = state.render(spp, seed, threads, cancel).astype(np.float32)
-    wall["radiance"] = time.perf_counter() - t0
+    if wanted and not moves_anything:
+        left_out.append("dual (derivative) work: the parameter moves nothing, every gradient is exactly 0")
+        H, W = state.camera.height, state.camera.width
+        images = {"radiance": state.render(spp, seed, threads, cancel)}
+        images.update({k: np.zeros((H, W, 3)) for k in wanted})
+    elif wanted:
+        if not moves["meshes"] and not moves["camera"]:
+            left_out.append("geometric terms (ṡ, J̇, |dπ/dA|'): no mesh and no camera moves; "
+                            "the gradient is the shading term alone")
+        images = render_passes(state, spp, seed, wanted, threads, cancel)
+    else:
+        images = {"radiance": state.render(spp, seed, threads, cancel)}
+    for k, v in images.items():
+        res.passes[k] = v.astype(np.float32)
+    wall["radiance" if not wanted else "passes (radiance, interior, path warp, motion)"] = time.perf_counter() - t0
 
     if "FD" in estimators:
         if scene.fd_states is None:
@@ -92,6 +132,9 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
         res.passes["grad_fd"] = fd_gradient(scene.fd_states, spp, seed, threads, timer, cancel).astype(np.float32)
         wall["grad_fd"] = time.perf_counter() - t0
     progress(1.0, "done")
+    if {"PATHWARP", "INTERIOR"} & set(estimators):
+        warnings.append("grad_pathwarp and grad_interior hold the interior term only: moving silhouettes"
+                        " and shadow edges (the boundary term, the seed's missing velocity) are not in them")
 
     res.warnings = warnings
     res.report = {
@@ -100,6 +143,7 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
                      "fd_step": None if scene.fd_states is None else scene.fd_states.h},
         "p0": scene.p0,
         "scene": scene_summary(scene),
+        "depends_on_p": moves,
         "seconds": {"wall": wall, "stages_thread_sum": dict(timer.seconds)},
         "passes": {k: pass_stats(v) for k, v in res.passes.items()},
         "warnings": warnings,

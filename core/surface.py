@@ -5,13 +5,13 @@ Each tangent direction of the duals is one of
 
 * ``"material"`` — ``D/Dp``: corners move with their velocities ``V_v`` (the interior term);
 * ``"eulerian"`` — ``∂/∂p`` of the seed: corners move with the normal part ``⟨V_v, n_f⟩ n_f``
-  only, so points do not slide along the surface;
+  only, so points do not slide along the surface (the material slides under them instead);
 * ``"t1"``, ``"t2"`` — the point slides along the face frame at fixed geometry (directional
   derivatives of the seed's §3.7, eq. 10): ``∂b_v/∂t = ⟨∇φ_v, t⟩``.
 
 The first two are *parameter* directions (lights, camera and materials move along them too);
-the last two are spatial.  Shading normals ride with their face: each corner normal is kept
-fixed in the face's frame, which is exact for rigid motion and for flat faces.
+the last two are spatial.  Shading normals turn with their face's plane (see
+:func:`surface_vertex`).
 """
 from __future__ import annotations
 
@@ -47,38 +47,44 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     flip = np.where(np.sum(nf0 * incoming, axis=1) > 0, -1.0, 1.0)[:, None]
     if kinds is None:
         corners = [Dual(a0), Dual(b0), Dual(c0)]
-        bd = Dual(bary)
+        bd = bl = Dual(bary)
     else:
-        tang_c, tang_b = [], []
+        Vx = np.einsum("mk,mkd->md", bary, Vc)
+        v = Vx - np.sum(Vx * nf0, axis=1, keepdims=True) * nf0   # path velocity (eq. 7)
+        tang_c, tang_b, tang_l = [], [], []
+        zc, zb = np.zeros_like(Vc), np.zeros_like(bary)
         for k in kinds:
             if k == "material":
-                tang_c.append(Vc); tang_b.append(np.zeros_like(bary))
+                tang_c.append(Vc); tang_b.append(zb); tang_l.append(zb)
             elif k == "eulerian":
+                # the point moves with the normal part only; the material under it slides
+                # by −v, so fields carried by the material (labels) change by −⟨∇φ_v, v⟩
                 tang_c.append(np.sum(Vc * nf0[:, None], axis=2, keepdims=True) * nf0[:, None])
-                tang_b.append(np.zeros_like(bary))
+                tang_b.append(zb); tang_l.append(-np.einsum("mkd,md->mk", gphi, v))
             elif k in ("t1", "t2"):
                 t = t1 if k == "t1" else t2
-                tang_c.append(np.zeros_like(Vc)); tang_b.append(np.einsum("mkd,md->mk", gphi, t))
+                g = np.einsum("mkd,md->mk", gphi, t)
+                tang_c.append(zc); tang_b.append(g); tang_l.append(g)
             else:
                 raise ValueError(f"unknown tangent kind {k!r}")
         tc = np.stack(tang_c)                                 # (K,M,3,3)
         corners = [Dual(c, tc[:, :, i]) for i, c in enumerate((a0, b0, c0))]
-        bd = Dual(bary, np.stack(tang_b))
+        bd = Dual(bary, np.stack(tang_b))                     # where the point is in its face
+        bl = Dual(bary, np.stack(tang_l))                     # which material point is there
     a, b, c = corners
     x = a * bd[:, 0:1] + b * bd[:, 1:2] + c * bd[:, 2:3]
     nf = normalize(cross(b - a, c - a))
     if kinds is None:
         ns = Dual(geom.shading_normal(prim, bary))
     else:
-        # corner normals in the face frame at p0, carried by the moving frame
+        # Corner normals are carried by the material (interpolated with the labels ``bl``) and
+        # turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
+        # u ↦ u + (n_f0 × n_f) × u: that depends on the face's plane only, which moves alike
+        # under V and under its normal part, so D/Dp = ∂/∂p + v·∇ holds and the seed's route
+        # agrees with the material one.  Exact for flat faces; for smooth faces the twist about
+        # the face normal (an O(face size) change of the shading normal) is left out.
         cn = geom.corner_normals[prim]                        # (M,3,3)
-        T1 = normalize(b - a)
-        T2 = cross(nf, T1)
-        n_interp = (cn * bary[:, :, None]).sum(1)
-        coef = [np.sum(n_interp * e, axis=1, keepdims=True) for e in (t1, t2, nf0)]
-        # the interpolation itself varies along t1/t2: add Σ ∂b_v/∂t N_v through bd
-        n_lin = (Dual(cn[:, 0]) * bd[:, 0:1] + Dual(cn[:, 1]) * bd[:, 1:2] + Dual(cn[:, 2]) * bd[:, 2:3])
-        n_rot = T1 * coef[0] + T2 * coef[1] + nf * coef[2]
-        ns = normalize(n_rot + (n_lin - n_interp))
-    V = (Dual(Vc[:, 0]) * bd[:, 0:1] + Dual(Vc[:, 1]) * bd[:, 1:2] + Dual(Vc[:, 2]) * bd[:, 2:3])
+        n_lin = Dual(cn[:, 0]) * bl[:, 0:1] + Dual(cn[:, 1]) * bl[:, 1:2] + Dual(cn[:, 2]) * bl[:, 2:3]
+        ns = normalize(n_lin + cross(cross(nf0, nf), n_lin))
+    V = (Dual(Vc[:, 0]) * bl[:, 0:1] + Dual(Vc[:, 1]) * bl[:, 1:2] + Dual(Vc[:, 2]) * bl[:, 2:3])
     return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip)

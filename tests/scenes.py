@@ -1,0 +1,82 @@
+"""Test scenes as functions of p (exact linear or rigid homotopies), shared by the core tests."""
+import numpy as np
+
+from core.scene import Camera, FDStates, Material, Mesh, PointLight, Scene, SunLight
+
+
+def grid(n=6, size=16.0):
+    u = np.linspace(-size / 2, size / 2, n + 1)
+    X, Y = np.meshgrid(u, u)
+    V = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    return V, np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+
+
+def rot_z(a):
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+
+def lit_grid(kind: str, p: float, size=16.0, width=32, height=24) -> Scene:
+    """A diffuse grid under a point light and a sun, seen from above; ``kind`` says what p moves:
+    ``rotate`` (rigid spin of the tilted grid), ``deform`` (quadratic displacement, linear in p),
+    ``scale``, ``camera`` (camera translates and turns), ``light`` (light position, power and
+    albedo), ``static``.  Large ``size``: no silhouette in view, so the interior term is all."""
+    V0, T = grid(size=size)
+    tilt = np.array([[1, 0, 0], [0, np.cos(0.2), -np.sin(0.2)], [0, np.sin(0.2), np.cos(0.2)]])
+    X, Vel = V0 @ tilt.T, np.zeros_like(V0)
+    if kind == "rotate":
+        w = 0.3
+        X = X @ rot_z(w * p).T
+        Vel = X @ np.array([[0, -w, 0], [w, 0, 0], [0, 0, 0]]).T
+    elif kind == "deform":
+        def f(V):
+            return np.column_stack([0.05 * V[:, 0] * V[:, 1], 0.02 * V[:, 0] ** 2, 0.03 * V[:, 1] ** 2 - 0.02 * V[:, 0]])
+        X, Vel = X + p * f(V0), f(V0)
+    elif kind == "scale":
+        X, Vel = X * (1 + 0.1 * p), X * 0.1
+    m, dm = np.eye(4), np.zeros((4, 4))
+    m[:3, 3] = [0.1, -0.2, 5]
+    if kind == "camera":
+        a = 0.1 * p
+        m[:3, :3] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+        m[:3, 3] += p * np.array([0.2, 0.1, -0.3])
+        dm[:3, :3] = 0.1 * np.array([[-np.sin(a), 0, np.cos(a)], [0, 0, 0], [-np.cos(a), 0, -np.sin(a)]])
+        dm[:3, 3] = [0.2, 0.1, -0.3]
+    lp, dlp, P, dP = np.array([0.5, 0.3, 2.0]), np.zeros(3), 300.0, 0.0
+    rho, drho = np.array([0.7, 0.5, 0.3]), np.zeros(3)
+    if kind == "light":
+        dlp, dP, drho = np.array([0.4, -0.2, 0.3]), 50.0, np.array([0.1, 0, 0])
+        lp, P, rho = lp + p * dlp, P + p * dP, rho + p * drho
+    cam = Camera(resolution_x=width, resolution_y=height, matrix_world=m, d_matrix_world=dm, lens=30)
+    sun = np.array([0.3, 0.1, -1]); sun /= np.linalg.norm(sun)
+    return Scene(cam, [Mesh("Grid", X, T, velocity=Vel)], [Material("m", albedo=rho, d_albedo=drho)],
+                 [PointLight("L", lp, P, d_position=dlp, d_power=dP)], [SunLight("S", sun, 1.0)], p0=p)
+
+
+def with_fd(make, kind, h, p0=0.0) -> Scene:
+    s = make(kind, p0)
+    s.fd_states = FDStates(h, make(kind, p0 - h), make(kind, p0 + h))
+    return s
+
+
+def icosphere(subdivisions=0):
+    """Unit icosphere: vertices (V,3) on the sphere, counter-clockwise (outward) triangles."""
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(subdivisions):
+        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+        mid = v[uniq].mean(axis=1)
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        m = inv.reshape(3, -1).T + len(v)          # midpoints of edges 01, 12, 20
+        v = np.vstack([v, mid])
+        a, b, c = f.T
+        f = np.vstack([np.column_stack([a, m[:, 0], m[:, 2]]), np.column_stack([b, m[:, 1], m[:, 0]]),
+                       np.column_stack([c, m[:, 2], m[:, 1]]), m])
+    return v, f

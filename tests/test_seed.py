@@ -1,0 +1,253 @@
+"""The seed's quantities made exact on meshes (DESIGN §4, seed §2-3.7) and the interior term."""
+import time
+
+import numpy as np
+import pytest
+
+from core.analytic import moving_square
+from core.divergence import face_divergence, grad_phi, tangential
+from core.dual import Dual
+from core.fd import fd_gradient
+from core.geometry import Geometry
+from core.passes import render_passes
+from core.pipeline import compute
+from core.radiance import surface_points
+from core.render import SceneState
+from core.scene import Camera, Material, Mesh, PointLight, Scene
+from core.surface import surface_vertex
+from scenes import icosphere, lit_grid, with_fd
+
+
+def corners(V, F):
+    return V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+
+
+# ---------------------------------------------------------------- seed §2.2: the 2-D triangle
+@pytest.mark.parametrize("p", [0.5, 1.0, 2.0])
+def test_2d_triangle_of_height_p(p):
+    """I = p²/2 of f = p over the triangle (0,0),(1,0),(0,p) stretching linearly with p:
+    dI/dp = p = interior p/2 + boundary p/2, and ∫∇·(f v) = p/2 with v = (0, y/p)."""
+    X = np.array([[0, 0, 0], [1, 0, 0], [0, p, 0.0]])
+    V = np.array([[0, 0, 0], [0, 0, 0], [0, 1, 0.0]])          # ∂H/∂p: the apex rises
+    F = np.array([[0, 1, 2]])
+    gphi = grad_phi(*corners(X, F))
+    div = face_divergence(gphi, V[F])[0]
+    area = 0.5 * p
+    # v(x) = Σ φ_v V_v = (0, y/p): check at a few interior points
+    b = np.array([[0.2, 0.3, 0.5], [0.6, 0.1, 0.3]])
+    x = b @ X
+    np.testing.assert_allclose(b @ V, np.column_stack([np.zeros(2), x[:, 1] / p, np.zeros(2)]))
+    f = p
+    interior = 1.0 * area                       # ∫ ∂f/∂p dA
+    warp = f * div * area                       # ∫ ∇·(f v) dA, f constant on the face
+    assert div == pytest.approx(1 / p, rel=1e-14)
+    assert interior == pytest.approx(p / 2) and warp == pytest.approx(p / 2)
+    assert interior + warp == pytest.approx(p)  # = dI/dp
+
+
+# ---------------------------------------------------------------- seed §3.3: expanding sphere
+def test_expanding_icosphere_tangential_velocity_shrinks_divergence_is_area_growth():
+    rdot = 0.7
+    tang = []
+    for k in range(4):
+        v, f = icosphere(k)
+        V = rdot * v                                        # radius grows: V = ṙ x/r (r = 1)
+        a, b, c = corners(v, f)
+        n = np.cross(b - a, c - a); n /= np.linalg.norm(n, axis=1, keepdims=True)
+        div = face_divergence(grad_phi(a, b, c), V[f])
+        np.testing.assert_allclose(div, 2 * rdot, rtol=1e-12)   # (dA/dp)/A = 2ṙ/r, every face
+        bary = np.array([0.6, 0.3, 0.1])                    # an off-centre point of each face
+        Vx = np.einsum("k,fkd->fd", bary, V[f])
+        tang.append(np.abs(np.linalg.norm(tangential(Vx, n), axis=1)).max())
+    ratios = np.array(tang[:-1]) / np.array(tang[1:])
+    assert ratios[0] > 1.5 and np.all(ratios[1:] > 1.85), tang   # O(face size): halves per subdivision
+    assert tang[-1] < 0.05 * rdot
+
+
+# ---------------------------------------------------------------- seed §3.5 + rigid motion
+def test_rigid_motion_has_zero_divergence(rng):
+    v, f = icosphere(2)
+    v = v * [1.0, 2.0, 0.5] + [3, -1, 2]                     # an ellipsoid off the origin
+    w = rng.normal(size=3)
+    W = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    V = v @ W.T + rng.normal(size=3)                        # rotation + translation
+    div = face_divergence(grad_phi(*corners(v, f)), V[f])
+    assert np.abs(div).max() < 1e-12 * np.abs(V).max()
+
+
+# ---------------------------------------------------------------- seed §3.6 (corrected)
+def test_hemisphere_field_divergence_is_2cos_theta_and_integrates_to_2pi():
+    v, f = icosphere(5)
+    keep = np.all(v[f][:, :, 2] >= -1e-12, axis=1)           # upper hemisphere (z up)
+    f = f[keep]
+    theta = np.arccos(np.clip(v[:, 2], -1, 1))
+    phi = np.arctan2(v[:, 1], v[:, 0])
+    e_theta = np.column_stack([np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), -np.sin(theta)])
+    W = np.sin(theta)[:, None] * e_theta                     # W = sinθ e_θ
+    a, b, c = corners(v, f)
+    div = face_divergence(grad_phi(a, b, c), W[f])
+    cen = (a + b + c) / 3
+    cos_t = cen[:, 2] / np.linalg.norm(cen, axis=1)
+    assert np.abs(div - 2 * cos_t).max() < 0.02              # pointwise 2 cos θ (not 1)
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    assert np.sum(div * area) == pytest.approx(2 * np.pi, rel=2e-3)   # = flux through the equator
+
+
+# ---------------------------------------------------------------- seed §3.2: two spheres
+def test_two_spheres_path_velocity():
+    """S2 rotates, S1 is still: the path (x1 ∈ S1, x2 ∈ S2) has velocity (0, 0, v), v ⟂ n(x2)."""
+    v1, f1 = icosphere(3)
+    v2, f2 = icosphere(3)
+    c2 = np.array([2.0, 0, 0])
+    v2 = v2 + c2
+    w = np.array([0, 0, 1.5])
+    V1 = np.zeros_like(v1)
+    V2 = np.cross(w, v2 - c2)
+    scene = Scene(None, [Mesh("S1", v1, f1, velocity=V1), Mesh("S2", v2, f2, velocity=V2)])
+    geom = Geometry(scene)
+    i1, i2 = 7, len(f1) + 11
+    bary = np.array([[0.3, 0.3, 0.4]])
+    for prim, expect_zero in ((i1, True), (i2, False)):
+        sv = surface_vertex(geom, np.array([prim]), bary, -geom.face_normal[[prim]], ("material",))
+        v = tangential(sv.V.v, geom.face_normal[[prim]])
+        if expect_zero:
+            assert np.all(v == 0)
+        else:
+            assert np.linalg.norm(v) > 0.1
+            assert abs(np.dot(v[0], geom.face_normal[prim])) < 1e-12
+            # on the mesh the rigid velocity is tangent up to O(face size)
+            np.testing.assert_allclose(v[0], sv.V.v[0], atol=0.05 * np.linalg.norm(sv.V.v[0]))
+
+
+# ---------------------------------------------------------------- the two routes agree
+PW_SCENES = ["rotate", "deform", "scale", "camera", "light"]
+
+
+@pytest.mark.parametrize("kind", PW_SCENES)
+def test_pathwarp_equals_interior_per_pixel(kind):
+    st = SceneState(lit_grid(kind, 0.0, size=6.0))          # small grid: silhouettes in view too
+    P = render_passes(st, 16, 2, ["grad_interior", "grad_pathwarp"])
+    gi, gp = P["grad_interior"], P["grad_pathwarp"]
+    assert np.abs(gi).max() > 1e-3
+    np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-12 * np.abs(gi).max())
+
+
+def test_pathwarp_equals_interior_with_shadows_and_smooth_normals():
+    v, f = icosphere(2)
+    V = np.cross([0.2, 0.5, 0.1], v) + 0.3 * v + [0.1, 0, 0]   # rotating, growing, drifting
+    n = v[f] / np.linalg.norm(v[f], axis=2, keepdims=True)
+    sphere = Mesh("Ball", v * 0.7 + [0, 0, 1], f, material=np.ones(len(f), np.int32), velocity=V,
+                  corner_normals=n, smooth=np.ones(len(f), bool))
+    floor = Mesh("Floor", [[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0]], [[0, 1, 2], [0, 2, 3]])
+    m = np.eye(4); m[:3, 3] = [0, -0.5, 6]
+    scene = Scene(Camera(resolution_x=32, resolution_y=32, matrix_world=m),
+                  [floor, sphere], [Material("f"), Material("b", albedo=[0.9, 0.2, 0.2])],
+                  [PointLight("L", [1, 1, 4], 500, d_position=[0.2, 0, 0])])
+    P = render_passes(SceneState(scene), 9, 1, ["grad_interior", "grad_pathwarp"])
+    gi, gp = P["grad_interior"], P["grad_pathwarp"]
+    np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
+
+
+def test_directional_derivatives_match_finite_differences_on_the_surface():
+    """∂/∂t1, ∂/∂t2 of the shaded radiance (dual) against moving the point along the face."""
+    v, f = icosphere(1)
+    n = v[f] / np.linalg.norm(v[f], axis=2, keepdims=True)
+    ball = Mesh("Ball", v, f, corner_normals=n, smooth=np.ones(len(f), bool))
+    m = np.eye(4); m[2, 3] = 4
+    scene = Scene(Camera(resolution_x=8, resolution_y=8, matrix_world=m), [ball], [Material()],
+                  [PointLight("L", [1, 2, 3], 100)])
+    st = SceneState(scene)
+    prim = np.array([3, 7, 15]); prim = prim[st.geom.face_normal[prim, 2] > -2]
+    bary = np.tile([0.3, 0.3, 0.4], (len(prim), 1))
+    inc = -st.geom.face_normal[prim]
+    sv = surface_vertex(st.geom, prim, bary, inc, ("eulerian", "t1", "t2"))
+    L = st.lighting.shade(sv.x, sv.ng, sv.ns, prim, np.array([1.0, 0, 0]))
+    eps = 1e-6
+    for k, t in ((1, sv.t1), (2, sv.t2)):
+        vals = []
+        for sgn in (1, -1):
+            x = sv.x.v + sgn * eps * t
+            b = st.geom.barycentric(prim, x)
+            ns = st.geom.shading_normal(prim, b) * sv.flip
+            vals.append(st.lighting.shade(Dual(x), Dual(sv.ng.v), Dual(ns), prim).v)
+        np.testing.assert_allclose(L.d[k], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
+
+
+# ---------------------------------------------------------------- interior vs exact and fd
+def _rel(g, ref):
+    return float(np.sqrt(np.mean((g - ref) ** 2) / np.mean(ref ** 2)))
+
+
+def test_interior_converges_on_emitting_squares_and_misses_the_boundary_term(capsys):
+    rows = []
+    for kind in ("x", "depth", "occluder"):
+        a = moving_square(kind)
+        exact = a.exact()
+        st = SceneState(a.scene(fd_step=0.01))
+        for spp in (4, 16, 64, 256):
+            t0 = time.perf_counter()
+            P = render_passes(st, spp, 11, ["grad_interior", "grad_pathwarp"])
+            t_int = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            g_fd = fd_gradient(st.scene.fd_states, spp, 11)
+            t_fd = time.perf_counter() - t0
+            rows.append((kind, spp, _rel(P["grad_interior"], exact), _rel(P["grad_pathwarp"], exact),
+                         _rel(g_fd, exact), t_int, t_fd))
+    with capsys.disabled():
+        print("\nscene            spp  interior  pathwarp   fd      (rel. RMSE vs exact)  s(int+pw)  s(fd)")
+        for r in rows:
+            print(f"square_{r[0]:9s} {r[1]:4d}  {r[2]:8.4f}  {r[3]:8.4f}  {r[4]:7.4f}  {r[5]:21.3f}  {r[6]:.3f}")
+    by = {(r[0], r[1]): r for r in rows}
+    for kind in ("x", "depth"):
+        errs = [by[(kind, s)][2] for s in (4, 16, 64, 256)]
+        assert all(b < a / 2 for a, b in zip(errs, errs[1:])), errs
+        assert errs[-1] < 0.03
+    occ = [by[("occluder", s)] for s in (4, 16, 64, 256)]
+    assert all(r[2] == pytest.approx(1.0) for r in occ)        # interior term: exactly 0 there
+    assert occ[-1][4] < 0.15 and occ[-1][4] < occ[0][4] / 4     # while fd converges
+
+
+@pytest.mark.parametrize("kind", ["rotate", "deform", "scale", "camera", "light"])
+def test_interior_matches_fd_without_visibility_changes(kind):
+    """With no silhouette or shadow edge in view the interior term is all of dI/dp."""
+    scene = with_fd(lit_grid, kind, 1e-3)
+    fd = fd_gradient(scene.fd_states, 1024, 3)
+    st = SceneState(scene)
+    errs = [np.sqrt(np.mean((render_passes(st, spp, 5, ["grad_interior"])["grad_interior"] - fd) ** 2))
+            for spp in (16, 64, 256)]
+    scale = max(np.sqrt(np.mean(fd ** 2)), 0.05)  # "scale": dI/dp = 0 exactly (the plane slides in itself)
+    assert errs[1] < errs[0] / 2 and errs[2] < errs[1] / 2, errs
+    assert errs[2] < 0.1 * scale
+
+
+# ---------------------------------------------------------------- leave out, stiff cases
+def test_a_parameter_that_moves_nothing_gives_exact_zero_without_dual_work():
+    scene = lit_grid("static", 0.0)
+    res = compute(scene, estimators=("INTERIOR", "PATHWARP"), spp=4)
+    assert np.all(res.passes["grad_interior"] == 0) and np.all(res.passes["grad_pathwarp"] == 0)
+    assert any("moves nothing" in s for s in res.report["left_out"])
+    assert "interior" not in res.report["seconds"]["stages_thread_sum"]
+
+
+def test_shading_only_parameter_gives_the_shading_term_exactly():
+    scene = with_fd(lit_grid, "light", 1e-3)
+    res = compute(scene, estimators=("INTERIOR", "FD"), spp=16)
+    np.testing.assert_allclose(res.passes["grad_interior"], res.passes["grad_fd"], rtol=1e-4, atol=1e-6)
+    assert np.all(res.passes["flow"] == 0) and np.all(res.passes["divergence"] == 0)
+
+
+def test_grazing_surfaces_and_slivers_give_finite_passes():
+    # a plane seen almost edge-on, plus sliver triangles, all moving
+    m = np.eye(4)
+    a = np.deg2rad(89.9)
+    m[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    m[:3, 3] = [0, -5, 0.01]
+    plane = Mesh("Grazed", [[-5, -5, 0], [5, -5, 0], [5, 50, 0], [-5, 50, 0]], [[0, 1, 2], [0, 2, 3]],
+                 velocity=[[0.1, 0.2, 0.05]] * 4)
+    sliver = Mesh("Sliver", [[-1, 2, 0.001], [1, 2, 0.001], [0, 2 + 1e-7, 0.002]], [[0, 1, 2]],
+                  velocity=[[0, 0, 1], [0, 1, 0], [1, 0, 0]])
+    scene = Scene(Camera(resolution_x=24, resolution_y=16, matrix_world=m), [plane, sliver], [Material()],
+                  [PointLight("L", [0, 3, 1], 100)])
+    res = compute(scene, estimators=("INTERIOR", "PATHWARP"), spp=4)
+    for name, img in res.passes.items():
+        assert np.all(np.isfinite(img)), name
