@@ -187,12 +187,13 @@ def where(mask, a, b) -> Dual:
     """``mask ? a : b`` elementwise (the derivative of the chosen branch)."""
     a, b = lift(a), lift(b)
     v = np.where(mask, a.v, b.v)
-    if a.d is None and b.d is None:
+    da, db = _tan(a, v.ndim), _tan(b, v.ndim)
+    if da is None and db is None:
         return Dual(v)
-    K = (a.d if a.d is not None else b.d).shape[0]
-    da = a.d if a.d is not None else np.zeros((K,) + a.v.shape)
-    db = b.d if b.d is not None else np.zeros((K,) + b.v.shape)
-    return Dual(v, np.where(mask, da, db))
+    K = (da if da is not None else db).shape[0]
+    zero = np.zeros((K,) + (1,) * v.ndim)
+    return Dual(v, np.broadcast_to(np.where(mask, zero if da is None else da, zero if db is None else db),
+                                   (K,) + v.shape))
 
 
 def positive_part(a) -> Dual:

@@ -16,9 +16,9 @@ from .scene import FDStates
 
 
 def fd_gradient(fd: FDStates, spp: int, seed: int = 0, threads=None, timer: StageTimer | None = None,
-                cancel=None) -> np.ndarray:
+                cancel=None, max_bounces: int = 0) -> np.ndarray:
     """``(I₊ − I₋)/2h`` (H, W, 3) from the two states of ``fd`` with common random numbers."""
     timer = timer or StageTimer()
-    plus = SceneState(fd.plus, timer).render(spp, seed, threads, cancel)
-    minus = SceneState(fd.minus, timer).render(spp, seed, threads, cancel)
+    plus = SceneState(fd.plus, timer).render(spp, seed, threads, cancel, max_bounces)
+    minus = SceneState(fd.minus, timer).render(spp, seed, threads, cancel, max_bounces)
     return (plus - minus) / (2.0 * fd.h)

@@ -1,46 +1,75 @@
 """The interior term of ``dI/dp`` in material form (DESIGN §3).
 
-Per image sample ``s`` hitting the material point ``x1`` at ``p0``, with visibility held fixed:
+Per image sample ``s`` whose path ``(x1 … xk)`` is fixed in material coordinates at ``p0``
+(visibility held fixed):
 
-    Σ_j [ ∇h_j(s)·ṡ · L  +  h_j(s) · (L̇ + L·(d/dp log|dπ/dA| + Σ_i J̇_i)) ] / spp
+    Σ_j [ ∇h_j(s)·ṡ · L  +  h_j(s) · (L̇ + L·d/dp log|dπ/dA|(x1) + Σ_k C_k Σ_{i≤k} J̇_i) ] / spp
 
-``ṡ`` is the image velocity of ``x1`` (camera motion included), ``L̇`` the derivative of the
-radiance following the material (lights, albedo, emission and camera derivatives included) and
-``J̇ = ∇_f·V`` the area Jacobian's rate at each path vertex (:mod:`core.divergence`).  All of
-``ṡ``, ``L̇`` and ``d log|dπ/dA|`` come from one pass on duals with a single ``"material"``
-tangent.  Unbiased for the interior part only: moving silhouettes and shadow edges need the
-boundary term.
+``ṡ`` is the image velocity of ``x1`` (camera motion included), ``C_k`` the contribution of the
+path prefix ending at ``x_k`` (:mod:`core.paths`), ``L = Σ_k C_k``, ``L̇`` its derivative
+following the material (lights, albedo, emission and camera derivatives included) and
+``J̇ = ∇_f·V`` the area Jacobian's rate at each vertex (:mod:`core.divergence`).  All of ``ṡ``,
+``L̇`` and ``d log|dπ/dA|`` come from one pass on duals with a single ``"material"`` tangent.
+Unbiased for the interior part only: moving silhouettes and shadow edges need the boundary term.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .divergence import face_divergence, tangential
+from .divergence import tangential
 from .dual import Dual
-from .surface import surface_vertex
+from .paths import contributions, dual_vertices, jacobian_rates, to_samples
 
 KINDS = ("material",)
 PK = np.array([1.0])
 
 
-def primary(state, sp, d):
-    """Dual primary vertex, radiance, image position and camera factor at hits ``sp``."""
-    sv = surface_vertex(state.geom, sp.prim, sp.bary, d[sp.idx], KINDS)
-    L = state.lighting.shade(sv.x, sv.ng, sv.ns, sp.prim, PK)
-    sx, sy = state.camera.project_dual(sv.x, PK)
-    dpi = state.camera.dpi_dA_dual(sv.x, sv.ng, PK)
-    return sv, L, sx, sy, dpi
+class MaterialPaths:
+    """The paths of a sample batch on duals with the ``"material"`` tangent."""
 
+    def __init__(self, state, verts, n):
+        self.state, self.verts, self.n = state, verts, n
+        self.svs = dual_vertices(state, verts, lambda i: KINDS)
+        self.C = contributions(state, verts, self.svs, PK)
+        x1 = self.svs[0].x
+        self.sx, self.sy = state.camera.project_dual(x1, PK)
+        self.dpi = state.camera.dpi_dA_dual(x1, self.svs[0].ng, PK)
+        self.jdot = jacobian_rates(state, verts, self.svs)
 
-def interior_terms(state, sp, d, prim_data=None):
-    """``(gx, gy, h)`` per-sample values (M,3) of the interior term at the hits ``sp``:
-    the pixel contribution is ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``."""
-    sv, L, sx, sy, dpi = prim_data or primary(state, sp, d)
-    Vc = state.geom.velocity[state.geom.triangles[sp.prim]]
-    jdot = face_divergence(sv.gphi, Vc)
-    sdot = np.stack([sx.d[0], sy.d[0]], axis=1)
-    h = L.d[0] + L.v * (dpi.d[0] / dpi.v + jdot)[:, None]
-    return sdot[:, 0:1] * L.v, sdot[:, 1:2] * L.v, h
+    def radiance(self) -> np.ndarray:
+        return sum(to_samples(self.n, v, C.v) for v, C in zip(self.verts, self.C))
+
+    def interior_terms(self):
+        """``(gx, gy, h)`` per-sample values (N,3): the pixel contribution is
+        ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``."""
+        n, v1 = self.n, self.verts[0]
+        L = np.zeros((n, 3))
+        h = np.zeros((n, 3))
+        S = None
+        for k, (v, C, jd) in enumerate(zip(self.verts, self.C, self.jdot)):
+            S = jd if k == 0 else S[v.parent] + jd        # Σ_{i≤k} J̇_i along each path
+            L += to_samples(n, v, C.v)
+            h += to_samples(n, v, C.d[0] + C.v * S[:, None])
+        dlog = to_samples(n, v1, (self.dpi.d[0] / self.dpi.v)[:, None])
+        sdx = to_samples(n, v1, self.sx.d[0][:, None])
+        sdy = to_samples(n, v1, self.sy.d[0][:, None])
+        return sdx * L, sdy * L, h + L * dlog
+
+    def motion_passes(self) -> dict:
+        """``flow`` (px/p; R along columns, G along rows downward), ``velocity_world`` (∂H/∂p),
+        ``velocity_path`` (eq. 7; ``velocity_path_b2``… per bounce) and ``divergence``
+        (eq. 13, ``Σ_i ∇·v(x_i)`` over the path)."""
+        n, v1 = self.n, self.verts[0]
+        g = self.state.geom
+        out = {"flow": to_samples(n, v1, np.column_stack([self.sx.d[0], self.sy.d[0], np.zeros(len(v1.sample))])),
+               "velocity_world": to_samples(n, v1, self.svs[0].V.v)}
+        div = np.zeros(n)
+        for k, (v, sv, jd) in enumerate(zip(self.verts, self.svs, self.jdot)):
+            name = "velocity_path" if k == 0 else f"velocity_path_b{k + 1}"
+            out[name] = to_samples(n, v, tangential(sv.V.v, g.face_normal[v.sp.prim]))
+            div[v.sample] += jd
+        out["divergence"] = np.repeat(div[:, None], 3, axis=1)
+        return out
 
 
 def background_terms(state, d_miss):
@@ -53,16 +82,3 @@ def background_terms(state, d_miss):
     dpi = cam.dpi_dA_dual(X, Dual(-d_miss), PK)
     B = np.broadcast_to(state.scene.background, d_miss.shape)
     return (sx.d[0][:, None] * B, sy.d[0][:, None] * B, B * (dpi.d[0] / dpi.v)[:, None])
-
-
-def motion_passes(state, sp, d, prim_data):
-    """``flow`` (px/p; R along columns, G along rows downward), ``velocity_world`` (∂H/∂p),
-    ``velocity_path`` (eq. 7) and ``divergence`` (eq. 13) of the primary vertex."""
-    sv, L, sx, sy, dpi = prim_data
-    Vw = sv.V.v
-    nf = state.geom.face_normal[sp.prim]
-    Vc = state.geom.velocity[state.geom.triangles[sp.prim]]
-    jdot = face_divergence(sv.gphi, Vc)
-    flow = np.column_stack([sx.d[0], sy.d[0], np.zeros(len(Vw))])
-    return {"flow": flow, "velocity_world": Vw, "velocity_path": tangential(Vw, nf),
-            "divergence": np.repeat(jdot[:, None], 3, axis=1)}

@@ -6,7 +6,7 @@ per sample; value passes (radiance, velocities, divergence) have only the ``h`` 
 
 Pass names (the headless interface): ``radiance``, ``grad_interior`` (:mod:`core.interior`),
 ``grad_pathwarp`` and ``divergence_gv`` (:mod:`core.pathwarp`), ``flow``, ``velocity_world``,
-``velocity_path``, ``divergence``.
+``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``.
 """
 from __future__ import annotations
 
@@ -14,10 +14,8 @@ import time
 
 import numpy as np
 
-from . import interior, pathwarp
-from .dual import Dual
+from . import interior, paths, pathwarp
 from .film import Film
-from .radiance import surface_points
 from .render import accumulate
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv")
@@ -25,21 +23,21 @@ MOTION_PASSES = ("flow", "velocity_world", "velocity_path", "divergence")
 ALL_PASSES = ("radiance",) + GRADIENT_PASSES + MOTION_PASSES
 
 
-def _full(n, idx, vals):
-    out = np.zeros((n, 3))
-    out[idx] = vals
-    return out
+def bounce_passes(max_bounces: int):
+    """``velocity_path_b2`` … for the vertices after the first bounce."""
+    return tuple(f"velocity_path_b{k}" for k in range(2, max_bounces + 2))
 
 
-def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None) -> dict:
+def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None, max_bounces: int = 0) -> dict:
     """Images (H, W, 3) of the ``wanted`` passes of ``state`` (a :class:`core.render.SceneState`)."""
-    wanted = [p for p in ALL_PASSES if p in set(wanted) | {"radiance"}]
-    unknown = set(wanted) - set(ALL_PASSES)
+    known = ALL_PASSES + bounce_passes(max_bounces)
+    unknown = set(wanted) - set(known)
     if unknown:
         raise ValueError(f"unknown pass(es) {sorted(unknown)}")
+    wanted = [p for p in known if p in set(wanted) | {"radiance"}]
     film = Film(state.camera.width, state.camera.height, spp, seed)
     nch = 3 * len(wanted) + 1
-    needs_dual = any(p in wanted for p in GRADIENT_PASSES + MOTION_PASSES)
+    needs_dual = len(wanted) > 1
     cam = state.camera
     background_moves = cam.turns and bool(np.any(state.scene.background != 0))
 
@@ -50,48 +48,45 @@ def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None)
         n = len(s)
         o = np.ascontiguousarray(np.broadcast_to(cam.C, (n, 3)))
         d = cam.ray_directions(s)
-        hits = state.tracer.intersect(o, d)
-        sp = surface_points(state.geom, o, d, hits)
+        hits, verts = paths.trace_paths(state, o, d, max_bounces, bounce_rng(seed, tile))
         t = timer.add("trace", t)
+        miss = np.flatnonzero(~hits.hit)
+        has_hits = len(verts[0].sample) > 0
         terms = {}
-        L = np.empty((n, 3))
-        L[:] = state.scene.background
-        if needs_dual and len(sp.idx):
-            prim = interior.primary(state, sp, d)
-            L[sp.idx] = prim[1].v
-        elif len(sp.idx):
-            L[sp.idx] = state.lighting.shade(Dual(sp.x), Dual(sp.ng), Dual(sp.ns), sp.prim).v
+        mp = None
+        if needs_dual and has_hits:
+            mp = interior.MaterialPaths(state, verts, n)
+            L = mp.radiance()
+        elif has_hits:
+            L = paths.path_radiance(state, verts, n)
+        else:
+            L = np.zeros((n, 3))
+        L[miss] = state.scene.background
         terms["radiance"] = (None, None, L)
         t = timer.add("shade", t)
-        miss = np.flatnonzero(~hits.hit)
         if "grad_interior" in wanted:
-            gx, gy, h = (np.zeros((n, 3)) for _ in range(3))
-            if len(sp.idx):
-                a, b, c = interior.interior_terms(state, sp, d, prim)
-                gx[sp.idx], gy[sp.idx], h[sp.idx] = a, b, c
+            gx, gy, h = mp.interior_terms() if mp else (np.zeros((n, 3)),) * 3
             if background_moves and len(miss):
-                a, b, c = interior.background_terms(state, d[miss])
-                gx[miss], gy[miss], h[miss] = a, b, c
+                gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
             terms["grad_interior"] = (gx, gy, h)
             t = timer.add("interior", t)
         if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-            gx, gy, h = (np.zeros((n, 3)) for _ in range(3))
-            wx, wy, wh = (np.zeros((n, 3)) for _ in range(3))
-            if len(sp.idx):
-                a, b, c, warp = pathwarp.pathwarp_terms(state, sp, d)
-                gx[sp.idx], gy[sp.idx], h[sp.idx] = a, b, c
-                wx[sp.idx], wy[sp.idx], wh[sp.idx] = warp
+            if has_hits:
+                gx, gy, h, warp = pathwarp.pathwarp_terms(state, verts, n)
+            else:
+                gx, gy, h = (np.zeros((n, 3)) for _ in range(3))
+                warp = (np.zeros((n, 3)),) * 3
             if background_moves and len(miss):
                 # directions carry no tangential velocity: the seed's form is the interior one
-                a, b, c = interior.background_terms(state, d[miss])
-                gx[miss], gy[miss], h[miss] = a, b, c
+                gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
             terms["grad_pathwarp"] = (gx, gy, h)
-            terms["divergence_gv"] = (wx, wy, wh)
+            terms["divergence_gv"] = warp
             t = timer.add("pathwarp", t)
-        if any(p in wanted for p in MOTION_PASSES):
-            mp = interior.motion_passes(state, sp, d, prim) if len(sp.idx) else {}
-            for name in MOTION_PASSES:
-                v = _full(n, sp.idx, mp[name]) if name in mp else np.zeros((n, 3))
+        motion = [p for p in wanted if p in MOTION_PASSES or p.startswith("velocity_path_b")]
+        if motion:
+            values = mp.motion_passes() if mp else {}
+            for name in motion:
+                v = values.get(name, np.zeros((n, 3)))
                 if name == "flow" and cam.turns and len(miss):
                     # directions seen past the geometry move with the camera's rotation only
                     v[miss, :2] = cam.image_velocity(cam.C + d[miss], np.broadcast_to(cam.dC, (len(miss), 3)))
@@ -113,3 +108,8 @@ def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None)
 
     img = accumulate(film, tile_fn, nch, threads, cancel)
     return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
+
+
+def bounce_rng(seed: int, tile) -> np.random.Generator:
+    """Bounce directions: their own stream per tile, the same for every scene state (CRN)."""
+    return np.random.default_rng([seed, 7, tile.index])

@@ -1,60 +1,75 @@
-"""The seed's estimator (eqs. 3-4, summary §3.7), computed the way the manuscript says.
+"""The seed's estimator (eqs. 3-4, 13, summary §3.7), computed the way the manuscript says.
 
-With ``g(x) = h_j(π(x)) L(x) |dπ/dA|(x)`` the measurement integrand on the surface (area
-measure at ``p0``), the seed writes
+With ``g(x̄) = h_j(π(x1)) C(x̄) |dπ/dA|(x1)`` the measurement integrand of a path in area
+measure at ``p0``, the seed writes
 
-    dI_j/dp = ∫ ∂g/∂p dA + ∫ ∇·(g v) dA,
+    dI_j/dp = ∫ ∂g/∂p dμ + ∫ ∇·(g v) dμ,     ∇·(g v) = Σ_i ∇_{M}·(g v(x_i))      (eq. 13)
 
-``∂g/∂p`` Eulerian (corners follow only the normal part of ``V``), ``v = (I − n nᵀ)V`` the path
-velocity (eq. 7), and the divergence by eq. 10 in an orthonormal face frame ``(t1, t2)``:
+with ``∂g/∂p`` Eulerian (corners follow only the normal part of ``V``), ``v = (I − n nᵀ)V`` the
+path velocity (eq. 7) and each vertex's divergence by eq. 10 in an orthonormal face frame:
 
-    ∇·(g v) = ∂_{t1}⟨g v, t1⟩ + ∂_{t2}⟨g v, t2⟩.
+    ∇_M·(g v_i) = ∂_{t1}⟨g v_i, t1⟩ + ∂_{t2}⟨g v_i, t2⟩.
 
-One dual pass with the tangents ``("eulerian", "t1", "t2")`` gives ``∂g/∂p`` and both
-directional derivatives.  Since ``g`` holds ``h_j∘π``, the pixel filter's part is
-``⟨∇(h_j∘π), v⟩ = ∇h_j · (∂s/∂t1 v1 + ∂s/∂t2 v2)``.  Converted to image samples (divide by
-``|dπ/dA|``) the contribution is
+One dual pass with the tangents ``("eulerian", t1 of x1, t2 of x1, t1 of x2, …)`` gives
+``∂g/∂p`` and every directional derivative.  Since ``g`` holds ``h_j∘π``, the pixel filter's
+part is ``⟨∇(h_j∘π), v_1⟩ = ∇h_j · (∂s/∂t1 v1 + ∂s/∂t2 v2)``.  In image samples (divide by
+``|dπ/dA|``), with ``G = C |dπ/dA|``:
 
-    ∇h_j · (∂s/∂p + ∂s/∂t v) G/|dπ/dA|  +  h_j (∂G/∂p + ∇·(G v)) / |dπ/dA|,    G = L |dπ/dA|.
+    ∇h_j · (∂s/∂p + ∂s/∂t v_1) G/|dπ/dA|  +  h_j (∂G/∂p + Σ_i ∇·(G v_i)) / |dπ/dA|.
 
-On meshes this equals the interior term exactly (Reynolds; DESIGN §4) — it is a separate route
-to the same number, so their agreement tests both.  What it lacks is the boundary term: the
-velocity that matters on a visibility boundary is the boundary's, not the path's (the seed's
-preface).
+On meshes this equals the interior term exactly (Reynolds; DESIGN §4): a separate route to the
+same number, so their agreement tests both.  What it lacks is the boundary term: the velocity
+that matters on a visibility boundary is the boundary's, not the path's (the seed's preface).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .dual import dot
-from .surface import surface_vertex
-
-KINDS = ("eulerian", "t1", "t2")
-PK = np.array([1.0, 0.0, 0.0])
+from .paths import contributions, dual_vertices, index_to, to_samples
 
 
-def pathwarp_terms(state, sp, d):
-    """``(gx, gy, h, warp)`` per-sample values (M,3) of the seed's estimator at hits ``sp``;
-    ``warp = (gx_w, gy_w, h_w)`` is the ``∇·(g v)`` part alone (the ``divergence_gv`` pass)."""
-    sv = surface_vertex(state.geom, sp.prim, sp.bary, d[sp.idx], KINDS)
-    L = state.lighting.shade(sv.x, sv.ng, sv.ns, sp.prim, PK)
-    sx, sy = state.camera.project_dual(sv.x, PK)
-    dpi = state.camera.dpi_dA_dual(sv.x, sv.ng, PK)
-    G = L * dpi.col()
-    n0 = state.geom.face_normal[sp.prim]
-    v = sv.V - dot(sv.V, n0).col() * n0                    # eq. 7 (the face normal is constant)
-    div = 0.0
+def kinds_for(n_vertices: int):
+    """Tangent kinds of vertex ``i``: the Eulerian ``∂/∂p``, then two slots per vertex."""
+    def kinds(i):
+        return ("eulerian",) + ("none", "none") * i + ("t1", "t2") + ("none", "none") * (n_vertices - 1 - i)
+    return kinds
+
+
+def pathwarp_terms(state, verts, n):
+    """``(gx, gy, h, warp)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
+    ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass)."""
+    nv = len(verts)
+    pk = np.zeros(1 + 2 * nv); pk[0] = 1.0
+    svs = dual_vertices(state, verts, kinds_for(nv))
+    C = contributions(state, verts, svs, pk)
+    x1 = svs[0].x
+    sx, sy = state.camera.project_dual(x1, pk)
+    dpi = state.camera.dpi_dA_dual(x1, svs[0].ng, pk)
+    # ⟨v_i, t_j⟩ at every vertex, dual (they vary along the vertex's own t1, t2)
     vt = []
-    for i, t in ((1, sv.t1), (2, sv.t2)):
-        vi = dot(v, t)                                      # ⟨v, t_i⟩
-        div = div + (G * vi.col()).d[i]                     # ∂_{t_i} ⟨G v, t_i⟩  (eq. 10)
-        vt.append(vi.v)
-    warp_sx = sx.d[1] * vt[0] + sx.d[2] * vt[1]             # ∂s/∂t · v
-    warp_sy = sy.d[1] * vt[0] + sy.d[2] * vt[1]
-    inv = (1.0 / dpi.v)[:, None]
-    Gi = G.v * inv
-    warp = (warp_sx[:, None] * Gi, warp_sy[:, None] * Gi, div * inv)
-    gx = (sx.d[0][:, None] + warp_sx[:, None]) * Gi
-    gy = (sy.d[0][:, None] + warp_sy[:, None]) * Gi
-    h = G.d[0] * inv + warp[2]
-    return gx, gy, h, warp
+    for v, sv in zip(verts, svs):
+        n0 = state.geom.face_normal[v.sp.prim]
+        vel = sv.V - dot(sv.V, n0).col() * n0                  # eq. 7 (the face normal is constant)
+        vt.append((dot(vel, sv.t1), dot(vel, sv.t2)))
+    Gv, Gd, div_all = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    for k, (v, Ck) in enumerate(zip(verts, C)):
+        G = Ck * dpi[index_to(verts, k, 0)].col()
+        div = 0.0
+        for i in range(k + 1):
+            to_i = index_to(verts, k, i)
+            for j in range(2):
+                div = div + (G * vt[i][j][to_i].col()).d[1 + 2 * i + j]   # ∂_{t_j}⟨G v_i, t_j⟩
+        Gv += to_samples(n, v, G.v)
+        Gd += to_samples(n, v, G.d[0])
+        div_all += to_samples(n, v, div)
+    v1 = verts[0]
+    inv = to_samples(n, v1, (1.0 / dpi.v)[:, None])
+    w1, w2 = vt[0][0].v, vt[0][1].v
+    warp_sx = to_samples(n, v1, (sx.d[1] * w1 + sx.d[2] * w2)[:, None])   # ∂s/∂t · v_1
+    warp_sy = to_samples(n, v1, (sy.d[1] * w1 + sy.d[2] * w2)[:, None])
+    Gi = Gv * inv
+    warp = (warp_sx * Gi, warp_sy * Gi, div_all * inv)
+    gx = (to_samples(n, v1, sx.d[0][:, None]) + warp_sx) * Gi
+    gy = (to_samples(n, v1, sy.d[0][:, None]) + warp_sy) * Gi
+    return gx, gy, Gd * inv + warp[2], warp

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .fd import fd_gradient
-from .passes import MOTION_PASSES, render_passes
+from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .render import SceneState, StageTimer
 from .scene import Scene, SceneError
 
@@ -78,8 +78,8 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     left_out = []
     warnings = list(scene.info.get("warnings", []))
 
-    if max_bounces > 0:
-        left_out.append(f"bounces 1..{max_bounces}: only direct light (max_bounces = 0) is implemented yet")
+    if max_bounces > 0 and {"PATHWARP", "INTERIOR"} & set(estimators):
+        warnings.append("with max_bounces > 0, visibility changes between bounces are in no estimator but fd")
     if any(np.any(m.emission > 0) for m in scene.materials):
         warnings.append("emissive meshes are seen directly but do not light other surfaces yet")
     if np.any(scene.background > 0):
@@ -98,7 +98,7 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     if "PATHWARP" in estimators:
         wanted |= {"grad_pathwarp", "divergence_gv"}
     if wanted:
-        wanted |= set(MOTION_PASSES)
+        wanted |= set(MOTION_PASSES) | set(bounce_passes(max_bounces))
     else:
         left_out.append("velocity, flow and divergence passes: no PATHWARP or INTERIOR asked")
 
@@ -110,15 +110,15 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     if wanted and not moves_anything:
         left_out.append("dual (derivative) work: the parameter moves nothing, every gradient is exactly 0")
         H, W = state.camera.height, state.camera.width
-        images = {"radiance": state.render(spp, seed, threads, cancel)}
+        images = {"radiance": state.render(spp, seed, threads, cancel, max_bounces)}
         images.update({k: np.zeros((H, W, 3)) for k in wanted})
     elif wanted:
         if not moves["meshes"] and not moves["camera"]:
             left_out.append("geometric terms (ṡ, J̇, |dπ/dA|'): no mesh and no camera moves; "
                             "the gradient is the shading term alone")
-        images = render_passes(state, spp, seed, wanted, threads, cancel)
+        images = render_passes(state, spp, seed, wanted, threads, cancel, max_bounces)
     else:
-        images = {"radiance": state.render(spp, seed, threads, cancel)}
+        images = {"radiance": state.render(spp, seed, threads, cancel, max_bounces)}
     for k, v in images.items():
         res.passes[k] = v.astype(np.float32)
     wall["radiance" if not wanted else "passes (radiance, interior, path warp, motion)"] = time.perf_counter() - t0
@@ -129,7 +129,7 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
                              " export them with the fd step set")
         progress(0.5, "grad_fd")
         t0 = time.perf_counter()
-        res.passes["grad_fd"] = fd_gradient(scene.fd_states, spp, seed, threads, timer, cancel).astype(np.float32)
+        res.passes["grad_fd"] = fd_gradient(scene.fd_states, spp, seed, threads, timer, cancel, max_bounces).astype(np.float32)
         wall["grad_fd"] = time.perf_counter() - t0
     progress(1.0, "done")
     if {"PATHWARP", "INTERIOR"} & set(estimators):

@@ -1,4 +1,4 @@
-"""The radiance image: image samples → camera rays → direct lighting → tent splat (DESIGN §2-3).
+"""The radiance image: image samples → camera rays → paths → tent splat (DESIGN §2-3).
 
 ``I_j = ∫ h_j(s) L(s) ds ≈ Σ_s h_j(s) L(s) / spp`` over stratified samples of the image extended
 by 1 px.  Work is split in row tiles (:class:`core.film.Film`) traced on a thread pool; each tile
@@ -54,15 +54,19 @@ class SceneState:
     def warnings(self):
         return self.geom.warnings
 
-    def radiance_tile(self, film: Film, tile):
+    def radiance_tile(self, film: Film, tile, max_bounces: int = 0):
         """Accumulate one tile of the radiance image; returns (rows, accumulator)."""
+        from .passes import bounce_rng
+        from .paths import path_radiance, trace_paths
         timer = self.timer
         t = time.perf_counter()
         s = film.samples(tile)
-        o = np.broadcast_to(self.camera.C, (len(s), 3))
+        o = np.ascontiguousarray(np.broadcast_to(self.camera.C, (len(s), 3)))
         d = self.camera.ray_directions(s)
         t = timer.add("camera_rays", t)
-        L = self.lighting.radiance(np.ascontiguousarray(o), d)
+        hits, verts = trace_paths(self, o, d, max_bounces, bounce_rng(film.seed, tile))
+        L = path_radiance(self, verts, len(s)) if len(verts[0].sample) else np.zeros((len(s), 3))
+        L[~hits.hit] = self.scene.background
         t = timer.add("trace_and_shade", t)
         r0, r1 = film.tile_rows(tile)
         acc = np.zeros(((r1 - r0) * film.stride, 4))
@@ -71,10 +75,10 @@ class SceneState:
         timer.add("splat", t)
         return r0, r1, acc
 
-    def render(self, spp: int, seed: int = 0, threads=None, cancel=None) -> np.ndarray:
+    def render(self, spp: int, seed: int = 0, threads=None, cancel=None, max_bounces: int = 0) -> np.ndarray:
         """Radiance image (H, W, 3), top row first."""
         film = Film(self.camera.width, self.camera.height, spp, seed)
-        return accumulate(film, lambda tile: self.radiance_tile(film, tile), 4, threads, cancel)
+        return accumulate(film, lambda tile: self.radiance_tile(film, tile, max_bounces), 4, threads, cancel)
 
 
 class Cancelled(Exception):
@@ -97,6 +101,7 @@ def accumulate(film: Film, tile_fn, channels: int, threads=None, cancel=None) ->
     return out
 
 
-def render_radiance(scene: Scene, spp: int, seed: int = 0, threads=None) -> np.ndarray:
-    """Direct-light radiance image of ``scene`` (H, W, 3), tent filter, top row first."""
-    return SceneState(scene).render(spp, seed, threads)
+def render_radiance(scene: Scene, spp: int, seed: int = 0, threads=None, max_bounces: int = 0) -> np.ndarray:
+    """Radiance image of ``scene`` (H, W, 3), tent filter, top row first; ``max_bounces`` as in
+    Cycles (0 = direct light only)."""
+    return SceneState(scene).render(spp, seed, threads, max_bounces=max_bounces)

@@ -7,7 +7,8 @@ Each tangent direction of the duals is one of
 * ``"eulerian"`` — ``∂/∂p`` of the seed: corners move with the normal part ``⟨V_v, n_f⟩ n_f``
   only, so points do not slide along the surface (the material slides under them instead);
 * ``"t1"``, ``"t2"`` — the point slides along the face frame at fixed geometry (directional
-  derivatives of the seed's §3.7, eq. 10): ``∂b_v/∂t = ⟨∇φ_v, t⟩``.
+  derivatives of the seed's §3.7, eq. 10): ``∂b_v/∂t = ⟨∇φ_v, t⟩``;
+* ``"none"`` — a direction that does not move this vertex (another path vertex's ``t1``/``t2``).
 
 The first two are *parameter* directions (lights, camera and materials move along them too);
 the last two are spatial.  Shading normals turn with their face's plane (see
@@ -65,6 +66,8 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
                 t = t1 if k == "t1" else t2
                 g = np.einsum("mkd,md->mk", gphi, t)
                 tang_c.append(zc); tang_b.append(g); tang_l.append(g)
+            elif k == "none":                                 # another vertex's direction
+                tang_c.append(zc); tang_b.append(zb); tang_l.append(zb)
             else:
                 raise ValueError(f"unknown tangent kind {k!r}")
         tc = np.stack(tang_c)                                 # (K,M,3,3)

@@ -80,3 +80,34 @@ def icosphere(subdivisions=0):
         f = np.vstack([np.column_stack([a, m[:, 0], m[:, 2]]), np.column_stack([b, m[:, 1], m[:, 0]]),
                        np.column_stack([c, m[:, 2], m[:, 1]]), m])
     return v, f
+
+
+def corner(kind: str, p: float, n=4, width=32, height=24) -> Scene:
+    """A floor (y ≤ 0) meeting a wall (y = 0) along the x axis, seen from the front; light
+    between them so light bounces from wall to floor.  ``kind``: ``tilt`` leans the wall back
+    about the junction (the junction and every silhouette stay material-fixed, so the interior
+    term is all of dI/dp), ``light`` moves the light."""
+    u = np.linspace(-10, 10, n + 1)
+    w = np.linspace(0, 10, n + 1)
+    A, B = np.meshgrid(u, w)
+    floor = np.column_stack([A.ravel(), -B.ravel(), np.zeros(A.size)])
+    wall = np.column_stack([A.ravel(), np.zeros(A.size), B.ravel()])
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    quads = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    Vw = np.zeros_like(wall)
+    if kind == "tilt":
+        Vw = np.column_stack([np.zeros(len(wall)), 0.3 * wall[:, 2], np.zeros(len(wall))])
+    m = np.eye(4)
+    ang = np.deg2rad(75)
+    m[:3, :3] = [[1, 0, 0], [0, np.cos(ang), -np.sin(ang)], [0, np.sin(ang), np.cos(ang)]]
+    m[:3, 3] = [0.3, -7, 2.5]
+    lp, dlp = np.array([0.5, -2.0, 3.0]), np.zeros(3)
+    if kind == "light":
+        dlp = np.array([0.5, 0.3, -0.2])
+        lp = lp + p * dlp
+    meshes = [Mesh("Floor", floor, quads[:, ::-1].copy()),
+              Mesh("Wall", wall + p * Vw, quads, material=np.ones(len(quads), np.int32), velocity=Vw)]
+    cam = Camera(resolution_x=width, resolution_y=height, matrix_world=m, lens=28)
+    return Scene(cam, meshes, [Material("floor", albedo=[0.8, 0.8, 0.8]), Material("wall", albedo=[0.9, 0.4, 0.2])],
+                 [PointLight("L", lp, 400, d_position=dlp)], p0=p)

@@ -97,7 +97,7 @@ def test_compute_reports_what_was_left_out():
                   max_bounces=2)
     assert set(res.passes) == {"radiance", "grad_fd"}
     lo = " ".join(res.report["left_out"])
-    assert "BOUNDARY" in lo and "bounces" in lo
+    assert "BOUNDARY" in lo and "velocity, flow and divergence passes" in lo
     assert res.report["seconds"]["wall"]["grad_fd"] > 0
 
 

@@ -251,3 +251,52 @@ def test_grazing_surfaces_and_slivers_give_finite_passes():
     res = compute(scene, estimators=("INTERIOR", "PATHWARP"), spp=4)
     for name, img in res.passes.items():
         assert np.all(np.isfinite(img)), name
+
+
+# ---------------------------------------------------------------- bounces
+def _ball_on_floor(smooth=True):
+    v, f = icosphere(2)
+    V = np.cross([0.2, 0.5, 0.1], v) + 0.3 * v + [0.1, 0, 0]
+    n = v[f] / np.linalg.norm(v[f], axis=2, keepdims=True)
+    ball = Mesh("Ball", v * 0.7 + [0, 0, 1], f, material=np.ones(len(f), np.int32), velocity=V,
+                corner_normals=n if smooth else None, smooth=np.ones(len(f), bool) if smooth else None)
+    floor = Mesh("Floor", [[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0]], [[0, 1, 2], [0, 2, 3]])
+    m = np.eye(4); m[:3, 3] = [0, -0.5, 6]
+    return Scene(Camera(resolution_x=32, resolution_y=32, matrix_world=m), [floor, ball],
+                 [Material("f"), Material("b", albedo=[0.9, 0.2, 0.2])],
+                 [PointLight("L", [1, 1, 4], 500, d_position=[0.1, 0.2, 0])])
+
+
+@pytest.mark.parametrize("bounces", [1, 2])
+def test_pathwarp_equals_interior_with_bounces(bounces):
+    st = SceneState(_ball_on_floor())
+    P = render_passes(st, 9, 1, ["grad_interior", "grad_pathwarp", "velocity_path_b2"], max_bounces=bounces)
+    gi, gp = P["grad_interior"], P["grad_pathwarp"]
+    np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
+    assert np.abs(P["velocity_path_b2"]).max() > 0       # second vertices on the moving ball
+    direct = render_passes(st, 9, 1, ["grad_interior"])["grad_interior"]
+    assert np.abs(gi - direct).max() > 1e-3 * np.abs(gi).max()   # the bounce changes the answer
+
+
+@pytest.mark.parametrize("kind", ["tilt", "light"])
+def test_interior_with_a_bounce_matches_fd(kind):
+    """Wall-to-floor interreflection, nothing changing visibility: interior = dI/dp, bounce included."""
+    from scenes import corner
+    scene = with_fd(corner, kind, 1e-3)
+    fd = fd_gradient(scene.fd_states, 1024, 3, max_bounces=1)
+    fd_direct = fd_gradient(scene.fd_states, 256, 3, max_bounces=0)
+    bounce_part = np.sqrt(np.mean((fd - fd_direct) ** 2))
+    st = SceneState(scene)
+    errs = [np.sqrt(np.mean((render_passes(st, spp, 5, ["grad_interior"], max_bounces=1)["grad_interior"] - fd) ** 2))
+            for spp in (16, 64, 256)]
+    assert errs[2] < errs[0] / 2.5, errs
+    assert errs[2] < 0.3 * bounce_part, (errs, bounce_part)
+
+
+def test_radiance_with_bounces_is_brighter_and_deterministic():
+    from scenes import corner
+    st = SceneState(corner("light", 0.0))
+    a = st.render(16, 2, max_bounces=1)
+    b = st.render(16, 2, threads=1, max_bounces=1)
+    np.testing.assert_array_equal(a, b)
+    assert a.mean() > 1.05 * st.render(16, 2).mean()
