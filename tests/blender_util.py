@@ -139,8 +139,9 @@ def add_sun(rotation=(0.5, 0.3, 0.0), strength=3.0, name="Sun"):
     return ob
 
 
-def render_cycles(path, spp=256, seed=0):
-    """Raw float Cycles render (direct light only, BOX filter 1 px) → (H, W, 3), top row first."""
+def render_cycles(path, spp=256, seed=0, bounces=0):
+    """Raw float Cycles render (``bounces`` diffuse bounces, 0 = direct light only; BOX filter
+    1 px) → (H, W, 3), top row first."""
     import bpy
     import OpenImageIO as oiio
     sc = bpy.context.scene
@@ -151,10 +152,10 @@ def render_cycles(path, spp=256, seed=0):
     c.use_adaptive_sampling = False
     c.use_denoising = False
     c.seed = seed
-    c.max_bounces = 0
-    for k in ("diffuse_bounces", "glossy_bounces", "transmission_bounces", "volume_bounces",
-              "transparent_max_bounces"):
+    c.max_bounces = bounces
+    for k in ("glossy_bounces", "transmission_bounces", "volume_bounces", "transparent_max_bounces"):
         setattr(c, k, 0)
+    c.diffuse_bounces = bounces
     c.sample_clamp_direct = 0.0
     c.sample_clamp_indirect = 0.0
     c.pixel_filter_type = "BOX"
