@@ -6,16 +6,14 @@ package (and its ``core``) can be imported without Blender.
 
 
 def register():
-    from .ui import properties, panel
+    from . import ui
     from .operators import compute
-    properties.register()
+    ui.register()
     compute.register()
-    panel.register()
 
 
 def unregister():
-    from .ui import properties, panel
+    from . import ui
     from .operators import compute
-    panel.unregister()
     compute.unregister()
-    properties.unregister()
+    ui.unregister()

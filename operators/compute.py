@@ -1,45 +1,59 @@
 """``PATHWARP_OT_compute_gradient`` (``pathwarp.compute_gradient``): export, compute, bring back.
 
-Issue 3 §5, DESIGN §1, §5, §8.  Steps, each timed for the report:
+Issue 3 §5, issue 6 §1, DESIGN §1, §5, §8.  Three steps, each usable on its own:
 
-1. check the settings (``scene.path_warp``) — bad ones cancel with an error naming the setting,
-   before anything is touched;
-2. snapshot the user's scene (:mod:`.state`), then in ``try/finally`` (restored after success,
-   error or cancel): Blender at ``p0`` (full export), at ``p0 ± h``, ``p0 ± h/2`` (velocities,
-   rigid objects by their matrix only) and, if ``FD`` is asked, at ``p0 ± fd_step`` (full
-   exports: the true ``H``, not linearised → ``FDStates``);
-3. ``core.pipeline.compute``; images ``PathWarp <pass>``; with ``output_dir`` set,
-   ``<pass>.exr``, PNG previews and ``report.json`` (``core.imageio.write_outputs``).
+1. :func:`prepare` (main thread): check the settings (``scene.path_warp``) — bad ones cancel with
+   an error naming the setting, before anything is touched; snapshot the user's scene
+   (:mod:`.state`), then in ``try/finally`` (restored after success, error or cancel): Blender
+   at ``p0`` (full export), at ``p0 ± h``, ``p0 ± h/2`` (velocities, rigid objects by their
+   matrix only) and, if ``FD`` is asked, at ``p0 ± fd_step`` (full exports: the true ``H``, not
+   linearised → ``FDStates``).  The scene is restored *here*, before any core work.
+2. :func:`core_compute` (any thread, no bpy): ``core.pipeline.compute`` on the exported Scene,
+   with ``progress(fraction, message)`` and ``cancel()``.
+3. :func:`finish` (main thread): images ``PathWarp <pass>`` (data) and ``PathWarp <pass> (view)``
+   (colour-mapped), the report for the panels, and with an output folder ``<pass>.exr``, PNG
+   previews and ``report.json``.  Nothing is written before the result is complete, so a
+   cancel leaves no half-written images or files.
 
-Estimators not implemented yet (``PATHWARP``, ``INTERIOR``, ``BOUNDARY``, ``TOTAL``) are
-accepted, left out with a warning and listed in the report's ``left_out`` (so scripts written
-for the full set keep working as estimators arrive).  Runs synchronously (in background mode
-and interactively); :func:`request_cancel` (or ESC-free scripting hooks) stops it at the next
-Blender evaluation or core tile.
+Interactively (``invoke`` with a window) step 2 runs in a worker thread (:mod:`.worker`) while a
+modal operator polls it from a window-manager timer: the interface stays alive, progress shows in
+the status bar and the panel, Esc cancels.  In background mode and from ``execute`` (scripts,
+``bpy.ops...()`` without ``'INVOKE_DEFAULT'``) everything runs synchronously, as before.
+
+Estimators not in ``core.pipeline.IMPLEMENTED`` are accepted, left out with a warning and listed
+in the report's ``left_out`` (so scripts written for the full set keep working as estimators
+arrive).  :func:`request_cancel` stops a run at the next Blender evaluation or core tile.
 """
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
+from dataclasses import dataclass, field
 
 import bpy
 
+from ..core import pipeline
 from ..core import scene as cs
-from ..ui import images
-from ..ui.properties import IMPLEMENTED
+from ..core.render import Cancelled
+from ..ui import display, images, preferences, results
 from . import export, parameter, state
+from .worker import Job
 
 CANCEL = threading.Event()
+ACTIVE = {"runner": None}     # the interactive run in progress (one at a time)
 
-
-class Cancelled(Exception):
-    pass
+__all__ = ["Cancelled", "CANCEL", "request_cancel", "check_settings", "export_all", "prepare",
+           "core_compute", "finish", "run", "Runner", "start_job"]
 
 
 def request_cancel():
     """Ask a running computation to stop (checked between evaluations and by the core)."""
     CANCEL.set()
+    r = ACTIVE["runner"]
+    if r is not None:
+        r.job.cancel()
 
 
 def _check(cancel):
@@ -105,9 +119,32 @@ def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
     return scene
 
 
-def run(context, s, progress=None, cancel=None):
-    """The whole computation; returns ``(result, extra_report)``.  Raises ``ExportError``,
-    ``SceneError``, ``Cancelled``.  The scene is restored before returning or raising."""
+def settings_dict(s) -> dict:
+    return {"parameter": s.parameter, "target": s.target.name if s.target else None,
+            "data_path": s.data_path, "array_index": s.array_index, "p0": s.p0,
+            "fd_step": s.fd_step, "velocity_step": s.velocity_step, "spp": s.spp,
+            "max_bounces": s.max_bounces, "seed": s.seed, "threads": s.threads,
+            "estimators": sorted(s.estimators), "output_dir": s.output_dir}
+
+
+
+@dataclass
+class Prepared:
+    """What the main thread hands to the core: the exported Scene and the call's arguments
+    (plain Python and numpy only, safe to use from the worker thread)."""
+    scene: cs.Scene
+    estimators: tuple
+    spp: int
+    seed: int
+    max_bounces: int
+    threads: int | None
+    out_dir: str
+    extra: dict = field(default_factory=dict)
+
+
+def prepare(context, s, cancel=None) -> Prepared:
+    """Main thread: validate, export (scene restored before returning or raising).
+    Raises ``ExportError``, ``SceneError``, ``Cancelled``."""
     cancel = cancel or CANCEL.is_set
     param = parameter.Parameter(context, s)       # validates data_path / target before touching
     log = export.ExportLog()
@@ -121,33 +158,182 @@ def run(context, s, progress=None, cancel=None):
         snap.restore()
         seconds["restore"] = time.perf_counter() - t
     seconds["export"] = time.perf_counter() - t_export
-    order = ("FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL")
+    order = pipeline.ESTIMATORS
     asked = tuple(e for e in order if e in s.estimators)
     left_out = list(log.left_out)
     for e in asked:
-        if e not in IMPLEMENTED:   # the core lists it in report["left_out"]; tell the user too
+        if e not in pipeline.IMPLEMENTED:   # the core lists it in report["left_out"]; tell the user too
             log.warn(f"estimator {e} is not implemented yet; left out")
     scene.info["warnings"] = list(log.warnings)
     scene.info["left_out"] = left_out
     scene.validate()
     _check(cancel)
-    from ..core import pipeline
-    result = pipeline.compute(scene, estimators=asked, spp=int(s.spp), seed=int(s.seed),
-                              max_bounces=int(s.max_bounces), threads=(int(s.threads) or None),
-                              progress=progress, cancel=cancel)
+    threads = preferences.threads(s, context)
+    out = preferences.output_dir(s, context)
     extra = {"blender": {"file": bpy.data.filepath, "scene": context.scene.name,
                          "version": bpy.app.version_string,
-                         "settings": settings_dict(s),   # exporter info: report["exporter"]
+                         "settings": dict(settings_dict(s), threads_used=threads, output_dir_used=out),
                          "seconds": seconds}}
-    return result, extra
+    return Prepared(scene, asked, int(s.spp), int(s.seed), int(s.max_bounces), threads, out, extra)
 
 
-def settings_dict(s) -> dict:
-    return {"parameter": s.parameter, "target": s.target.name if s.target else None,
-            "data_path": s.data_path, "array_index": s.array_index, "p0": s.p0,
-            "fd_step": s.fd_step, "velocity_step": s.velocity_step, "spp": s.spp,
-            "max_bounces": s.max_bounces, "seed": s.seed, "threads": s.threads,
-            "estimators": sorted(s.estimators), "output_dir": s.output_dir}
+def core_compute(prep: Prepared, progress=None, cancel=None):
+    """Any thread (no bpy): ``core.pipeline.compute`` on the exported Scene."""
+    return pipeline.compute(prep.scene, estimators=prep.estimators, spp=prep.spp, seed=prep.seed,
+                            max_bounces=prep.max_bounces, threads=prep.threads,
+                            progress=progress, cancel=cancel)
+
+
+def run(context, s, progress=None, cancel=None):
+    """The whole computation, synchronously; returns ``(result, extra_report)``.  Raises
+    ``ExportError``, ``SceneError``, ``Cancelled``.  The scene is restored before the core runs."""
+    cancel = cancel or CANCEL.is_set
+    prep = prepare(context, s, cancel)
+    return core_compute(prep, progress, cancel), prep.extra
+
+
+def default_pass(names) -> str:
+    """The pass shown after a compute: the first gradient estimate, else radiance."""
+    for pref in ("grad_total", "grad_interior", "grad_pathwarp", "grad_boundary", "grad_fd"):
+        if pref in names:
+            return pref
+    grads = [n for n in names if n.startswith("grad_")]
+    return grads[0] if grads else (names[0] if names else "radiance")
+
+
+def finish(context, s, prep: Prepared, result) -> tuple:
+    """Main thread: images, view images, panel data, files.  Returns ``(warnings, summary)``."""
+    t = time.perf_counter()
+    extra = prep.extra
+    warnings = list(dict.fromkeys(result.warnings))
+    for name, data in result.passes.items():
+        _, n_bad = images.set_image(name, data)
+        if n_bad:
+            warnings.append(f"pass {name}: {n_bad} non-finite pixels set to 0")
+    if len(warnings) != len(result.warnings):
+        extra["warnings"] = warnings
+    out = prep.out_dir
+    had_results = bool(results.pass_names(s))
+    report = dict(result.report)
+    report.update(extra)
+    from ..core.imageio import _json_default
+    s.report_json = json.dumps(report, default=_json_default)
+    names = list(result.passes)
+    if not had_results or s.display_pass not in names:   # keep the user's choice when it exists
+        s.display_pass = default_pass(names)       # its update re-maps the shown pass
+    warnings += display.refresh(context.scene, all_passes=True)
+    show_in_image_editors(context, s.display_pass)
+    extra["blender"]["seconds"]["images"] = time.perf_counter() - t
+    if out:
+        from ..core import imageio
+        imageio.write_outputs(out, result, extra_report=extra)
+    report["blender"] = extra["blender"]
+    s.report_json = json.dumps(report, default=_json_default)
+    summary = ", ".join(images.image_name(n) for n in names)
+    s.last_report = f"{len(names)} passes: {summary}\n{len(warnings)} warnings" + \
+                    (f"\nwritten to {out}" if out else "")
+    return warnings, f"Path Warp: {summary}" + (f" (written to {out})" if out else "")
+
+
+def show_in_image_editors(context, pass_name):
+    """Put the shown pass's view image in every Image Editor that shows nothing or a Path Warp
+    image (never replaces the user's own image)."""
+    wm = getattr(context, "window_manager", None)
+    img = bpy.data.images.get(images.view_image_name(pass_name))
+    if wm is None or img is None:
+        return
+    for win in wm.windows:
+        for area in win.screen.areas:
+            if area.type == "IMAGE_EDITOR":
+                sp = area.spaces.active
+                if sp.image is None or sp.image.name.startswith(images.PREFIX):
+                    sp.image = img
+
+
+class Runner:
+    """An interactive run: the worker :class:`Job` plus the main-thread side.  :meth:`step` is
+    what the modal operator calls on each timer tick (tests call it by hand)."""
+
+    def __init__(self, context, prep: Prepared):
+        self.prep = prep
+        self.scene_name = context.scene.name
+        self.job = Job(lambda progress, cancel: core_compute(prep, progress, cancel), CANCEL.is_set)
+        self.messages = []        # (level, text) for the operator to report
+        self.last_shown = None
+
+    def start(self):
+        ACTIVE["runner"] = self
+        self.job.start()
+        return self
+
+    def status_text(self) -> str:
+        n = 20
+        k = int(round(self.job.fraction * n))
+        return (f"Path Warp {100 * self.job.fraction:3.0f}%  [{'#' * k}{'·' * (n - k)}]  "
+                f"{self.job.message}  ({self.job.seconds:.1f} s)   Esc: cancel")
+
+    def step(self, context) -> str:
+        """Drain the queue; on completion bring the result back.  Returns ``RUNNING``,
+        ``FINISHED``, ``CANCELLED`` or ``ERROR`` (messages in :attr:`messages`)."""
+        st = self.job.poll()
+        if st == "running":
+            shown = (round(self.job.fraction, 3), self.job.message)
+            if shown != self.last_shown:
+                self.last_shown = shown
+                display.tag_redraw(("VIEW_3D", "IMAGE_EDITOR"))
+            return "RUNNING"
+        self.end()
+        if st == "cancelled":
+            self.messages.append(("WARNING", "Path Warp: cancelled; the scene is unchanged"))
+            return "CANCELLED"
+        if st == "error":
+            e = self.job.error
+            if isinstance(e, (export.ExportError, cs.SceneError, ValueError)):
+                self.messages.append(("ERROR", str(e)))
+            else:
+                print(self.job.traceback)
+                self.messages.append(("ERROR", f"Path Warp failed: {type(e).__name__}: {e}"))
+            return "ERROR"
+        scene = bpy.data.scenes.get(self.scene_name)
+        if scene is None or not hasattr(scene, "path_warp"):
+            self.messages.append(("ERROR", f"Path Warp: scene '{self.scene_name}' is gone"))
+            return "ERROR"
+        try:
+            warnings, summary = finish(context, scene.path_warp, self.prep, self.job.result)
+        except OSError as e:
+            self.messages.append(("ERROR", f"Path Warp: cannot write the outputs: {e}"))
+            return "ERROR"
+        self.messages += [("WARNING", w) for w in warnings] + [("INFO", summary)]
+        return "FINISHED"
+
+    def end(self):
+        if ACTIVE["runner"] is self:
+            ACTIVE["runner"] = None
+        CANCEL.clear()
+        display.tag_redraw(("VIEW_3D", "IMAGE_EDITOR"))
+
+
+def start_job(context, s) -> Runner:
+    """Check, export (scene restored) and start the worker; raises like :func:`prepare` and
+    ``ValueError`` for bad settings."""
+    if ACTIVE["runner"] is not None:
+        raise RuntimeError("Path Warp: a computation is already running")
+    errs = check_settings(s)
+    if errs:
+        raise ValueError("; ".join(errs))
+    CANCEL.clear()
+    try:
+        prep = prepare(context, s)
+    finally:
+        if ACTIVE["runner"] is None:
+            CANCEL.clear()
+    return Runner(context, prep).start()
+
+
+def _set_status(context, text):
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        ws.status_text_set(text)
 
 
 class PATHWARP_OT_compute_gradient(bpy.types.Operator):
@@ -157,68 +343,124 @@ class PATHWARP_OT_compute_gradient(bpy.types.Operator):
     bl_label = "Compute Path Warp Gradient"
     bl_options = {"REGISTER"}  # no UNDO: the user's undo history is left alone
 
+    _timer = None
+    _runner = None
+
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and hasattr(context.scene, "path_warp")
+        return (context.scene is not None and hasattr(context.scene, "path_warp")
+                and ACTIVE["runner"] is None)
 
     def execute(self, context):
+        """Synchronous run (background mode, scripts)."""
         s = context.scene.path_warp
         errs = check_settings(s)
         if errs:
             self.report({"ERROR"}, "; ".join(errs))
             return {"CANCELLED"}
         CANCEL.clear()
-        wm = context.window_manager
-        interactive = not bpy.app.background and wm is not None
-
-        def progress(frac, msg=""):
-            if interactive:
-                wm.progress_update(int(100 * max(0.0, min(1.0, frac))))
-
-        if interactive:
-            wm.progress_begin(0, 100)
         try:
-            result, extra = run(context, s, progress)
+            prep = prepare(context, s)
+            result = core_compute(prep, None, CANCEL.is_set)
         except (export.ExportError, cs.SceneError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         except Cancelled:
             self.report({"WARNING"}, "Path Warp: cancelled; the scene is unchanged")
             return {"CANCELLED"}
-        except Exception as e:  # the core may raise its own Cancelled
-            if type(e).__name__ == "Cancelled":
-                self.report({"WARNING"}, "Path Warp: cancelled; the scene is unchanged")
-                return {"CANCELLED"}
-            raise
         finally:
             CANCEL.clear()
-            if interactive:
-                wm.progress_end()
-        t = time.perf_counter()
-        warnings = list(dict.fromkeys(result.warnings))
-        for name, data in result.passes.items():
-            _, n_bad = images.set_image(name, data)
-            if n_bad:
-                warnings.append(f"pass {name}: {n_bad} non-finite pixels set to 0")
-        extra["blender"]["seconds"]["images"] = time.perf_counter() - t
-        if len(warnings) != len(result.warnings):
-            extra["warnings"] = warnings
-        out = bpy.path.abspath(s.output_dir) if s.output_dir else ""
-        if out:
-            from ..core import imageio
-            imageio.write_outputs(out, result, extra_report=extra)
+        warnings, summary = finish(context, s, prep, result)
         for w in warnings:
             self.report({"WARNING"}, w)
-        names = ", ".join(images.image_name(n) for n in result.passes)
-        s.last_report = f"{len(result.passes)} passes: {names}\n{len(warnings)} warnings" + \
-                        (f"\nwritten to {out}" if out else "")
-        self.report({"INFO"}, f"Path Warp: {names}" + (f" (written to {out})" if out else ""))
+        self.report({"INFO"}, summary)
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        """With a window: export now, compute in a worker thread, poll it from a timer."""
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            runner = start_job(context, context.scene.path_warp)
+        except (export.ExportError, cs.SceneError, ValueError, RuntimeError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        except Cancelled:
+            self.report({"WARNING"}, "Path Warp: cancelled; the scene is unchanged")
+            return {"CANCELLED"}
+        self._runner = runner
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        _set_status(context, runner.status_text())
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        runner = self._runner
+        if runner is None:
+            self._cleanup(context)
+            return {"CANCELLED"}
+        if event.type == "ESC" and event.value == "PRESS":
+            runner.job.cancel()
+            _set_status(context, "Path Warp: cancelling…")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":           # the interface stays alive: every other event passes
+            return {"PASS_THROUGH"}
+        st = runner.step(context)
+        if st == "RUNNING":
+            _set_status(context, runner.status_text())
+            return {"PASS_THROUGH"}
+        self._cleanup(context)
+        for level, text in runner.messages:
+            self.report({level}, text)
+        return {"FINISHED"} if st == "FINISHED" else {"CANCELLED"}
+
+    def cancel(self, context):
+        """Blender ends the operator (window closed, file loaded): stop the worker."""
+        if self._runner is not None:
+            self._runner.job.cancel()
+            self._runner.job.join(5.0)
+            self._runner.end()
+        self._cleanup(context)
+
+    def _cleanup(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        self._runner = None
+        _set_status(context, None)
+
+
+class PATHWARP_OT_cancel_compute(bpy.types.Operator):
+    """Stop the running Path Warp computation (same as Esc); the scene is unchanged"""
+
+    bl_idname = "pathwarp.cancel_compute"
+    bl_label = "Cancel Path Warp"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return ACTIVE["runner"] is not None
+
+    def execute(self, context):
+        request_cancel()
         return {"FINISHED"}
 
 
+CLASSES = (PATHWARP_OT_compute_gradient, PATHWARP_OT_cancel_compute)
+
+
 def register():
-    bpy.utils.register_class(PATHWARP_OT_compute_gradient)
+    for c in CLASSES:
+        bpy.utils.register_class(c)
 
 
 def unregister():
-    bpy.utils.unregister_class(PATHWARP_OT_compute_gradient)
+    r = ACTIVE["runner"]
+    if r is not None:               # never leave a thread running into unloaded code
+        r.job.cancel()
+        r.job.join(10.0)
+        r.end()
+    CANCEL.clear()
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)

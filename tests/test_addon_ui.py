@@ -307,3 +307,70 @@ def test_estimator_list_comes_from_the_core():
     assert set(items) == set(pipeline.ESTIMATORS)
     for e, d in items.items():
         assert ("not implemented yet" in d) == (e not in pipeline.IMPLEMENTED), (e, d)
+
+
+def test_invoke_in_background_is_synchronous():
+    sc, ob = build()
+    before = state_of(sc, ob)
+    from path_warp_gradient.operators import compute
+    s = sc.path_warp
+    s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 1
+    assert bpy.app.background
+    assert bpy.ops.pathwarp.compute_gradient("INVOKE_DEFAULT") == {"FINISHED"}
+    assert compute.ACTIVE["runner"] is None and worker_threads() == []
+    assert "PathWarp grad_fd (view)" in bpy.data.images and state_of(sc, ob) == before
+
+
+@pytest.mark.parametrize("res, shift", [((32, 24), (0.0, 0.0)), ((20, 40), (0.1, -0.05))])
+def test_overlay_placement_on_a_real_camera(res, shift):
+    """Looking through a real Blender camera (its own projection × inverse matrix_world, as the
+    viewport does in camera view with the frame filling the region), ``view_frame`` lands exactly
+    on the region corners; and our projection is ``location_3d_to_region_2d``'s formula."""
+    from types import SimpleNamespace
+
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    from mathutils import Vector
+    from path_warp_gradient.ui import overlay_math as om
+    sc = bu.reset_scene(res)
+    cam = bu.add_camera(location=(1.0, -5.0, 2.0), look_at=(0.3, 0.0, 0.5), lens=35.0)
+    cam.data.shift_x, cam.data.shift_y = shift
+    dg = bpy.context.evaluated_depsgraph_get()
+    W, H = res
+    P = np.array(cam.calc_matrix_camera(dg, x=W, y=H)) @ np.array(cam.matrix_world.inverted())
+    local = np.array([tuple(v) for v in cam.data.view_frame(scene=sc)])
+    pos, uv = om.camera_frame_in_region(local, np.array(cam.matrix_world), P, W, H)
+    np.testing.assert_allclose(pos, [[0, 0], [W, 0], [W, H], [0, H]], atol=1e-3)
+    region = SimpleNamespace(width=W, height=H)
+    rv3d = SimpleNamespace(perspective_matrix=cam.calc_matrix_camera(dg, x=W, y=H) @ cam.matrix_world.inverted())
+    world = om.to_world(local, np.array(cam.matrix_world))
+    theirs = np.array([tuple(location_3d_to_region_2d(region, rv3d, Vector(p))) for p in world])
+    np.testing.assert_allclose(om.project_to_region(world, np.array(rv3d.perspective_matrix), W, H), theirs,
+                               atol=1e-4)
+
+
+def test_motion_passes_get_their_maps():
+    """With the interior / path-warp estimators the core adds flow, velocity and divergence
+    passes: each gets a data image and a view image with its automatic map."""
+    from path_warp_gradient.core import pipeline
+    if not {"INTERIOR", "PATHWARP"} <= set(pipeline.IMPLEMENTED):
+        pytest.skip("interior / path warp estimators not implemented in this core")
+    sc, ob = build()
+    from path_warp_gradient.ui import colormaps, display, images
+    res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=1,
+                               estimators={"INTERIOR", "PATHWARP"})
+    assert res == {"FINISHED"}, err
+    s = sc.path_warp
+    assert s.display_pass == "grad_interior" and display.shown(sc).mode == "DIVERGING"
+    rep = json.loads(s.report_json)
+    for name in rep["passes"]:
+        assert bpy.data.images[f"PathWarp {name}"].colorspace_settings.name == \
+            ("Linear Rec.709" if name == "radiance" else "Non-Color")
+        ref = colormaps.colorize(name, images.get_image(name), "AUTO")
+        np.testing.assert_allclose(images.get_view_image(name), ref.rgb, atol=1 / 255 + 1e-6, err_msg=name)
+    if "flow" in rep["passes"]:
+        s.display_pass = "flow"
+        m = display.shown(sc)
+        assert m.mode == "FLOW" and m.vmax > 0        # the cube moves on screen
+    if "velocity_world" in rep["passes"]:
+        s.display_pass = "velocity_world"
+        assert display.shown(sc).mode == "SEQUENTIAL" and display.shown(sc).label == "|v|"

@@ -48,3 +48,46 @@ def get_image(pass_name: str) -> np.ndarray:
     a = np.empty(W * H * 4, dtype=np.float32)
     img.pixels.foreach_get(a)
     return a.reshape(H, W, 4)[::-1, :, :3].copy()
+
+
+VIEW_SUFFIX = " (view)"
+
+
+def view_image_name(pass_name: str) -> str:
+    return PREFIX + pass_name + VIEW_SUFFIX
+
+
+def set_view_image(pass_name: str, rgb: np.ndarray):
+    """Create or update ``PathWarp <pass_name> (view)`` from colour-mapped *display* values
+    (H, W, 3) in [0, 1], top row first (:mod:`.colormaps`).
+
+    A byte image tagged ``sRGB``: the Image Editor shows it as the colours of the map (no view
+    transform, ``use_view_as_render`` off), whatever the scene's view transform is.  The numbers
+    stay in the data image ``PathWarp <pass_name>``."""
+    rgb = np.asarray(rgb, dtype=np.float32)
+    if not np.all(np.isfinite(rgb)):
+        raise ValueError(f"view image of {pass_name}: colour map produced non-finite values")
+    H, W = rgb.shape[:2]
+    rgba = np.ones((H, W, 4), dtype=np.float32)
+    rgba[:, :, :3] = np.clip(rgb[:, :, :3], 0.0, 1.0)
+    name = view_image_name(pass_name)
+    img = bpy.data.images.get(name)
+    if img is not None and (tuple(img.size) != (W, H) or img.is_float):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, W, H, alpha=True, float_buffer=False)
+    img.colorspace_settings.name = "sRGB"
+    img.use_view_as_render = False
+    img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
+    img.update()
+    return img
+
+
+def get_view_image(pass_name: str) -> np.ndarray:
+    """(H, W, 3) display values, top row first, of ``PathWarp <pass_name> (view)``."""
+    img = bpy.data.images[view_image_name(pass_name)]
+    W, H = img.size
+    a = np.empty(W * H * 4, dtype=np.float32)
+    img.pixels.foreach_get(a)
+    return a.reshape(H, W, 4)[::-1, :, :3].copy()

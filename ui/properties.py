@@ -1,20 +1,73 @@
-"""Settings of a computation: a PropertyGroup at ``scene.path_warp`` (issue 3 §5, DESIGN §2, §5).
+"""Settings of a computation and of the display: a PropertyGroup at ``scene.path_warp``
+(issue 3 §5, issue 6, DESIGN §2, §5).
 
 The names are an interface (scripts depend on them): ``parameter``, ``target``, ``data_path``,
 ``array_index``, ``p0``, ``fd_step``, ``spp``, ``max_bounces``, ``seed``, ``estimators``,
-``output_dir``.  ``velocity_step`` (0 = automatic) and ``threads`` (0 = all cores) are extras.
+``output_dir``.  ``velocity_step`` (0 = automatic) and ``threads`` (0 = the add-on preference,
+whose own 0 means all cores) are extras.
+
+Which estimators work comes from ``core.pipeline.IMPLEMENTED`` (one source of truth: the core);
+the others stay selectable, so scripts written for the full set keep working, and are left out
+with a warning.
+
+Display (issue 6 §2-3): ``show_overlay``, ``display_pass``, ``colormap``, ``range_mode``,
+``range_percentile``, ``range_max``, ``overlay_opacity``, ``show_colorbar``.  Changing any of them
+re-maps the shown pass (its ``PathWarp <pass> (view)`` image and the overlay texture).
+
+Results: ``report_json`` holds the last report (JSON) so the panels have their data after a file
+is saved and reopened; ``last_report`` is the short text summary.
 """
 import bpy
-from bpy.props import (EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty)
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
-ESTIMATORS = (
-    ("FD", "FD", "Central difference of two full renders at p0 ± fd_step (common random numbers)"),
-    ("PATHWARP", "Path Warp", "The seed paper's estimator (not implemented yet)"),
-    ("INTERIOR", "Interior", "Interior term of the material-form derivative (not implemented yet)"),
-    ("BOUNDARY", "Boundary", "Moving visibility boundaries by edge sampling (not implemented yet)"),
-    ("TOTAL", "Total", "Interior + boundary (not implemented yet)"),
+from ..core import pipeline
+
+IMPLEMENTED = frozenset(pipeline.IMPLEMENTED)
+_DESCRIPTIONS = {
+    "FD": ("FD", "Central difference of two full renders at p0 ± fd_step (common random numbers)"),
+    "PATHWARP": ("Path Warp", "The seed paper's estimator: ∂g/∂p + ∇·(g v) (interior only)"),
+    "INTERIOR": ("Interior", "Interior term of the material-form derivative"),
+    "BOUNDARY": ("Boundary", "Moving visibility boundaries by edge sampling"),
+    "TOTAL": ("Total", "Interior + boundary"),
+}
+ESTIMATORS = tuple(
+    (e, _DESCRIPTIONS.get(e, (e.title(), e))[0],
+     _DESCRIPTIONS.get(e, (e.title(), e))[1] + ("" if e in IMPLEMENTED else " (not implemented yet)"))
+    for e in pipeline.ESTIMATORS)
+
+COLORMAPS = (
+    ("AUTO", "Auto", "Diverging for gradients and divergence, flow wheel for flow, sequential for "
+                     "velocity magnitude and radiance luminance"),
+    ("DIVERGING", "Diverging", "Blue < 0 < red, symmetric range"),
+    ("SEQUENTIAL", "Sequential", "Viridis over [0, max] (magnitude / luminance)"),
+    ("FLOW", "Flow Wheel", "Hue = direction on screen, saturation = speed"),
+    ("IMAGE", "Image", "Linear RGB shown with the sRGB curve (radiance as a picture)"),
 )
-IMPLEMENTED = {"FD"}
+
+# Enum items returned by a callback must stay referenced from Python (Blender keeps pointers).
+_pass_items = [("radiance", "radiance", "Pass to show")]
+
+
+def _display_pass_items(self, context):
+    from . import results
+    names = results.pass_names(self)
+    global _pass_items
+    new = [(n, n, f"Show pass {n}") for n in names] or [("radiance", "radiance", "Pass to show")]
+    if new != _pass_items:
+        _pass_items = new
+    return _pass_items
+
+
+def _display_changed(self, context):
+    from . import display
+    display.refresh(context.scene if context is not None else None)
+
+
+def _overlay_switch(self, context):
+    from . import overlay
+    overlay.sync(self.show_overlay)
+    _display_changed(self, context)
 
 
 class PathWarpSettings(bpy.types.PropertyGroup):
@@ -37,11 +90,32 @@ class PathWarpSettings(bpy.types.PropertyGroup):
     max_bounces: IntProperty(name="Max Bounces", default=0, min=0,
                              description="As in Cycles: 0 = direct light only")
     seed: IntProperty(name="Seed", default=0, min=0)
-    threads: IntProperty(name="Threads", default=0, min=0, description="0 = all cores")
+    threads: IntProperty(name="Threads", default=0, min=0,
+                         description="0 = the add-on preference (whose 0 = all cores)")
     estimators: EnumProperty(name="Estimators", items=ESTIMATORS, options={"ENUM_FLAG"}, default={"FD"})
     output_dir: StringProperty(name="Output Directory", subtype="DIR_PATH", default="",
-                               description="Write <pass>.exr, PNG previews and report.json here ('' = nothing)")
+                               description="Write <pass>.exr, PNG previews and report.json here "
+                                           "('' = the add-on preference; both empty = nothing)")
     last_report: StringProperty(name="Last Result", default="", options={"SKIP_SAVE"})
+    report_json: StringProperty(name="Report", default="",
+                                description="The last computation's report (JSON), for the panels")
+
+    # display
+    show_overlay: BoolProperty(name="Viewport Overlay", default=True, update=_overlay_switch,
+                               description="Draw the shown pass over the camera frame in camera view")
+    display_pass: EnumProperty(name="Pass", items=_display_pass_items, update=_display_changed,
+                               description="Pass shown in the viewport overlay and its view image")
+    colormap: EnumProperty(name="Colour Map", items=COLORMAPS, default="AUTO", update=_display_changed)
+    range_mode: EnumProperty(name="Range", default="AUTO", update=_display_changed,
+                             items=(("AUTO", "Percentile", "Percentile of |value| (symmetric for diverging)"),
+                                    ("MANUAL", "Manual", "Fixed maximum |value|")))
+    range_percentile: FloatProperty(name="Percentile", default=99.0, min=50.0, max=100.0,
+                                    update=_display_changed)
+    range_max: FloatProperty(name="Max", default=1.0, min=0.0, precision=5, update=_display_changed,
+                             description="Manual range: ±max (diverging) or [0, max]")
+    overlay_opacity: FloatProperty(name="Opacity", default=0.85, min=0.0, max=1.0, subtype="FACTOR",
+                                   update=_display_changed)
+    show_colorbar: BoolProperty(name="Colour Bar", default=True, update=_display_changed)
 
 
 def register():

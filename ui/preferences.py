@@ -1,0 +1,60 @@
+"""Add-on preferences: threads and the default output folder (issue 6 §5).
+
+``bl_idname`` must be the add-on's module name: ``path_warp_gradient`` when loaded as a legacy
+add-on or in the tests, ``bl_ext.<repository>.path_warp_gradient`` when installed as an
+extension.  It is derived from this module's own package (the root is one level up from ``ui``),
+never hard-coded.
+"""
+import bpy
+from bpy.props import IntProperty, StringProperty
+
+ROOT_PACKAGE = __package__.rpartition(".")[0]     # "<root>.ui" -> "<root>"
+
+
+class PathWarpPreferences(bpy.types.AddonPreferences):
+    bl_idname = ROOT_PACKAGE
+
+    threads: IntProperty(name="Threads", default=0, min=0,
+                         description="Core threads when the scene setting is 0 (0 = all cores)")
+    output_dir: StringProperty(name="Default Output Folder", subtype="DIR_PATH", default="",
+                               description="Where results are written when the scene's Output "
+                                           "Directory is empty ('' = nowhere)")
+
+    def draw(self, context):
+        col = self.layout.column()
+        col.prop(self, "threads")
+        col.prop(self, "output_dir")
+
+
+def get(context=None):
+    """This add-on's preferences, or ``None`` when Blender has no entry for it (loaded by
+    ``register()`` without the add-on manager, as in the tests)."""
+    context = context or bpy.context
+    prefs = getattr(context, "preferences", None)
+    entry = prefs.addons.get(ROOT_PACKAGE) if prefs is not None else None
+    return entry.preferences if entry is not None else None
+
+
+def threads(s, context=None):
+    """Threads for the core: the scene setting, else the preference; ``None`` = all cores."""
+    if int(s.threads) > 0:
+        return int(s.threads)
+    p = get(context)
+    return (int(p.threads) or None) if p is not None else None
+
+
+def output_dir(s, context=None) -> str:
+    """Absolute output folder: the scene setting, else the preference, else ''."""
+    d = s.output_dir
+    if not d:
+        p = get(context)
+        d = p.output_dir if p is not None else ""
+    return bpy.path.abspath(d) if d else ""
+
+
+def register():
+    bpy.utils.register_class(PathWarpPreferences)
+
+
+def unregister():
+    bpy.utils.unregister_class(PathWarpPreferences)
