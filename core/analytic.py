@@ -22,19 +22,21 @@ import numpy as np
 
 from .camera import PinholeCamera
 from .film import Film
-from .scene import Camera, FDStates, Material, Mesh, Scene
+from .scene import Camera, FDStates, Material, Mesh, PointLight, Scene
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 _GL_X = 0.5 * (_GL_X + 1.0)
 _GL_W = 0.5 * _GL_W
 
 
-def polygon_flux(cam: PinholeCamera, X: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """``∮ h_j ⟨u, n⟩ dl`` (H, W) for the planar world polygon with corners ``X`` (K,3) moving
-    with corner velocities ``V`` (K,3), seen by ``cam`` (the polygon must be in front of it)."""
+def polygon_flux(cam: PinholeCamera, X: np.ndarray, V: np.ndarray, weight=None) -> np.ndarray:
+    """``∮ h_j ⟨u, n⟩ f dl`` for the planar world polygon with corners ``X`` (K,3) moving with
+    corner velocities ``V`` (K,3), seen by ``cam`` (the polygon must be in front of it); ``f`` is
+    ``weight(points) → (N, C)`` at the world points of the edges (1 if None).  (H, W, C)."""
+    C = 1 if weight is None else np.shape(weight(X[:1]))[1]
     film = Film(cam.width, cam.height, 1)
-    acc = film.new_image(2)
-    acc[:, 1] = 1.0                       # exact quadrature: the weight is 1
+    acc = film.new_image(C + 1)
+    acc[:, C] = 1.0                       # exact quadrature: the weight is 1
     s, z = cam.project(X)
     if np.any(z <= 0):
         raise ValueError("the polygon must lie in front of the camera")
@@ -67,8 +69,9 @@ def polygon_flux(cam: PinholeCamera, X: np.ndarray, V: np.ndarray) -> np.ndarray
         un = cam.image_velocity(Xt, Vt) @ n
         inside = (st[:, 0] > -1) & (st[:, 0] < cam.width + 1) & (st[:, 1] > -1) & (st[:, 1] < cam.height + 1)
         idx, w, _, _ = film.footprint(st[inside])
-        film.splat(acc[:, :1], idx, w, (wq * un)[inside, None])
-    return film.finish(acc)[..., 0]
+        f = np.ones((int(inside.sum()), 1)) if weight is None else weight(Xt[inside])
+        film.splat(acc[:, :C], idx, w, (wq * un)[inside, None] * f)
+    return film.finish(acc)
 
 
 @dataclass
@@ -121,7 +124,7 @@ def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> Analyti
     def exact():
         cam = PinholeCamera(_look_down_camera(width, height))
         flux = polygon_flux(cam, X0, V)
-        return flux[..., None] * (E if emitter else -E)
+        return flux * (E if emitter else -E)
 
     what = {"x": "emitting square moving in x over black (interior term only)",
             "depth": "emitting square moving in depth over black (interior term only)",
@@ -129,6 +132,56 @@ def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> Analyti
     return AnalyticScene(f"square_{kind}", at, p0, exact, what)
 
 
+def shadow_square(width: int = 32, height: int = 32) -> AnalyticScene:
+    """A black square occluder moving parallel to a diffuse floor under a point light, out of
+    the camera's view: only its shadow moves (shadow-edge term only).
+
+    The shadow is the occluder's central projection from the light onto the floor, scaled by
+    ``λ = z_l / (z_l − z_o)`` and moving with ``λ V``; so ``dI_j/dp = −∮ h_j L_lit ⟨u, n⟩ dl``
+    along the shadow's projected outline, ``L_lit = (ρ/π)(P/4π) cos θ / r²``.
+    """
+    rho, P = np.array([0.8, 0.6, 0.4]), 300.0
+    zl = np.array([0.2, 0.1, 4.0])
+    zo = 1.5
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    R = np.array([[c, -s_], [s_, c]])
+    sq = (np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]) @ R.T)
+    X0 = np.column_stack([sq, np.full(4, zo)])
+    V = np.tile([0.3, 0.1, 0.0], (4, 1))
+    p0 = 0.0
+    m = np.eye(4)
+    fwd = np.array([0.0, 5.5, -0.8]); fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0, 0, 1.0]); right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    m[:3, :3] = np.column_stack([right, up, -fwd])
+    m[:3, 3] = [0.0, -5.0, 0.8]
+
+    def camera():
+        return Camera(lens=80.0, resolution_x=width, resolution_y=height, matrix_world=m)
+
+    def at(p):
+        floor = Mesh("Floor", [[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], [[0, 1, 2], [0, 2, 3]])
+        occ = Mesh("Occluder", X0 + (p - p0) * V, [[0, 1, 2], [0, 2, 3]], material=[1, 1], velocity=V)
+        return Scene(camera(), [floor, occ], [Material("floor", albedo=rho), Material("black", albedo=np.zeros(3))],
+                     [PointLight("Light", zl, P)], p0=p)
+
+    def exact():
+        lam = zl[2] / (zl[2] - zo)
+        S = zl + (X0 - zl) * lam
+        cam = PinholeCamera(camera())
+
+        def L_lit(x):
+            to = zl - x
+            r2 = np.sum(to * to, axis=1)
+            return (rho / np.pi) * (P / (4 * np.pi)) * (to[:, 2] / np.sqrt(r2) / r2)[:, None]
+
+        return -polygon_flux(cam, S, lam * V, L_lit)
+
+    return AnalyticScene("shadow_square", at, p0, exact,
+                         "square occluder moving over a lit floor, out of view (shadow-edge term only)")
+
+
 ANALYTIC_SCENES = {"square_x": lambda: moving_square("x"),
                    "square_depth": lambda: moving_square("depth"),
-                   "square_occluder": lambda: moving_square("occluder")}
+                   "square_occluder": lambda: moving_square("occluder"),
+                   "shadow_square": shadow_square}

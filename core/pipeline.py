@@ -10,13 +10,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .boundary import primary_boundary, shadow_boundary
 from .fd import fd_gradient
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .render import SceneState, StageTimer
 from .scene import Scene, SceneError
 
 ESTIMATORS = ("FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL")
-IMPLEMENTED = ("FD", "PATHWARP", "INTERIOR")
+IMPLEMENTED = ("FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL")
 PASS_OF = {"FD": "grad_fd", "PATHWARP": "grad_pathwarp", "INTERIOR": "grad_interior",
            "BOUNDARY": "grad_boundary", "TOTAL": "grad_total"}
 
@@ -93,7 +94,7 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     moves = what_moves(scene)
     moves_anything = any(bool(v) for v in moves.values())
     wanted = set()
-    if "INTERIOR" in estimators:
+    if "INTERIOR" in estimators or "TOTAL" in estimators:
         wanted.add("grad_interior")
     if "PATHWARP" in estimators:
         wanted |= {"grad_pathwarp", "divergence_gv"}
@@ -123,6 +124,19 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
         res.passes[k] = v.astype(np.float32)
     wall["radiance" if not wanted else "passes (radiance, interior, path warp, motion)"] = time.perf_counter() - t0
 
+    if {"BOUNDARY", "TOTAL"} & set(estimators):
+        progress(0.4, "boundary")
+        t0 = time.perf_counter()
+        res.passes["grad_boundary"] = boundary_term(state, scene, spp, seed, max_bounces, moves, left_out,
+                                                    warnings, res.report).astype(np.float32)
+        wall["grad_boundary"] = time.perf_counter() - t0
+        if "TOTAL" in estimators:
+            res.passes["grad_total"] = res.passes["grad_interior"] + res.passes["grad_boundary"]
+            if "INTERIOR" not in estimators:
+                del res.passes["grad_interior"]
+        if "BOUNDARY" not in estimators:
+            del res.passes["grad_boundary"]
+
     if "FD" in estimators:
         if scene.fd_states is None:
             raise SceneError("estimator FD needs the scene states at p0 ± h (Scene.fd_states);"
@@ -135,6 +149,7 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
     if {"PATHWARP", "INTERIOR"} & set(estimators):
         warnings.append("grad_pathwarp and grad_interior hold the interior term only: moving silhouettes"
                         " and shadow edges (the boundary term, the seed's missing velocity) are not in them")
+    boundary_stats = res.report.pop("boundary", None)
 
     res.warnings = warnings
     res.report = {
@@ -148,9 +163,38 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
         "passes": {k: pass_stats(v) for k, v in res.passes.items()},
         "warnings": warnings,
         "left_out": left_out,
+        "boundary": boundary_stats,
         "exporter": scene.info,
     }
     return res
+
+
+def boundary_term(state, scene, spp, seed, max_bounces, moves, left_out, warnings, report) -> np.ndarray:
+    """``grad_boundary``: primary silhouettes + shadow edges, each only when something can move
+    relative to something (DESIGN §8); says what it does not cover."""
+    H, W = state.camera.height, state.camera.width
+    img = np.zeros((H, W, 3))
+    stats = {}
+    geometry_moves = bool(moves["meshes"]) or moves["camera"]
+    if geometry_moves:
+        img += primary_boundary(state, spp, seed, max_bounces, stats)
+    else:
+        left_out.append("primary silhouettes: no mesh and no camera moves")
+    lights_move = any(np.any(l.d_position != 0) for l in scene.point_lights) or \
+        any(np.any(l.d_direction != 0) for l in scene.sun_lights)
+    if not (scene.point_lights or scene.sun_lights):
+        left_out.append("shadow edges: no point or sun light casts shadows")
+    elif not (moves["meshes"] or lights_move):
+        left_out.append("shadow edges: no mesh and no light moves")
+    else:
+        img += shadow_boundary(state, spp, seed, stats)
+    if max_bounces > 0:
+        warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
+                        " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
+    if scene.info.get("area_lights"):
+        warnings.append("lights with area are rendered as points: their penumbrae are not in grad_boundary")
+    report["boundary"] = stats
+    return img
 
 
 def pass_stats(img: np.ndarray) -> dict:

@@ -7,6 +7,7 @@ on the seed only (not on the thread count).
 """
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from collections import defaultdict
@@ -49,6 +50,12 @@ class SceneState:
         self.camera = PinholeCamera(scene.camera)
         self.lighting = DirectLighting(scene, self.geom, self.tracer)
         self.timer.add("build_bvh", t0)
+
+    @functools.cached_property
+    def edges(self):
+        """Mesh edges with their faces (built on first use: only the boundary term needs them)."""
+        from .edges import mesh_edges
+        return mesh_edges(self.geom)
 
     @property
     def warnings(self):

@@ -1,0 +1,311 @@
+"""The boundary term by edge sampling: moving silhouettes and shadow edges (DESIGN §3, §5).
+
+Boundaries fixed to the material (mesh edges, creases) need nothing in material form; what moves
+relative to the material behind it is
+
+* a **primary silhouette** over the surface it hides.  In image space, background side:
+
+      B_j = ∫ h_j(s) L_b(s) ⟨u_e(s) − u_b(s), n_B(s)⟩ dl
+
+  over visible silhouette edges, ``n_B`` the image normal into the occluder, ``u_e`` the image
+  velocity of the edge's material point, ``u_b`` that of the surface seen just outside, ``L_b``
+  its radiance (all bounces).  Edges are sampled by clipped image length, a point uniformly on
+  the edge (stratified), one ray just outside it.
+* a **shadow edge** of a point or sun light on its receiver.  For a point ``e`` on a silhouette
+  edge seen from the light, the receiver point is ``x(p) = z + λ(e − z)``, ``λ = ⟨a − z, n⟩ /
+  ⟨e − z, n⟩`` on the moving receiver plane ``(a, n)``; ``V_rel = ẋ − V_R(x)`` (the receiver's
+  material velocity), ``n_S`` the receiver-plane normal of the shadow curve pointing into the
+  shadow, ``∂x/∂l`` the shadow curve's tangent per unit edge length:
+
+      S_j = ∫ h_j(π(x)) |dπ/dA|(x) L_lit(x) ⟨V_rel, n_S⟩ |∂x/∂l| dl.
+
+  Edges are sampled by world length; skipped where ``e`` is itself in shadow or ``x`` is not
+  seen by the camera.  A sun is the same with ``z`` at infinity along its direction.
+
+Not covered: visibility between bounces (``max_bounces > 0``) and lights with area; the pipeline
+says so in the report.  The estimates are integrals over edges: they are splatted with the tent
+weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples over length ``Λ``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import paths
+from .dual import Dual, absolute, cross, dot, normalize, param, sqrt
+from .edges import mesh_edges, silhouettes
+from .film import Film
+from .interior import MaterialPaths
+
+PK = np.array([1.0])
+#: how far outside a silhouette the background ray passes, in pixels
+OUTSIDE_PX = 1e-3
+
+
+def _clip_box(sa, sb, lo, hi):
+    """Liang–Barsky: parameter range ``[τ0, τ1]`` of segments ``sa → sb`` inside the box."""
+    d = sb - sa
+    t0 = np.zeros(len(sa))
+    t1 = np.ones(len(sa))
+    ok = np.ones(len(sa), bool)
+    for p, q in ((-d[:, 0], sa[:, 0] - lo[0]), (d[:, 0], hi[0] - sa[:, 0]),
+                 (-d[:, 1], sa[:, 1] - lo[1]), (d[:, 1], hi[1] - sa[:, 1])):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = q / p
+        ok &= ~((p == 0) & (q < 0))
+        t0 = np.where(p < 0, np.maximum(t0, r), t0)
+        t1 = np.where(p > 0, np.minimum(t1, r), t1)
+    return t0, t1, ok & (t0 < t1)
+
+
+def _stratified_on_lengths(lengths, n, rng):
+    """``n`` stratified points over segments of the given lengths: (segment index, fraction)."""
+    cum = np.cumsum(lengths)
+    u = (np.arange(n) + rng.random(n)) / n * cum[-1]
+    k = np.minimum(np.searchsorted(cum, u, side="right"), len(lengths) - 1)
+    frac = (u - (cum[k] - lengths[k])) / lengths[k]
+    return k, np.clip(frac, 0.0, 1.0)
+
+
+def _splat(film: Film, s, values):
+    inside = (s[:, 0] > -1) & (s[:, 0] < film.width + 1) & (s[:, 1] > -1) & (s[:, 1] < film.height + 1)
+    acc = film.new_image(3)
+    if inside.any():
+        idx, w, _, _ = film.footprint(s[inside])
+        film.splat(acc, idx, w, values[inside])
+    return acc.reshape(film.height + 4, film.width + 4, 3)[2:-2, 2:-2]
+
+
+# ------------------------------------------------------------------ primary silhouettes
+def primary_boundary(state, spp: int, seed: int, max_bounces: int = 0, stats=None) -> np.ndarray:
+    """``B_j`` (H, W, 3) of the moving primary silhouettes."""
+    t_start = time.perf_counter()
+    cam, geom = state.camera, state.geom
+    film = Film(cam.width, cam.height, 1)
+    out = np.zeros((cam.height, cam.width, 3))
+    edges = silhouettes(geom, state.edges, point=cam.C)
+    if len(edges) == 0:
+        return out
+    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
+    zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
+    near = 1e-6 * state.scene.extent
+    keep = (zA > near) | (zB > near)
+    # clip at the near plane in world space so the projection stays valid
+    fa = np.where(zA < near, (near - zA) / np.where(zB != zA, zB - zA, 1.0), 0.0)[:, None]
+    fb = np.where(zB < near, (near - zB) / np.where(zA != zB, zA - zB, 1.0), 0.0)[:, None]
+    A2, B2 = A + fa * (B - A), B + fb * (A - B)
+    sA, zA2 = cam.project(A2)
+    sB, zB2 = cam.project(B2)
+    t0, t1, ok = _clip_box(sA, sB, (-1.0, -1.0), (cam.width + 1.0, cam.height + 1.0))
+    ok &= keep
+    length = np.linalg.norm(sB - sA, axis=1) * np.where(ok, t1 - t0, 0.0)
+    ok &= length > 0
+    if not ok.any():
+        return out
+    sel = np.flatnonzero(ok)
+    lengths = length[sel]
+    total = float(lengths.sum())
+    n = max(1, int(np.ceil(spp * total)))
+    rng = np.random.default_rng([seed, 11])
+    k, frac = _stratified_on_lengths(lengths, n, rng)
+    e = sel[k]
+    tau = t0[e] + frac * (t1[e] - t0[e])
+    s = sA[e] + tau[:, None] * (sB[e] - sA[e])
+    # image parameter -> material parameter on the (near-clipped) world segment
+    ta = tau * zA2[e] / (tau * zA2[e] + (1 - tau) * zB2[e])
+    Xe = A2[e] + ta[:, None] * (B2[e] - A2[e])
+    tw = np.linalg.norm(Xe - A[e], axis=1) / np.maximum(np.linalg.norm(B[e] - A[e], axis=1), 1e-300)
+    Ve = (1 - tw)[:, None] * geom.velocity[edges.a[e]] + tw[:, None] * geom.velocity[edges.b[e]]
+    # image normal into the occluder: towards the projection of the opposite vertex
+    d = sB[e] - sA[e]
+    nB = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
+    sq, zq = cam.project(geom.vertices[edges.q[e]])
+    side = np.sum((sq - s) * nB, axis=1)
+    valid = (np.abs(side) > 1e-9) & (zq > 0)
+    nB *= np.sign(side)[:, None]
+    # the edge point must be seen by the camera
+    to = Xe - cam.C
+    dist = np.linalg.norm(to, axis=1)
+    valid &= ~state.tracer.occluded(np.broadcast_to(cam.C, to.shape).copy(), to / dist[:, None], dist * (1 - 1e-4))
+    idx = np.flatnonzero(valid)
+    if stats is not None:
+        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(idx)),
+                     silhouette_length_px=total)
+    if not len(idx):
+        return out
+    s, nB, Xe, Ve = s[idx], nB[idx], Xe[idx], Ve[idx]
+    u_e = cam.image_velocity(Xe, Ve)
+    # one ray just outside the edge: radiance and image velocity of what it sees
+    s_out = s - OUTSIDE_PX * nB
+    d_out = cam.ray_directions(s_out)
+    o = np.ascontiguousarray(np.broadcast_to(cam.C, d_out.shape))
+    hits, verts = paths.trace_paths(state, o, d_out, max_bounces, np.random.default_rng([seed, 12]))
+    m = len(s)
+    L_b = np.zeros((m, 3))
+    u_b = np.zeros((m, 2))
+    if len(verts[0].sample):
+        mp = MaterialPaths(state, verts, m)
+        L_b = mp.radiance()
+        u_b[verts[0].sample] = np.column_stack([mp.sx.d[0], mp.sy.d[0]])
+    miss = ~hits.hit
+    L_b[miss] = state.scene.background
+    if cam.turns and miss.any():
+        u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
+    w = total / n * np.sum((u_e - u_b) * nB, axis=1)
+    out = _splat(film, s, L_b * w[:, None])
+    state.timer.add("boundary_primary", t_start)
+    return out
+
+
+# ------------------------------------------------------------------ shadow edges
+def shadow_boundary(state, spp: int, seed: int, stats=None) -> np.ndarray:
+    """``S_j`` (H, W, 3) of the moving shadow edges of point and sun lights on camera-seen
+    receivers."""
+    t_start = time.perf_counter()
+    cam = state.camera
+    out = np.zeros((cam.height, cam.width, 3))
+    lights = [("point", l) for l in state.scene.point_lights] + [("sun", l) for l in state.scene.sun_lights]
+    for li, (kind, light) in enumerate(lights):
+        out += _shadow_of_light(state, kind, light, spp, seed, li, stats)
+    state.timer.add("boundary_shadow", t_start)
+    return out
+
+
+def _shadow_of_light(state, kind, light, spp, seed, li, stats):
+    """One light's shadow edges.  Edges are chosen by a mixture of their world length (10 %)
+    and, mostly, the image length of their shadow in view measured by a pilot pass of a few
+    stratified points per edge, so that edges whose shadows fall outside the image (a floor's
+    rim, say) cost nothing; every edge keeps a non-zero probability, so nothing is biased."""
+    cam, geom = state.camera, state.geom
+    film = Film(cam.width, cam.height, 1)
+    out = np.zeros((cam.height, cam.width, 3))
+    point = kind == "point"
+    if point:
+        edges = silhouettes(geom, state.edges, point=light.position)
+    else:
+        edges = silhouettes(geom, state.edges, direction=light.direction)
+    if len(edges) == 0:
+        return out
+    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
+    lw = np.linalg.norm(B - A, axis=1)
+    rng = np.random.default_rng([seed, 21, li])
+    m = 8
+    k0 = np.repeat(np.arange(len(edges)), m)
+    f0 = (np.tile(np.arange(m), len(edges)) + rng.random(len(k0))) / m
+    pilot = _shadow_samples(state, point, light, edges, k0, f0)
+    img_len = np.zeros(len(edges))
+    if pilot is not None:
+        np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
+    img_len = img_len / m * lw                       # px of shadow curve in view, per edge
+    prob = 0.1 * lw / lw.sum() + (0.9 * img_len / img_len.sum() if img_len.sum() > 0 else 0.9 * lw / lw.sum())
+    n = max(len(edges), int(np.ceil(spp * img_len.sum())))
+    k, frac = _stratified_on_lengths(prob, n, rng)
+    res = _shadow_samples(state, point, light, edges, k, frac)
+    if stats is not None:
+        stats[f"shadow_{light.name}"] = {"edges": int(len(edges)), "samples": int(n),
+                                         "used": 0 if res is None else int(len(res["s"])),
+                                         "shadow_length_px": float(img_len.sum())}
+    if res is None:
+        return out
+    ku = k[res["used"]]
+    weight = lw[ku] / (n * prob[ku])                 # 1 / (N pdf(e)) per unit edge length
+    return _splat(film, res["s"], res["value"] * weight[:, None])
+
+
+def _shadow_samples(state, point, light, edges, k, frac):
+    """Shadow-edge integrand at points ``frac`` along edges ``k``: image positions, the value
+    ``h``-free integrand ``|dπ/dA| L_lit ⟨V_rel, n_S⟩ |∂x/∂l|`` (per unit edge length), the
+    shadow curve's image length per unit edge length, and which samples were usable."""
+    cam, geom, tracer = state.camera, state.geom, state.tracer
+    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
+    e_pt = A[k] + frac[:, None] * (B[k] - A[k])
+    if point:
+        to_e = e_pt - light.position
+        dist = np.linalg.norm(to_e, axis=1)
+        dirs = to_e / dist[:, None]
+        lit = ~tracer.occluded(np.broadcast_to(light.position, dirs.shape).copy(), dirs, dist * (1 - 1e-4))
+    else:
+        dirs = np.broadcast_to(light.direction, e_pt.shape).copy()
+        lit = ~tracer.occluded(e_pt - dirs * 2 * tracer.offset, -dirs, np.full(len(e_pt), np.inf))
+    # the receiver: continue the ray past the edge (retrying past the edge's own faces)
+    o = e_pt + dirs * (2 * tracer.offset)
+    h = tracer.intersect(o, dirs)
+    own = (h.prim == edges.f0[k]) | (h.prim == edges.f1[k])
+    if own.any():
+        o2 = o[own] + dirs[own] * (h.t[own, None] + 2 * tracer.offset)
+        h2 = tracer.intersect(o2, dirs[own])
+        h.prim[own] = h2.prim
+        h.t[own] = h2.t + h.t[own] + 2 * tracer.offset
+    ok = lit & (h.prim >= 0)
+    x = o + np.where(ok, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
+    s, depth = cam.project(x)
+    ok &= (depth > 0) & (s[:, 0] > -1) & (s[:, 0] < cam.width + 1) & (s[:, 1] > -1) & (s[:, 1] < cam.height + 1)
+    to_c = x - cam.C
+    dc = np.linalg.norm(to_c, axis=1)
+    ok[ok] &= ~tracer.occluded(np.broadcast_to(cam.C, (int(ok.sum()), 3)).copy(), to_c[ok] / dc[ok, None],
+                               dc[ok] * (1 - 1e-4))
+    i = np.flatnonzero(ok)
+    if not len(i):
+        return None
+    s_used = s[i]
+    k, e_pt, x, prim = k[i], e_pt[i], x[i], h.prim[i]
+    ea, eb, eq = edges.a[k], edges.b[k], edges.q[k]
+    # duals along the material tangent: light, edge point and receiver plane all move
+    tw = frac[i]
+    Va, Vb = geom.velocity[ea], geom.velocity[eb]
+    e_d = Dual(e_pt, ((1 - tw)[:, None] * Va + tw[:, None] * Vb)[None])
+    tri = geom.triangles[prim]
+    Ra = Dual(geom.vertices[tri[:, 0]], geom.velocity[tri[:, 0]][None])
+    Rb = Dual(geom.vertices[tri[:, 1]], geom.velocity[tri[:, 1]][None])
+    Rc = Dual(geom.vertices[tri[:, 2]], geom.velocity[tri[:, 2]][None])
+    nR = normalize(cross(Rb - Ra, Rc - Ra))
+    if point:
+        z = param(light.position, light.d_position, PK)
+        ray = e_d - z
+        lam = dot(Ra - z, nR) / dot(ray, nR)
+        xd = z + ray * lam.col()
+    else:
+        ray = param(light.direction, light.d_direction, PK) * Dual(np.ones((len(i), 1)))
+        mu = dot(Ra - e_d, nR) / dot(ray, nR)
+        xd = e_d + ray * mu.col()
+    bary = geom.barycentric(prim, x)
+    VR = np.einsum("mk,mkd->md", bary, geom.velocity[tri])
+    V_rel = xd.d[0] - VR
+    # the shadow curve on the receiver plane: tangent per unit edge length, normal into shadow
+    n0, ray0 = nR.v, ray.v
+    de = (geom.vertices[eb] - geom.vertices[ea])
+    de /= np.linalg.norm(de, axis=1, keepdims=True)
+    tau = de - ray0 * (np.sum(de * n0, 1) / np.sum(ray0 * n0, 1))[:, None]   # ∂x/∂e along the edge
+    if point:
+        tau *= lam.v[:, None]
+    dl = np.linalg.norm(tau, axis=1)
+    nS = np.cross(n0, tau) / np.maximum(dl, 1e-300)[:, None]
+    q = geom.vertices[eq]
+    if point:
+        rq = q - light.position
+        xq = light.position + rq * (np.sum((Ra.v - light.position) * n0, 1) / np.sum(rq * n0, 1))[:, None]
+    else:
+        xq = q + ray0 * (np.sum((Ra.v - q) * n0, 1) / np.sum(ray0 * n0, 1))[:, None]
+    side = np.sum((xq - x) * nS, axis=1)
+    nS *= np.sign(side)[:, None]
+    # L_lit: this light's reflected radiance at x towards the camera (0 if it lights the far side)
+    ng = geom.face_normal[prim]
+    flip = np.where(np.sum(ng * (x - cam.C), 1) > 0, -1.0, 1.0)[:, None]
+    ng = ng * flip
+    ns = geom.shading_normal(prim, bary) * flip
+    rho = state.lighting.albedo[geom.material[prim]]
+    if point:
+        wl = light.position - x
+        r2 = np.sum(wl * wl, 1)
+        wl = wl / np.sqrt(r2)[:, None]
+        E = (light.power / (4 * np.pi)) * light.color * (np.maximum(np.sum(ns * wl, 1), 0) / r2)[:, None]
+    else:
+        wl = -np.broadcast_to(light.direction, x.shape)
+        E = light.strength * light.color * np.maximum(np.sum(ns * wl, 1), 0)[:, None]
+    E *= (np.sum(ng * wl, 1) > 0)[:, None]
+    L_lit = rho / np.pi * E
+    dpi = cam.dpi_dA(x, ng)
+    w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side) > 0)
+    ds_dl = np.linalg.norm(cam.image_velocity(x, tau), axis=1)
+    return {"s": s_used, "value": L_lit * w[:, None], "used": i, "ds_dl": ds_dl}
