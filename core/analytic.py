@@ -98,37 +98,70 @@ def _look_down_camera(width, height, height_above=4.0, lens=50.0):
     return Camera(lens=lens, resolution_x=width, resolution_y=height, matrix_world=m, name="Camera")
 
 
-def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> AnalyticScene:
-    """Unit square, rotated 0.3 rad, in the plane z = 0 under a camera at z = 4 looking down.
+SQUARE_KINDS = {
+    # kind: (emitting square?, velocity, what)
+    "x": (True, "translate", "emitting square moving in x over black (interior term only)"),
+    "depth": (True, "depth", "emitting square moving in depth over black (interior term only)"),
+    "occluder": (False, "translate", "black square moving over an emitting background (boundary term only)"),
+    "occluder_rotate": (False, "rotate", "black square turning about its centre over an emitter (boundary only)"),
+    "occluder_depth": (False, "depth", "black square moving towards the camera over an emitter (boundary only)"),
+    "camera": (False, "camera", "black square, still, over an emitter; the camera moves and rolls (boundary only)"),
+    "border": (False, "translate", "black square crossing the image border, moving, over an emitter"),
+    "pixel_edges": (False, "translate", "black square with its edges on pixel borders, moving, over an emitter"),
+}
 
-    ``kind``: ``"x"`` emitting square moving along x; ``"depth"`` emitting square moving towards
-    the camera; ``"occluder"`` black square moving along x over an emitting background.
-    """
+
+def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> AnalyticScene:
+    """A unit square in the plane z = 0 under a camera at z = 4 looking down (see
+    :data:`SQUARE_KINDS`): an emitter over black, or a black square over an emitting background,
+    moving as the kind says (translation, depth, rotation, or the camera itself)."""
+    emitter, motion, what = SQUARE_KINDS[kind]
     E = np.array([1.0, 0.5, 0.25])
-    c, s_ = np.cos(0.3), np.sin(0.3)
-    R = np.array([[c, -s_], [s_, c]])
-    corners = (np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) @ R.T) + [0.1, 0.05]
+    cam0 = _look_down_camera(width, height)
+    if kind == "pixel_edges":
+        # corners on pixel borders: s = 10 and 20 px (at z = 0, 4 m below the camera)
+        pc = PinholeCamera(cam0)
+        xs = (np.array([10.0, 20.0]) - pc.cx) / pc.fx * 4.0
+        ys = (pc.cy - np.array([10.0, 20.0])) / pc.fy * 4.0
+        corners = np.array([[xs[0], ys[1]], [xs[1], ys[1]], [xs[1], ys[0]], [xs[0], ys[0]]])
+    else:
+        a = 0.3
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        centre = [-1.3, 0.2] if kind == "border" else [0.1, 0.05]
+        corners = (np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]) @ R.T) + centre
     X0 = np.column_stack([corners, np.zeros(4)])
-    vel = {"x": [0.5, 0.0, 0.0], "depth": [0.0, 0.0, 1.0], "occluder": [0.5, 0.2, 0.0]}[kind]
-    V = np.tile(np.asarray(vel, float), (4, 1))
-    emitter = kind != "occluder"
+    V = np.zeros((4, 3))
+    if motion == "translate":
+        V[:] = [0.5, 0.2, 0.0] if not emitter else [0.5, 0.0, 0.0]
+    elif motion == "depth":
+        V[:] = [0.0, 0.0, 1.0]
+    elif motion == "rotate":
+        w = 0.7
+        V = np.cross([0, 0, w], X0 - X0.mean(axis=0))
+    dC = np.array([0.3, -0.2, 0.4]) if motion == "camera" else np.zeros(3)
+    roll = 0.25 if motion == "camera" else 0.0
     p0 = 0.0
+
+    def camera(p):
+        m = cam0.matrix_world.copy()
+        a = roll * (p - p0)
+        m[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+        m[:3, 3] += (p - p0) * dC
+        dm = np.zeros((4, 4))
+        dm[:3, :3] = roll * np.array([[-np.sin(a), -np.cos(a), 0], [np.cos(a), -np.sin(a), 0], [0, 0, 0]])
+        dm[:3, 3] = dC
+        return Camera(lens=cam0.lens, resolution_x=width, resolution_y=height, matrix_world=m, d_matrix_world=dm)
 
     def at(p):
         mesh = Mesh("Square", X0 + (p - p0) * V, [[0, 1, 2], [0, 2, 3]], velocity=V)
         mat = Material("Emitter" if emitter else "Black", albedo=np.zeros(3),
                        emission=E if emitter else np.zeros(3))
-        return Scene(_look_down_camera(width, height), [mesh], [mat],
-                     background=np.zeros(3) if emitter else E, p0=p)
+        return Scene(camera(p), [mesh], [mat], background=np.zeros(3) if emitter else E, p0=p)
 
     def exact():
-        cam = PinholeCamera(_look_down_camera(width, height))
-        flux = polygon_flux(cam, X0, V)
+        flux = polygon_flux(PinholeCamera(camera(p0)), X0, V)
         return flux * (E if emitter else -E)
 
-    what = {"x": "emitting square moving in x over black (interior term only)",
-            "depth": "emitting square moving in depth over black (interior term only)",
-            "occluder": "black square moving over an emitting background (boundary term only)"}[kind]
     return AnalyticScene(f"square_{kind}", at, p0, exact, what)
 
 
@@ -181,7 +214,5 @@ def shadow_square(width: int = 32, height: int = 32) -> AnalyticScene:
                          "square occluder moving over a lit floor, out of view (shadow-edge term only)")
 
 
-ANALYTIC_SCENES = {"square_x": lambda: moving_square("x"),
-                   "square_depth": lambda: moving_square("depth"),
-                   "square_occluder": lambda: moving_square("occluder"),
-                   "shadow_square": shadow_square}
+ANALYTIC_SCENES = {f"square_{k}": (lambda k=k: moving_square(k)) for k in SQUARE_KINDS}
+ANALYTIC_SCENES["shadow_square"] = shadow_square

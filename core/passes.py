@@ -65,7 +65,7 @@ def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None,
         terms["radiance"] = (None, None, L)
         t = timer.add("shade", t)
         if "grad_interior" in wanted:
-            gx, gy, h = mp.interior_terms() if mp else (np.zeros((n, 3)),) * 3
+            gx, gy, h = mp.interior_terms() if mp else tuple(np.zeros((n, 3)) for _ in range(3))
             if background_moves and len(miss):
                 gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
             terms["grad_interior"] = (gx, gy, h)
@@ -75,7 +75,7 @@ def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None,
                 gx, gy, h, warp = pathwarp.pathwarp_terms(state, verts, n)
             else:
                 gx, gy, h = (np.zeros((n, 3)) for _ in range(3))
-                warp = (np.zeros((n, 3)),) * 3
+                warp = tuple(np.zeros((n, 3)) for _ in range(3))
             if background_moves and len(miss):
                 # directions carry no tangential velocity: the seed's form is the interior one
                 gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
