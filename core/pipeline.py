@@ -192,7 +192,8 @@ def boundary_term(state, scene, spp, seed, max_bounces, moves, left_out, warning
         warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
                         " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
     if scene.info.get("area_lights"):
-        warnings.append("lights with area are rendered as points: their penumbrae are not in grad_boundary")
+        warnings.append(f"lights with a size ({', '.join(scene.info['area_lights'])}) are rendered as points:"
+                        " their penumbrae are not in grad_boundary")
     report["boundary"] = stats
     return img
 

@@ -166,6 +166,7 @@ def prepare(context, s, cancel=None) -> Prepared:
             log.warn(f"estimator {e} is not implemented yet; left out")
     scene.info["warnings"] = list(log.warnings)
     scene.info["left_out"] = left_out
+    scene.info["area_lights"] = list(log.area_lights)
     scene.validate()
     _check(cancel)
     threads = preferences.threads(s, context)

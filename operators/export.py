@@ -47,6 +47,7 @@ class ExportLog:
     def __init__(self):
         self.warnings: list[str] = []
         self.left_out: list[dict] = []
+        self.area_lights: list[str] = []      # lights with a size, rendered as points
         self._seen: set = set()
 
     def warn(self, msg: str, key=None):
@@ -406,11 +407,15 @@ def _gather_light(state: RawState, obj, orig, name: str, M: np.ndarray, log: Exp
         if light.shadow_soft_size > 0:
             log.warn(f"point light '{name}': radius {light.shadow_soft_size:g} > 0 is rendered as a "
                      f"point (hard shadows)", key=("radius", name))
+            if name not in log.area_lights:
+                log.area_lights.append(name)
         state.points[name] = {"position": M[:3, 3].copy(), "power": power, "color": color}
     elif light.type == "SUN":
         if light.angle > 0:
             log.warn(f"sun light '{name}': angle {math.degrees(light.angle):g}° > 0 is rendered "
                      f"hard (a single direction)", key=("angle", name))
+            if name not in log.area_lights:
+                log.area_lights.append(name)
         d = -M[:3, 2]
         d = d / np.linalg.norm(d)
         state.suns[name] = {"direction": d, "strength": power, "color": color}

@@ -151,10 +151,11 @@ def test_left_out_and_warnings_are_reported(tmp_path):
     lo = rep["exporter"]["left_out"]
     assert {"name": "Floor", "kind": "mesh", "reason": "disabled in renders (hide_render)"} in lo
     assert any(x["name"] == "Spot" for x in lo)
-    assert any("BOUNDARY" in x for x in rep["left_out"])
+    assert any("velocity, flow and divergence passes" in x for x in rep["left_out"])
     w = " ".join(rep["warnings"])
-    assert "radius" in w and "spot light" in w and "BOUNDARY" in w
-    assert "grad_boundary" not in rep["passes"]
+    assert "radius" in w and "spot light" in w
+    assert "lights with a size (Point)" in w and "penumbrae are not in grad_boundary" in w
+    assert "grad_boundary" in rep["passes"]
 
 
 def test_operator_names_and_no_undo():
