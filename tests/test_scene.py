@@ -95,9 +95,10 @@ def test_fd_without_states_is_a_clear_error():
 def test_compute_reports_what_was_left_out():
     res = compute(moving_square("x").scene(fd_step=0.01), estimators=("FD", "BOUNDARY"), spp=4,
                   max_bounces=2)
-    assert set(res.passes) == {"radiance", "grad_fd"}
+    assert set(res.passes) == {"radiance", "grad_fd", "grad_boundary"}
     lo = " ".join(res.report["left_out"])
-    assert "BOUNDARY" in lo and "velocity, flow and divergence passes" in lo
+    assert "shadow edges: no point or sun light" in lo and "velocity, flow and divergence passes" in lo
+    assert any("between bounces" in w for w in res.warnings)
     assert res.report["seconds"]["wall"]["grad_fd"] > 0
 
 
