@@ -56,6 +56,12 @@ class ExportLog:
             self._seen.add(key)
             self.warnings.append(msg)
 
+    def sized_light(self, name: str, msg: str, key):
+        """A light with a size (radius, angle) that the core renders as a point or a direction."""
+        self.warn(msg, key=key)
+        if name not in self.area_lights:
+            self.area_lights.append(name)
+
     def leave_out(self, name: str, kind: str, reason: str):
         item = {"name": name, "kind": kind, "reason": reason}
         if item not in self.left_out:
@@ -405,17 +411,13 @@ def _gather_light(state: RawState, obj, orig, name: str, M: np.ndarray, log: Exp
         log.warn(f"light '{name}': 'cast shadow' is off in Blender but shadows are traced", key=("lshadow", name))
     if light.type == "POINT":
         if light.shadow_soft_size > 0:
-            log.warn(f"point light '{name}': radius {light.shadow_soft_size:g} > 0 is rendered as a "
-                     f"point (hard shadows)", key=("radius", name))
-            if name not in log.area_lights:
-                log.area_lights.append(name)
+            log.sized_light(name, f"point light '{name}': radius {light.shadow_soft_size:g} > 0 is rendered "
+                                  f"as a point (hard shadows)", key=("radius", name))
         state.points[name] = {"position": M[:3, 3].copy(), "power": power, "color": color}
     elif light.type == "SUN":
         if light.angle > 0:
-            log.warn(f"sun light '{name}': angle {math.degrees(light.angle):g}° > 0 is rendered "
-                     f"hard (a single direction)", key=("angle", name))
-            if name not in log.area_lights:
-                log.area_lights.append(name)
+            log.sized_light(name, f"sun light '{name}': angle {math.degrees(light.angle):g}° > 0 is rendered "
+                                  f"hard (a single direction)", key=("angle", name))
         d = -M[:3, 2]
         d = d / np.linalg.norm(d)
         state.suns[name] = {"direction": d, "strength": power, "color": color}
