@@ -1,8 +1,9 @@
 """The embedded default scene, built in code, and one gradient computation (issue 3 §7).
 
 A red cube keyframed across a grey floor (frames 1 → 21), a point light of radius 0 and a camera;
-black world.  Runs ``bpy.ops.pathwarp.compute_gradient()`` with estimators {'FD', 'INTERIOR', 'PATHWARP'} at p0 = frame
-10 and writes ``<out>/radiance.exr``, ``<out>/grad_fd.exr``, PNG previews and ``report.json``.
+black world.  Runs ``bpy.ops.pathwarp.compute_gradient()`` with every estimator (FD, PATHWARP,
+INTERIOR, BOUNDARY, TOTAL) at p0 = frame 10 and writes ``<out>/<pass>.exr`` for every pass, PNG
+previews and ``report.json``.
 
     python examples/default_scene.py [--out out]                    # bpy module (pip install bpy)
     blender -b --python examples/default_scene.py -- [--out out]    # Blender itself
@@ -99,7 +100,7 @@ def main(argv=None):
     s.p0 = 10.0
     s.fd_step = 0.5
     s.spp = args.spp
-    s.estimators = {"FD", "INTERIOR", "PATHWARP"}
+    s.estimators = {"FD", "INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"}
     s.output_dir = os.path.abspath(args.out)
     result = bpy.ops.pathwarp.compute_gradient()
     print(f"Path Warp Gradient: {result}, outputs in {s.output_dir}")

@@ -21,7 +21,7 @@ def test_default_scene_example_writes_outputs(tmp_path):
     for f in ("radiance.exr", "grad_fd.exr", "radiance.png", "grad_fd.png", "report.json"):
         assert (out / f).exists(), f
     rep = json.loads((out / "report.json").read_text())
-    assert rep["settings"]["estimators"] == ["FD", "PATHWARP", "INTERIOR"]
+    assert rep["settings"]["estimators"] == ["FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL"]
     assert rep["scene"]["moving_meshes"] == ["Cube"]
     assert rep["blender"]["seconds"]["export"] > 0
     from core import imageio
