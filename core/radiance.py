@@ -1,13 +1,15 @@
-"""Direct lighting at camera-ray hits: Cycles' ``max_bounces = 0`` (DESIGN §2).
+"""Direct lighting at a path vertex (next-event estimation; with ``max_bounces = 0`` this is all
+of Cycles' "direct light only", DESIGN §2).
 
-For a camera ray ``o + t d`` hitting a surface point ``x`` with shading normal ``N`` (both normals
-flipped to face the viewer, as Cycles renders two-sided surfaces):
+At a surface point ``x`` reached along a ray, with shading normal ``N`` (both normals flipped to
+face the incoming ray, as Cycles renders two-sided surfaces):
 
     L = L_e + (ρ/π) [ Σ_point  (P c / 4π) max(0, ⟨N, ω⟩) V(x, z) / |z − x|²
                      + Σ_sun    E c max(0, ⟨N, ω⟩) V(x, ω) ]
 
 with ``ω`` the unit direction to the light and ``V`` the (hard) shadow visibility.  Lights below
-the geometric surface contribute nothing.  Rays that miss see ``background``.
+the geometric surface contribute nothing.  Camera rays that miss see ``background``
+(:mod:`core.paths` traces the rays and sums the vertices).
 """
 from __future__ import annotations
 
@@ -60,17 +62,6 @@ class DirectLighting:
         self.emission = np.array([m.emission for m in scene.materials])
         self.d_albedo = np.array([m.d_albedo for m in scene.materials])
         self.d_emission = np.array([m.d_emission for m in scene.materials])
-
-    def radiance(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """Radiance (N,3) along camera rays ``o + t d``."""
-        hits = self.tracer.intersect(o, d)
-        L = np.empty((len(o), 3))
-        L[:] = self.scene.background
-        if not hits.hit.any():
-            return L
-        sp = surface_points(self.geom, o, d, hits)
-        L[sp.idx] = self.shade(Dual(sp.x), Dual(sp.ng), Dual(sp.ns), sp.prim).v
-        return L
 
     def emitted(self, prim, pk=None) -> Dual:
         m = self.geom.material[prim]
