@@ -115,3 +115,35 @@ def test_nothing_moving_relative_to_anything_skips_boundary_work():
 def test_report_says_what_boundary_does_not_cover():
     r = compute(ANALYTIC_SCENES["shadow_square"]().scene(), estimators=("TOTAL",), spp=2, max_bounces=1)
     assert any("between bounces" in w for w in r.warnings)
+
+
+@pytest.mark.parametrize("k", [1e-4, 1e4])
+def test_scene_scale_does_not_change_the_gradient(k):
+    """Positions, velocities and the camera scaled by k, light power by k²: the same images."""
+    def scaled(s, k):
+        for m in s.meshes:
+            m.vertices = m.vertices * k
+            m.velocity = m.velocity * k
+        s.camera.matrix_world = s.camera.matrix_world.copy()
+        s.camera.matrix_world[:3, 3] *= k
+        for l in s.point_lights:
+            l.position = l.position * k
+            l.power *= k * k
+        return s
+
+    a = ANALYTIC_SCENES["shadow_square"]()
+    est = ("TOTAL", "BOUNDARY", "PATHWARP")
+    ref = compute(a.at(0.0), estimators=est, spp=4, seed=1)
+    got = compute(scaled(a.at(0.0), k), estimators=est, spp=4, seed=1)
+    for name in ("radiance", "grad_total", "grad_boundary", "grad_pathwarp"):
+        scale = np.abs(ref.passes[name]).max()
+        np.testing.assert_allclose(got.passes[name], ref.passes[name], rtol=0, atol=1e-4 * scale, err_msg=name)
+
+
+def test_huge_and_zero_velocities_give_finite_passes():
+    a = ANALYTIC_SCENES["square_occluder"]()
+    s = a.at(0.0)
+    s.meshes[0].velocity = np.array([[1e12, 0, 0], [0, 0, 0], [1e12, 1e12, 0], [0, 0, 0.0]])
+    r = compute(s, estimators=("TOTAL", "PATHWARP"), spp=2)
+    for name, img in r.passes.items():
+        assert np.all(np.isfinite(img)), name
