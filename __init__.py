@@ -7,13 +7,15 @@ package (and its ``core``) can be imported without Blender.
 
 def register():
     from . import ui
-    from .operators import compute
+    from .operators import compute, error_report
     ui.register()
     compute.register()
+    error_report.register()
 
 
 def unregister():
     from . import ui
-    from .operators import compute
+    from .operators import compute, error_report
+    error_report.unregister()
     compute.unregister()
     ui.unregister()

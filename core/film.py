@@ -3,8 +3,8 @@
 The filter of pixel ``j`` is ``h_j(s) = t(s_x − c_jx) t(s_y − c_jy)`` with ``t(d) = max(0, 1 − |d|)``;
 it integrates to 1, so a pixel value is ``I_j = ∫ h_j(s) L(s) ds``.  Samples are stratified over
 the image extended by 1 px on every side (each filter support is covered): ``spp`` samples in
-every cell of the ``(W+2)×(H+2)`` grid, on a jittered ``n×n`` grid when ``spp = n²``, uniformly in
-the cell otherwise.  With density ``spp`` per px², ``I_j ≈ Σ_s h_j(s) L(s) / spp``; the film divides by the weight
+every cell of the ``(W+2)×(H+2)`` grid, jittered on an ``nx × ny = spp`` grid as square as the
+divisors of ``spp`` allow (``n × n`` for ``spp = n²``, ``2 × 4`` for 8, ``1 × p`` for a prime).  With density ``spp`` per px², ``I_j ≈ Σ_s h_j(s) L(s) / spp``; the film divides by the weight
 ``Σ_s h_j(s)`` itself instead of its expectation ``spp`` (:meth:`Film.finish`).
 
 Samples are generated in *tiles* of rows, each with its own seeded generator, so the samples do
@@ -40,6 +40,12 @@ class Film:
         self.tiles = [Tile(i, r, min(r + rows, self.eh)) for i, r in enumerate(range(0, self.eh, rows))]
 
     @property
+    def grid(self):
+        """The jitter grid ``nx × ny = spp`` in each cell, as square as ``spp`` allows."""
+        nx = max(d for d in range(1, int(np.sqrt(self.spp)) + 1) if self.spp % d == 0)
+        return nx, self.spp // nx
+
+    @property
     def n_samples(self) -> int:
         return self.ew * self.eh * self.spp
 
@@ -50,11 +56,10 @@ class Film:
         cy, cx = np.meshgrid(np.arange(tile.row0, tile.row1), np.arange(self.ew), indexing="ij")
         cx = np.repeat(cx.ravel(), self.spp)
         cy = np.repeat(cy.ravel(), self.spp)
-        n = int(round(np.sqrt(self.spp)))
+        nx, ny = self.grid
         u = rng.random((nrow * self.ew * self.spp, 2))
-        if n * n == self.spp:
-            k = np.tile(np.arange(self.spp), nrow * self.ew)
-            u = (np.stack([k % n, k // n], axis=1) + u) / n
+        k = np.tile(np.arange(self.spp), nrow * self.ew)
+        u = (np.stack([k % nx, k // nx], axis=1) + u) / [nx, ny]
         # extended cell (cx, cy) covers image [cx-1, cx] x [cy-1, cy]
         return np.stack([cx - 1.0 + u[:, 0], cy - 1.0 + u[:, 1]], axis=1)
 

@@ -172,7 +172,9 @@ class Scene:
     """The scene at ``p0`` with its derivatives; optionally the ``fd`` states around it.
 
     ``info`` is free-form JSON-able metadata from the exporter (parameter description, velocity
-    error estimate, warnings); the core does not interpret it.
+    error estimate, warnings); the core does not interpret it.  ``fd_extra`` holds more
+    :class:`FDStates` at other steps (e.g. ``h/2``) for the two-step ``fd`` reference of the error
+    report (:mod:`core.errorreport`); the estimators use ``fd_states`` only.
     """
 
     camera: Optional[Camera]
@@ -184,6 +186,7 @@ class Scene:
     p0: float = 0.0
     info: dict = field(default_factory=dict)
     fd_states: Optional[FDStates] = None
+    fd_extra: list = field(default_factory=list)    # more FDStates at other steps (fd reference)
 
     def __post_init__(self):
         self.background = _vec(self.background)
@@ -248,6 +251,16 @@ class Scene:
                     s.validate()
                 except SceneError as e:
                     raise SceneError(f"fd state at {tag}: {e}") from None
+        for k, fd in enumerate(self.fd_extra):
+            if not isinstance(fd, FDStates):
+                raise SceneError(f"fd_extra[{k}] must be FDStates, got {type(fd).__name__}")
+            if not (np.isfinite(fd.h) and fd.h > 0):
+                raise SceneError(f"fd_extra[{k}]: step h must be positive and finite, got {fd.h}")
+            for tag, s in (("p0-h", fd.minus), ("p0+h", fd.plus)):
+                try:
+                    s.validate()
+                except SceneError as e:
+                    raise SceneError(f"fd_extra[{k}] (h = {fd.h}) state at {tag}: {e}") from None
         return self
 
     # ------------------------------------------------------------------ helpers

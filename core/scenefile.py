@@ -4,6 +4,10 @@ Layout: ``format`` (string), ``version`` (int), ``header`` (JSON: scalars, names
 array per field, keyed ``<prefix>mesh/<i>/<field>``, ``<prefix>material/<i>/<field>``, ...  The
 ``fd`` states, when present, are stored the same way under the prefixes ``fd_minus/`` and
 ``fd_plus/``.  Loading validates everything (:meth:`core.scene.Scene.validate`).
+
+Version 2 adds ``Scene.fd_extra`` (more fd states at other steps, for the two-step fd reference
+of the error report) under the prefixes ``fd_extra/<k>/minus/`` and ``fd_extra/<k>/plus/``.  A
+scene without them is still written as version 1, so older cores read it; this core reads both.
 """
 from __future__ import annotations
 
@@ -15,7 +19,8 @@ import numpy as np
 from .scene import (Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight)
 
 FORMAT = "path-warp-gradient scene"
-VERSION = 1
+VERSION = 2
+READS = (1, 2)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
           ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight))
@@ -60,8 +65,13 @@ def save_scene(path, scene: Scene) -> None:
         header["fd"] = {"h": float(scene.fd_states.h),
                         "minus": _pack(scene.fd_states.minus, "fd_minus/", out),
                         "plus": _pack(scene.fd_states.plus, "fd_plus/", out)}
+    if scene.fd_extra:
+        header["fd_extra"] = [{"h": float(fd.h),
+                               "minus": _pack(fd.minus, f"fd_extra/{k}/minus/", out),
+                               "plus": _pack(fd.plus, f"fd_extra/{k}/plus/", out)}
+                              for k, fd in enumerate(scene.fd_extra)]
     out["format"] = np.array(FORMAT)
-    out["version"] = np.array(VERSION)
+    out["version"] = np.array(VERSION if scene.fd_extra else 1)
     out["header"] = np.array(json.dumps(header, default=_json_default))
     np.savez_compressed(path, **out)
 
@@ -99,8 +109,8 @@ def load_scene(path) -> Scene:
         if "format" not in data.files or str(data["format"]) != FORMAT:
             raise SceneError(f"{path}: not a Path Warp Gradient scene file")
         version = int(data["version"])
-        if version != VERSION:
-            raise SceneError(f"{path}: scene file version {version}, this core reads {VERSION}")
+        if version not in READS:
+            raise SceneError(f"{path}: scene file version {version}, this core reads {list(READS)}")
         header = json.loads(str(data["header"]))
         try:
             scene = _unpack(header, data, "")
@@ -108,6 +118,9 @@ def load_scene(path) -> Scene:
                 fd = header["fd"]
                 scene.fd_states = FDStates(fd["h"], _unpack(fd["minus"], data, "fd_minus/"),
                                            _unpack(fd["plus"], data, "fd_plus/"))
+            for k, fd in enumerate(header.get("fd_extra", [])):
+                scene.fd_extra.append(FDStates(fd["h"], _unpack(fd["minus"], data, f"fd_extra/{k}/minus/"),
+                                               _unpack(fd["plus"], data, f"fd_extra/{k}/plus/")))
         except (KeyError, TypeError) as e:
             raise SceneError(f"{path}: malformed scene file ({e})") from None
     return scene.validate()

@@ -22,6 +22,7 @@ def worker_threads():
 
 
 CLASS_NAMES = ("PATHWARP_OT_compute_gradient", "PATHWARP_OT_cancel_compute", "PATHWARP_OT_pick_property",
+               "PATHWARP_OT_error_report",
                "VIEW3D_PT_path_warp", "VIEW3D_PT_path_warp_display", "VIEW3D_PT_path_warp_results",
                "VIEW3D_PT_path_warp_messages", "VIEW3D_PT_path_warp_errors", "IMAGE_PT_path_warp",
                "IMAGE_PT_path_warp_display")

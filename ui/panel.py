@@ -25,6 +25,7 @@ def draw_button_or_progress(layout):
     r = _runner()
     if r is None:
         layout.operator("pathwarp.compute_gradient", icon="RENDER_STILL")
+        layout.operator("pathwarp.error_report", icon="GRAPH")
         return
     row = layout.row(align=True)
     row.progress(factor=float(r.job.fraction),
