@@ -33,8 +33,8 @@ import time
 import numpy as np
 
 from . import paths
-from .dual import Dual, absolute, cross, dot, normalize, param, sqrt
-from .edges import mesh_edges, silhouettes
+from .dual import Dual, cross, dot, normalize, param
+from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
 

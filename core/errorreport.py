@@ -55,6 +55,7 @@ import numpy as np
 from . import pipeline
 from .fd import fd_gradient
 from .scene import FDStates, Scene, SceneError
+from .scenefile import json_default
 
 ROW_KEYS = ("estimator", "spp", "seconds", "rmse", "rel_rmse", "bias")   # the panel's 6 columns
 EXTRA_KEYS = ("seconds_with_radiance", "bias_stderr")
@@ -525,14 +526,6 @@ def plot(report: Report, path: str, title: str = "") -> None:
     fig.savefig(path, format="png")
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
 def _clean(o):
     """NaN/Inf → None (strict JSON)."""
     if isinstance(o, float) and not math.isfinite(o):
@@ -570,7 +563,7 @@ def write(report: Report, out_dir: str, title: str = "") -> dict:
         with open(tmp["csv"], "w", newline="") as f:
             f.write(csv_text(report))
         with open(tmp["json"], "w") as f:
-            json.dump(_clean(doc), f, indent=1, default=_json_default, allow_nan=False)
+            json.dump(_clean(doc), f, indent=1, default=json_default, allow_nan=False)
         for k in ("csv", "json") + (("png",) if png else ()):
             os.replace(tmp[k], paths[k])
         if not png and os.path.exists(paths["png"]):

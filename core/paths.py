@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .divergence import face_divergence
-from .dual import Dual, absolute, dot, param, sqrt
+from .dual import absolute, dot, param, sqrt
 from .radiance import INV_PI, SurfacePoints, surface_points
 from .surface import surface_vertex
 

@@ -72,11 +72,12 @@ def save_scene(path, scene: Scene) -> None:
                               for k, fd in enumerate(scene.fd_extra)]
     out["format"] = np.array(FORMAT)
     out["version"] = np.array(VERSION if scene.fd_extra else 1)
-    out["header"] = np.array(json.dumps(header, default=_json_default))
+    out["header"] = np.array(json.dumps(header, default=json_default))
     np.savez_compressed(path, **out)
 
 
-def _json_default(o):
+def json_default(o):
+    """``json.dumps`` fallback for numpy scalars and arrays."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):

@@ -253,14 +253,29 @@ def show_in_image_editors(context, pass_name):
 
 class Runner:
     """An interactive run: the worker :class:`Job` plus the main-thread side.  :meth:`step` is
-    what the modal operator calls on each timer tick (tests call it by hand)."""
+    what the modal operator calls on each timer tick (tests call it by hand).  Subclasses (the
+    error report) change what the worker does (:meth:`work`) and how it comes back
+    (:meth:`bring_back`), and the words."""
+
+    label = "Path Warp"
+    cancelled = "Path Warp: cancelled; the scene is unchanged"
+    cannot_write = "Path Warp: cannot write the outputs"
+    warning_level = "WARNING"
 
     def __init__(self, context, prep: Prepared):
         self.prep = prep
         self.scene_name = context.scene.name
-        self.job = Job(lambda progress, cancel: core_compute(prep, progress, cancel), CANCEL.is_set)
+        self.job = Job(lambda progress, cancel: self.work(prep, progress, cancel), CANCEL.is_set)
         self.messages = []        # (level, text) for the operator to report
         self.last_shown = None
+
+    def work(self, prep, progress, cancel):
+        """In the worker thread, no bpy."""
+        return core_compute(prep, progress, cancel)
+
+    def bring_back(self, context, s, result) -> tuple:
+        """On the main thread: ``(warnings, summary)``."""
+        return finish(context, s, self.prep, result)
 
     def start(self):
         ACTIVE["runner"] = self
@@ -270,14 +285,14 @@ class Runner:
     def status_text(self) -> str:
         n = 20
         k = int(round(self.job.fraction * n))
-        return (f"Path Warp {100 * self.job.fraction:3.0f}%  [{'#' * k}{'·' * (n - k)}]  "
+        return (f"{self.label} {100 * self.job.fraction:3.0f}%  [{'#' * k}{'·' * (n - k)}]  "
                 f"{self.job.message}  ({self.job.seconds:.1f} s)   Esc: cancel")
 
     def step(self, context) -> str:
         """Drain the queue; on completion bring the result back.  Returns ``RUNNING``,
         ``FINISHED``, ``CANCELLED`` or ``ERROR`` (messages in :attr:`messages`)."""
         st = self.job.poll()
-        if st == "running":
+        if st in ("running", "new"):
             shown = (round(self.job.fraction, 3), self.job.message)
             if shown != self.last_shown:
                 self.last_shown = shown
@@ -285,7 +300,7 @@ class Runner:
             return "RUNNING"
         self.end()
         if st == "cancelled":
-            self.messages.append(("WARNING", "Path Warp: cancelled; the scene is unchanged"))
+            self.messages.append(("WARNING", self.cancelled))
             return "CANCELLED"
         if st == "error":
             e = self.job.error
@@ -293,18 +308,18 @@ class Runner:
                 self.messages.append(("ERROR", str(e)))
             else:
                 print(self.job.traceback)
-                self.messages.append(("ERROR", f"Path Warp failed: {type(e).__name__}: {e}"))
+                self.messages.append(("ERROR", f"{self.label} failed: {type(e).__name__}: {e}"))
             return "ERROR"
         scene = bpy.data.scenes.get(self.scene_name)
         if scene is None or not hasattr(scene, "path_warp"):
             self.messages.append(("ERROR", f"Path Warp: scene '{self.scene_name}' is gone"))
             return "ERROR"
         try:
-            warnings, summary = finish(context, scene.path_warp, self.prep, self.job.result)
+            warnings, summary = self.bring_back(context, scene.path_warp, self.job.result)
         except OSError as e:
-            self.messages.append(("ERROR", f"Path Warp: cannot write the outputs: {e}"))
+            self.messages.append(("ERROR", f"{self.cannot_write}: {e}"))
             return "ERROR"
-        self.messages += [("WARNING", w) for w in warnings] + [("INFO", summary)]
+        self.messages += [(self.warning_level, w) for w in warnings] + [("INFO", summary)]
         return "FINISHED"
 
     def end(self):
@@ -337,15 +352,76 @@ def _set_status(context, text):
         ws.status_text_set(text)
 
 
-class PATHWARP_OT_compute_gradient(bpy.types.Operator):
+class ModalRun:
+    """The window side of a run, shared by the compute and error-report operators: export now,
+    run the core in a worker thread, poll it from a timer, let every other event through, Esc
+    cancels.  Without a window (background, scripts) ``invoke`` is ``execute``.  The operator
+    supplies ``start_runner(context) → Runner``."""
+
+    _timer = None
+    _runner = None
+    poll_seconds = 0.1
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            runner = self.start_runner(context)
+        except (export.ExportError, cs.SceneError, ValueError, RuntimeError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        except Cancelled:
+            self.report({"WARNING"}, Runner.cancelled)
+            return {"CANCELLED"}
+        self._runner = runner
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(self.poll_seconds, window=context.window)
+        wm.modal_handler_add(self)
+        _set_status(context, runner.status_text())
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        runner = self._runner
+        if runner is None:
+            self._cleanup(context)
+            return {"CANCELLED"}
+        if event.type == "ESC" and event.value == "PRESS":
+            runner.job.cancel()
+            _set_status(context, f"{runner.label}: cancelling…")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":           # the interface stays alive: every other event passes
+            return {"PASS_THROUGH"}
+        st = runner.step(context)
+        if st == "RUNNING":
+            _set_status(context, runner.status_text())
+            return {"PASS_THROUGH"}
+        self._cleanup(context)
+        for level, text in runner.messages:
+            self.report({level}, text)
+        return {"FINISHED"} if st == "FINISHED" else {"CANCELLED"}
+
+    def cancel(self, context):
+        """Blender ends the operator (window closed, file loaded): stop the worker."""
+        if self._runner is not None:
+            self._runner.job.cancel()
+            self._runner.job.join(5.0)
+            self._runner.end()
+        self._cleanup(context)
+
+    def _cleanup(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        self._runner = None
+        _set_status(context, None)
+
+
+class PATHWARP_OT_compute_gradient(ModalRun, bpy.types.Operator):
     """Export the scene and dH/dp, compute the image derivative dI/dp, bring the images back"""
 
     bl_idname = "pathwarp.compute_gradient"
     bl_label = "Compute Path Warp Gradient"
     bl_options = {"REGISTER"}  # no UNDO: the user's undo history is left alone
-
-    _timer = None
-    _runner = None
 
     @classmethod
     def poll(cls, context):
@@ -377,59 +453,8 @@ class PATHWARP_OT_compute_gradient(bpy.types.Operator):
         self.report({"INFO"}, summary)
         return {"FINISHED"}
 
-    def invoke(self, context, event):
-        """With a window: export now, compute in a worker thread, poll it from a timer."""
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        try:
-            runner = start_job(context, context.scene.path_warp)
-        except (export.ExportError, cs.SceneError, ValueError, RuntimeError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        except Cancelled:
-            self.report({"WARNING"}, "Path Warp: cancelled; the scene is unchanged")
-            return {"CANCELLED"}
-        self._runner = runner
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
-        _set_status(context, runner.status_text())
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        runner = self._runner
-        if runner is None:
-            self._cleanup(context)
-            return {"CANCELLED"}
-        if event.type == "ESC" and event.value == "PRESS":
-            runner.job.cancel()
-            _set_status(context, "Path Warp: cancelling…")
-            return {"RUNNING_MODAL"}
-        if event.type != "TIMER":           # the interface stays alive: every other event passes
-            return {"PASS_THROUGH"}
-        st = runner.step(context)
-        if st == "RUNNING":
-            _set_status(context, runner.status_text())
-            return {"PASS_THROUGH"}
-        self._cleanup(context)
-        for level, text in runner.messages:
-            self.report({level}, text)
-        return {"FINISHED"} if st == "FINISHED" else {"CANCELLED"}
-
-    def cancel(self, context):
-        """Blender ends the operator (window closed, file loaded): stop the worker."""
-        if self._runner is not None:
-            self._runner.job.cancel()
-            self._runner.job.join(5.0)
-            self._runner.end()
-        self._cleanup(context)
-
-    def _cleanup(self, context):
-        if self._timer is not None:
-            context.window_manager.event_timer_remove(self._timer)
-            self._timer = None
-        self._runner = None
-        _set_status(context, None)
+    def start_runner(self, context):
+        return start_job(context, context.scene.path_warp)
 
 
 class PATHWARP_OT_cancel_compute(bpy.types.Operator):

@@ -29,7 +29,6 @@ e.g. 2,4,8,16; or "4,8,16" or "4..64"), ``reference_spp`` (0 = 16 × the largest
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -42,7 +41,6 @@ from ..core import scene as cs
 from ..core.render import Cancelled
 from ..ui import images, preferences
 from . import compute, export, parameter, state
-from .worker import Job
 
 IMAGE_NAME = images.PREFIX + "error_report"      # "PathWarp error_report"
 
@@ -208,7 +206,7 @@ def finish(context, s, prep: Prepared, rep: er.Report) -> tuple:
     doc["error_report"] = {"rows": rep.panel_rows(), "reference": rep.reference.to_dict(),
                            "equal_error_speedup": rep.summary, "notes": rep.notes,
                            "files": paths, "image": IMAGE_NAME if paths["png"] else None}
-    s.report_json = json.dumps(er._clean(doc), default=er._json_default)
+    s.report_json = json.dumps(er._clean(doc), default=er.json_default)
     sp = ", ".join(f"{e} {v['speedup']:.3g}x" for e, v in rep.summary.items())
     base = next(iter(rep.summary.values()))["baseline"] if rep.summary else ""
     summary = (f"Path Warp error report: {len(rep.rows)} rows, reference {rep.reference.kind}, "
@@ -226,60 +224,20 @@ def run(context, s, spp_series="", reference_spp=0, reference_method="AUTO", pro
     return rep, warnings, summary
 
 
-class Runner:
-    """An interactive error report: the worker :class:`Job` plus the main-thread side, with the
-    interface of :class:`compute.Runner` (``job``, ``status_text``, ``step``, ``end``) so the panel
-    and ``pathwarp.cancel_compute`` treat it like a compute run."""
+class Runner(compute.Runner):
+    """An interactive error report: a :class:`compute.Runner` whose worker runs the report, so
+    the panel's progress bar and ``pathwarp.cancel_compute`` treat it like a compute run."""
 
-    def __init__(self, context, prep: Prepared):
-        self.prep = prep
-        self.scene_name = context.scene.name
-        self.job = Job(lambda progress, cancel: core_report(prep, progress, cancel), compute.CANCEL.is_set)
-        self.messages = []
+    label = "Path Warp error report"
+    cancelled = "Path Warp error report: cancelled; nothing written"
+    cannot_write = "Path Warp: cannot write the error report"
+    warning_level = "INFO"
 
-    def start(self):
-        compute.ACTIVE["runner"] = self
-        self.job.start()
-        return self
+    def work(self, prep, progress, cancel):
+        return core_report(prep, progress, cancel)
 
-    def status_text(self) -> str:
-        n = 20
-        k = int(round(self.job.fraction * n))
-        return (f"Path Warp error report {100 * self.job.fraction:3.0f}%  [{'#' * k}{'·' * (n - k)}]  "
-                f"{self.job.message}  ({self.job.seconds:.1f} s)   Esc: cancel")
-
-    def step(self, context) -> str:
-        st = self.job.poll()
-        if st in ("running", "new"):
-            return "RUNNING"
-        self.end()
-        if st == "cancelled":
-            self.messages.append(("WARNING", "Path Warp error report: cancelled; nothing written"))
-            return "CANCELLED"
-        if st == "error":
-            e = self.job.error
-            if isinstance(e, (export.ExportError, cs.SceneError, ValueError)):
-                self.messages.append(("ERROR", str(e)))
-            else:
-                print(self.job.traceback)
-                self.messages.append(("ERROR", f"Path Warp error report failed: {type(e).__name__}: {e}"))
-            return "ERROR"
-        scene = bpy.data.scenes.get(self.scene_name)
-        if scene is None or not hasattr(scene, "path_warp"):
-            self.messages.append(("ERROR", f"Path Warp: scene '{self.scene_name}' is gone"))
-            return "ERROR"
-        try:
-            warnings, summary = finish(context, scene.path_warp, self.prep, self.job.result)
-        except OSError as e:
-            self.messages.append(("ERROR", f"Path Warp: cannot write the error report: {e}"))
-            return "ERROR"
-        self.messages += [("INFO", w) for w in warnings] + [("INFO", summary)]
-        return "FINISHED"
-
-    def end(self):
-        if compute.ACTIVE["runner"] is self:
-            compute.ACTIVE["runner"] = None
-        compute.CANCEL.clear()
+    def bring_back(self, context, s, result) -> tuple:
+        return finish(context, s, self.prep, result)
 
 
 def start_job(context, s, spp_series="", reference_spp=0, reference_method="AUTO") -> Runner:
@@ -289,13 +247,7 @@ def start_job(context, s, spp_series="", reference_spp=0, reference_method="AUTO
     return Runner(context, prepare(context, s, spp_series, reference_spp, reference_method)).start()
 
 
-def _set_status(context, text):
-    ws = getattr(context, "workspace", None)
-    if ws is not None:
-        ws.status_text_set(text)
-
-
-class PATHWARP_OT_error_report(bpy.types.Operator):
+class PATHWARP_OT_error_report(compute.ModalRun, bpy.types.Operator):
     """Error against run time of the chosen estimators (RMSE, relative RMSE, bias) against a
     high-sample fd reference; CSV, JSON and a log-log plot into the output folder"""
 
@@ -316,8 +268,7 @@ class PATHWARP_OT_error_report(bpy.types.Operator):
                ("RICHARDSON", "Richardson", "fd at fd_step and fd_step/2, Richardson-extrapolated "
                                             "(removes O(h²), amplifies noise)")))
 
-    _timer = None
-    _runner = None
+    poll_seconds = 0.2
 
     @classmethod
     def poll(cls, context):
@@ -348,60 +299,8 @@ class PATHWARP_OT_error_report(bpy.types.Operator):
         self.report({"INFO"}, summary)
         return {"FINISHED"}
 
-    def invoke(self, context, event):
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        try:
-            runner = start_job(context, context.scene.path_warp, *self._args())
-        except (export.ExportError, cs.SceneError, ValueError, RuntimeError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        except Cancelled:
-            self.report({"WARNING"}, "Path Warp error report: cancelled; nothing written")
-            return {"CANCELLED"}
-        self._runner = runner
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.2, window=context.window)
-        wm.modal_handler_add(self)
-        _set_status(context, runner.status_text())
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        runner = self._runner
-        if runner is None:
-            self._cleanup(context)
-            return {"CANCELLED"}
-        if event.type == "ESC" and event.value == "PRESS":
-            runner.job.cancel()
-            _set_status(context, "Path Warp error report: cancelling…")
-            return {"RUNNING_MODAL"}
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
-        st = runner.step(context)
-        if st == "RUNNING":
-            _set_status(context, runner.status_text())
-            for area in getattr(context.screen, "areas", ()):
-                if area.type == "VIEW_3D":
-                    area.tag_redraw()
-            return {"PASS_THROUGH"}
-        self._cleanup(context)
-        for level, text in runner.messages:
-            self.report({level}, text)
-        return {"FINISHED"} if st == "FINISHED" else {"CANCELLED"}
-
-    def cancel(self, context):
-        if self._runner is not None:
-            self._runner.job.cancel()
-            self._runner.job.join(5.0)
-            self._runner.end()
-        self._cleanup(context)
-
-    def _cleanup(self, context):
-        if self._timer is not None:
-            context.window_manager.event_timer_remove(self._timer)
-            self._timer = None
-        self._runner = None
-        _set_status(context, None)
+    def start_runner(self, context):
+        return start_job(context, context.scene.path_warp, *self._args())
 
 
 CLASSES = (PATHWARP_OT_error_report,)

@@ -334,8 +334,6 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None) -
         if bg is None:
             bg = _rgb(world.color)
         state.background = bg   # the core warns that it lights nothing
-    mat_cache = {}
-
     def material_name(m):
         if m is None:
             if DEFAULT_MATERIAL not in state.materials:

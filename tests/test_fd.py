@@ -4,10 +4,9 @@ import time
 import numpy as np
 import pytest
 
-from core.analytic import moving_square, polygon_flux
+from core.analytic import moving_square
 from core.camera import PinholeCamera
 from core.fd import fd_gradient
-from core.scene import Camera
 
 SPPS = (16, 64, 256, 1024)
 

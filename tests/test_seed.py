@@ -11,7 +11,6 @@ from core.fd import fd_gradient
 from core.geometry import Geometry
 from core.passes import render_passes
 from core.pipeline import compute
-from core.radiance import surface_points
 from core.render import SceneState
 from core.scene import Camera, Material, Mesh, PointLight, Scene
 from core.surface import surface_vertex
