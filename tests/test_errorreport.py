@@ -3,6 +3,7 @@
 Real renders of the analytic scenes (32×32) against their exact ``dI/dp``; the fd reference against
 the exact one; the files and the command line; the missing-matplotlib path in a subprocess."""
 import csv
+import importlib.util
 import json
 import os
 import subprocess
@@ -140,10 +141,14 @@ def test_auto_reference_prefers_exact_and_errors_clearly():
 def test_files_exist_and_agree(square_x_report, tmp_path):
     *_, rep = square_x_report
     paths = er.write(rep, str(tmp_path / "out"))
-    assert sorted(os.listdir(tmp_path / "out")) == ["error_report.csv", "error_report.json", "error_report.png"]
-    with open(paths["png"], "rb") as f:
-        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     doc = json.load(open(paths["json"]))
+    if importlib.util.find_spec("matplotlib") is None:      # optional: no plot, and a note says so
+        assert sorted(os.listdir(tmp_path / "out")) == ["error_report.csv", "error_report.json"]
+        assert "matplotlib" in json.dumps(doc)
+    else:
+        assert sorted(os.listdir(tmp_path / "out")) == ["error_report.csv", "error_report.json", "error_report.png"]
+        with open(paths["png"], "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     with open(paths["csv"]) as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == len(doc["rows"]) == 6
@@ -151,7 +156,8 @@ def test_files_exist_and_agree(square_x_report, tmp_path):
         assert c["estimator"] == j["estimator"] and int(c["spp"]) == j["spp"]
         for k in ("seconds", "rmse", "rel_rmse", "bias", "seconds_with_radiance", "bias_stderr"):
             assert float(c[k]) == j[k]                      # repr floats: exactly the same numbers
-    assert doc["reference"]["kind"] == "exact" and doc["plot"] == "error_report.png"
+    assert doc["reference"]["kind"] == "exact"
+    assert doc["plot"] == (None if importlib.util.find_spec("matplotlib") is None else "error_report.png")
     assert doc["settings"]["estimators"] == ["FD", "INTERIOR"]
     assert list(rep.panel_rows()[0]) == list(er.ROW_KEYS)
     sp = doc["equal_error_speedup"]["INTERIOR"]
