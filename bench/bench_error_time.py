@@ -4,9 +4,9 @@ Two scenes:
 
 * the embedded default scene (``examples/default_scene.py``: a cube keyframed over a floor under a
   point light, 160×120, p = frame, p0 = 10, fd_step 0.5), built through bpy and exported by the
-  error-report operator's own exporter (states at p0 ± 0.5 for FD, p0 ± 0.25 and p0 ± 0.125 for
+  error-report operator's own exporter (states at p0 ± 0.5 for FD, p0 ± 0.05 and p0 ± 0.025 for
   the reference); reference: high-spp fd at the two small steps (auto: finer or Richardson), its
-  own error |fd(0.25) − fd(0.125)|;
+  own error |fd(0.05) − fd(0.025)|;
 * one analytic scene (``--analytic``, default ``square_occluder``: a black square moving over an
   emitter, where only the boundary term is non-zero); reference: exact.
 
@@ -22,7 +22,7 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-REFERENCE_STEP = 0.25     # frames: the cube's edges move ~0.75 px over ±0.25 (fd_step 0.5: ~1.5 px)
+REFERENCE_STEP = 0.05     # frames: the cube's edges move ~0.15 px over ±0.05 (fd_step 0.5: ~1.5 px)
 REPO = os.path.dirname(HERE)
 sys.path.insert(0, REPO)
 
@@ -33,7 +33,7 @@ from core.scene import FDStates  # noqa: E402
 
 
 def default_scene(cache):
-    """The default scene exported with the states at p0 ± 0.5 and p0 ± 0.25 (cached as .npz)."""
+    """The default scene exported with the states at p0 ± 0.5, ± 0.05 and ± 0.025 (cached as .npz)."""
     from core.scenefile import load_scene, save_scene
     if os.path.exists(cache):
         return load_scene(cache)
