@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import vec
 from .dual import absolute, dot, matvec_rows, param, sqrt
 from .scene import Camera
 
@@ -72,7 +73,7 @@ class PinholeCamera:
         q[:, 1] = (self.cy - s[:, 1]) / self.fy
         q[:, 2] = -1.0
         d = q @ self.R.T
-        return d / np.linalg.norm(d, axis=1, keepdims=True)
+        return d / vec.norm(d)[:, None]
 
     # ----------------------------------------------------------------- projection
     def to_camera(self, X: np.ndarray) -> np.ndarray:

@@ -147,8 +147,18 @@ def lift(x) -> Dual:
 
 
 def dot(a, b) -> Dual:
-    """``⟨a, b⟩`` over the last axis."""
-    return (lift(a) * b).sum(-1)
+    """``⟨a, b⟩`` over the last axis (einsum: several times faster than a sum of products)."""
+    a, b = lift(a), lift(b)
+    v = np.einsum("...i,...i->...", a.v, b.v)
+    d = None
+    if a.d is not None:
+        d = np.einsum("k...i,...i->k...", a.d, b.v)
+    if b.d is not None:
+        db = np.einsum("...i,k...i->k...", a.v, b.d)
+        d = db if d is None else d + db
+    if d is not None and d.shape[1:] != v.shape:
+        d = np.broadcast_to(d, d.shape[:1] + v.shape)
+    return Dual(v, d)
 
 
 def cross(a, b) -> Dual:

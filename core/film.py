@@ -17,10 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def tent(d):
-    return np.maximum(0.0, 1.0 - np.abs(d))
-
-
 @dataclass(frozen=True)
 class Tile:
     index: int
@@ -79,22 +75,21 @@ class Film:
         """The 2×2 pixels each sample touches: flat indices into :meth:`new_image` and weights.
 
         Returns ``(idx (N,4), w (N,4), gx (N,4), gy (N,4))`` with ``w = h_j(s)`` and
-        ``(gx, gy) = ∇_s h_j(s)``.
+        ``(gx, gy) = ∇_s h_j(s)``.  With ``f = s − c_left`` in [0, 1) the left/right tents are
+        ``1 − f`` and ``f`` with slopes −1 and +1 (likewise in y), in the order
+        (left, top), (right, top), (left, bottom), (right, bottom).
         """
-        c0x = np.floor(s[:, 0] - 0.5).astype(np.int64)   # left pixel whose centre is ≤ s_x
-        c0y = np.floor(s[:, 1] - 0.5).astype(np.int64)
-        idx, w, gx, gy = [], [], [], []
-        for oy in (0, 1):
-            for ox in (0, 1):
-                px, py = c0x + ox, c0y + oy
-                dx = s[:, 0] - (px + 0.5)
-                dy = s[:, 1] - (py + 0.5)
-                tx, ty = tent(dx), tent(dy)
-                idx.append((py + 2) * self.stride + (px + 2))
-                w.append(tx * ty)
-                gx.append(-np.sign(dx) * (np.abs(dx) < 1) * ty)
-                gy.append(-np.sign(dy) * (np.abs(dy) < 1) * tx)
-        return (np.stack(idx, 1), np.stack(w, 1), np.stack(gx, 1), np.stack(gy, 1))
+        c0x = np.floor(s[:, 0] - 0.5)                 # left pixel whose centre is ≤ s_x
+        c0y = np.floor(s[:, 1] - 0.5)
+        fx = (s[:, 0] - 0.5 - c0x)[:, None]
+        fy = (s[:, 1] - 0.5 - c0y)[:, None]
+        wx = np.concatenate([1 - fx, fx, 1 - fx, fx], axis=1)
+        wy = np.concatenate([1 - fy, 1 - fy, fy, fy], axis=1)
+        sx = np.array([-1.0, 1.0, -1.0, 1.0])
+        sy = np.array([-1.0, -1.0, 1.0, 1.0])
+        base = (c0y.astype(np.int64) + 2) * self.stride + (c0x.astype(np.int64) + 2)
+        idx = base[:, None] + np.array([0, 1, self.stride, self.stride + 1])
+        return idx, wx * wy, sx * wy, wx * sy
 
     def splat(self, acc: np.ndarray, idx: np.ndarray, weight: np.ndarray, value: np.ndarray,
               offset: int = 0) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import vec
 from .scene import Scene
 
 
@@ -69,8 +70,8 @@ class Geometry:
         """Barycentric ``(b0, b1, b2)`` of points ``X`` (on the planes of triangles ``prim``)."""
         a, b, c = self.corners(prim)
         e1, e2, w = b - a, c - a, X - a
-        d11 = np.sum(e1 * e1, 1); d12 = np.sum(e1 * e2, 1); d22 = np.sum(e2 * e2, 1)
-        w1 = np.sum(w * e1, 1); w2 = np.sum(w * e2, 1)
+        d11, d12, d22 = vec.dot(e1, e1), vec.dot(e1, e2), vec.dot(e2, e2)
+        w1, w2 = vec.dot(w, e1), vec.dot(w, e2)
         den = d11 * d22 - d12 * d12
         b1 = (d22 * w1 - d12 * w2) / den
         b2 = (d11 * w2 - d12 * w1) / den
@@ -78,4 +79,4 @@ class Geometry:
 
     def shading_normal(self, prim: np.ndarray, bary: np.ndarray) -> np.ndarray:
         n = np.einsum("nk,nkd->nd", bary, self.corner_normals[prim])
-        return n / np.linalg.norm(n, axis=1, keepdims=True)
+        return n / vec.norm(n)[:, None]

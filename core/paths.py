@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .divergence import face_divergence
-from .dual import absolute, dot, param, sqrt
+from .dual import Dual, absolute, dot, param, sqrt
 from .radiance import INV_PI, SurfacePoints, surface_points
-from .surface import surface_vertex
+from .surface import SurfaceVertex, surface_vertex
 
 
 @dataclass
@@ -120,6 +120,8 @@ def jacobian_rates(state, verts, svs):
 
 
 def path_radiance(state, verts, n) -> np.ndarray:
-    """Plain radiance (N,3) of traced paths (no tangents); zero for rays that missed."""
-    svs = dual_vertices(state, verts, lambda i: None)
+    """Plain radiance (N,3) of traced paths (no tangents); zero for rays that missed.  The
+    traced values are the vertices: no dual work, no surface frames."""
+    svs = [SurfaceVertex(Dual(v.sp.x), Dual(v.sp.ng), Dual(v.sp.ns), None, None, None, None, None)
+           for v in verts]
     return sum(to_samples(n, v, C.v) for v, C in zip(verts, contributions(state, verts, svs, None)))

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vec
 from .dual import Dual, dot, param, sqrt, where
 from .geometry import Geometry
 from .scene import Scene
@@ -44,7 +45,7 @@ def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
     bary = geom.barycentric(prim, x)
     ng = geom.face_normal[prim]
     ns = geom.shading_normal(prim, bary)
-    flip = np.where(np.sum(ng * d[idx], axis=1) > 0, -1.0, 1.0)[:, None]
+    flip = np.where(vec.dot(ng, d[idx]) > 0, -1.0, 1.0)[:, None]
     return SurfacePoints(idx, prim, x, bary, ng * flip, ns * flip)
 
 
@@ -82,7 +83,7 @@ class DirectLighting:
             r2 = dot(to, to)
             w = to / sqrt(r2).col()
             cos = dot(ns, w)
-            ok = (cos.v > 0) & (np.sum(ng.v * w.v, axis=1) > 0) & (r2.v > self.tracer.offset ** 2)
+            ok = (cos.v > 0) & (vec.dot(ng.v, w.v) > 0) & (r2.v > self.tracer.offset ** 2)
             if ok.any():
                 r = np.sqrt(r2.v[ok])
                 ok[ok] = ~self.tracer.occluded(origin[ok], w.v[ok], r - 2 * self.tracer.offset)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vec
 from .geometry import Geometry
 
 #: Self-intersection offset as a fraction of the scene's length scale (float32 has 6e-8).
@@ -60,8 +61,8 @@ class Tracer:
         if h.any():
             a = self.geom.vertices[self.geom.triangles[prim[h], 0]]
             nf = self.geom.face_normal[prim[h]]
-            den = np.sum(d[h] * nf, axis=1)
-            t_h = np.sum((a - o[h]) * nf, axis=1) / np.where(den == 0, 1e-300, den)
+            den = vec.dot(d[h], nf)
+            t_h = vec.dot(a - o[h], nf) / np.where(den == 0, 1e-300, den)
             t[h] = np.maximum(t_h, 0.0)
         return Hits(prim, t)
 
