@@ -110,6 +110,7 @@ def test_dpi_dA_matches_projected_area(rng):
     eps = 1e-5
     tri = np.array([x0, x0 + eps * t1, x0 + eps * t2])
     s, _ = c.project(tri)
-    img_area = 0.5 * abs(np.cross(s[1] - s[0], s[2] - s[0]))
+    e1, e2 = s[1] - s[0], s[2] - s[0]
+    img_area = 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0])
     surf_area = 0.5 * eps * eps
     assert c.dpi_dA(x0[None], n[None])[0] == pytest.approx(img_area / surf_area, rel=1e-4)
