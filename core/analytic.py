@@ -22,7 +22,7 @@ import numpy as np
 
 from .camera import PinholeCamera
 from .film import Film
-from .scene import Camera, FDStates, Material, Mesh, PointLight, Scene
+from .scene import Camera, FDStates, Material, Mesh, PointLight, Scene, SunLight
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 _GL_X = 0.5 * (_GL_X + 1.0)
@@ -165,15 +165,19 @@ def moving_square(kind: str = "x", width: int = 32, height: int = 32) -> Analyti
     return AnalyticScene(f"square_{kind}", at, p0, exact, what)
 
 
-def shadow_square(width: int = 32, height: int = 32) -> AnalyticScene:
-    """A black square occluder moving parallel to a diffuse floor under a point light, out of
-    the camera's view: only its shadow moves (shadow-edge term only).
+def shadow_square(width: int = 32, height: int = 32, light: str = "point") -> AnalyticScene:
+    """A black square occluder moving parallel to a diffuse floor under a point light (or a
+    sun), out of the camera's view: only its shadow moves (shadow-edge term only).
 
-    The shadow is the occluder's central projection from the light onto the floor, scaled by
-    ``λ = z_l / (z_l − z_o)`` and moving with ``λ V``; so ``dI_j/dp = −∮ h_j L_lit ⟨u, n⟩ dl``
-    along the shadow's projected outline, ``L_lit = (ρ/π)(P/4π) cos θ / r²``.
+    Point light: the shadow is the occluder's central projection from the light onto the floor,
+    scaled by ``λ = z_l / (z_l − z_o)`` and moving with ``λ V``; so
+    ``dI_j/dp = −∮ h_j L_lit ⟨u, n⟩ dl`` along the shadow's projected outline,
+    ``L_lit = (ρ/π)(P/4π) cos θ / r²``.  Sun of direction ``d``: the parallel projection
+    ``x + d (−z_o/d_z)``, moving with ``V``, and the constant ``L_lit = (ρ/π) E cos θ``.
     """
     rho, P = np.array([0.8, 0.6, 0.4]), 300.0
+    sun_d = np.array([0.15, 0.05, -1.0]); sun_d /= np.linalg.norm(sun_d)
+    E_sun = 3.0
     zl = np.array([0.2, 0.1, 4.0])
     zo = 1.5
     c, s_ = np.cos(0.3), np.sin(0.3)
@@ -195,13 +199,19 @@ def shadow_square(width: int = 32, height: int = 32) -> AnalyticScene:
     def at(p):
         floor = Mesh("Floor", [[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], [[0, 1, 2], [0, 2, 3]])
         occ = Mesh("Occluder", X0 + (p - p0) * V, [[0, 1, 2], [0, 2, 3]], material=[1, 1], velocity=V)
+        lights = {"point_lights": [PointLight("Light", zl, P)]} if light == "point" else \
+            {"sun_lights": [SunLight("Sun", sun_d, E_sun)]}
         return Scene(camera(), [floor, occ], [Material("floor", albedo=rho), Material("black", albedo=np.zeros(3))],
-                     [PointLight("Light", zl, P)], p0=p)
+                     p0=p, **lights)
 
     def exact():
+        cam = PinholeCamera(camera())
+        if light == "sun":
+            S = X0 + sun_d * (-zo / sun_d[2])
+            L = (rho / np.pi) * E_sun * -sun_d[2]
+            return -polygon_flux(cam, S, V, lambda x: np.broadcast_to(L, (len(x), 3)))
         lam = zl[2] / (zl[2] - zo)
         S = zl + (X0 - zl) * lam
-        cam = PinholeCamera(camera())
 
         def L_lit(x):
             to = zl - x
@@ -210,9 +220,11 @@ def shadow_square(width: int = 32, height: int = 32) -> AnalyticScene:
 
         return -polygon_flux(cam, S, lam * V, L_lit)
 
-    return AnalyticScene("shadow_square", at, p0, exact,
-                         "square occluder moving over a lit floor, out of view (shadow-edge term only)")
+    return AnalyticScene("shadow_square" if light == "point" else "sun_shadow_square", at, p0, exact,
+                         f"square occluder moving over a floor lit by a {light} light, out of view "
+                         "(shadow-edge term only)")
 
 
 ANALYTIC_SCENES = {f"square_{k}": (lambda k=k: moving_square(k)) for k in SQUARE_KINDS}
 ANALYTIC_SCENES["shadow_square"] = shadow_square
+ANALYTIC_SCENES["sun_shadow_square"] = lambda: shadow_square(light="sun")

@@ -34,7 +34,7 @@ def _series(name, spps=SPPS, seed=3):
 BOUNDARY_ONLY = [k for k, (emitter, _, _) in SQUARE_KINDS.items() if not emitter] + ["shadow"]
 
 
-@pytest.mark.parametrize("name", [f"square_{k}" for k in SQUARE_KINDS] + ["shadow_square"])
+@pytest.mark.parametrize("name", [f"square_{k}" for k in SQUARE_KINDS] + ["shadow_square", "sun_shadow_square"])
 def test_total_converges_to_the_exact_gradient(name, capsys):
     a, exact, rows = _series(name)
     with capsys.disabled():
@@ -55,7 +55,8 @@ def test_total_converges_to_the_exact_gradient(name, capsys):
 def test_boundary_alone_matches_the_exact_boundary_part():
     # the camera-moving case splits differently: the background's interior part cancels the
     # u_b part of the boundary term, so there only the total is exact
-    for name in ("square_occluder", "square_occluder_rotate", "square_occluder_depth", "shadow_square"):
+    for name in ("square_occluder", "square_occluder_rotate", "square_occluder_depth", "shadow_square",
+                 "sun_shadow_square"):
         a = ANALYTIC_SCENES[name]()
         r = compute(a.scene(), estimators=("BOUNDARY",), spp=64, seed=5)
         assert _rel(r.passes["grad_boundary"], a.exact()) < 0.02, name
