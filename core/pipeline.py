@@ -115,8 +115,8 @@ def compute(scene: Scene, *, estimators=("FD",), spp: int = 16, seed: int = 0, m
         images.update({k: np.zeros((H, W, 3)) for k in wanted})
     elif wanted:
         if not moves["meshes"] and not moves["camera"]:
-            left_out.append("geometric terms (ṡ, J̇, |dπ/dA|'): no mesh and no camera moves; "
-                            "the gradient is the shading term alone")
+            left_out.append("geometric terms: no mesh and no camera moves, so ṡ, J̇ and d log|dπ/dA|"
+                            " are exactly 0 and the gradient is the shading term alone")
         images = render_passes(state, spp, seed, wanted, threads, cancel, max_bounces)
     else:
         images = {"radiance": state.render(spp, seed, threads, cancel, max_bounces)}
