@@ -295,15 +295,7 @@ def _shadow_samples(state, point, light, edges, k, frac):
     ng = ng * flip
     ns = geom.shading_normal(prim, bary) * flip
     rho = state.lighting.albedo[geom.material[prim]]
-    if point:
-        wl = light.position - x
-        r2 = np.sum(wl * wl, 1)
-        wl = wl / np.sqrt(r2)[:, None]
-        E = (light.power / (4 * np.pi)) * light.color * (np.maximum(np.sum(ns * wl, 1), 0) / r2)[:, None]
-    else:
-        wl = -np.broadcast_to(light.direction, x.shape)
-        E = light.strength * light.color * np.maximum(np.sum(ns * wl, 1), 0)[:, None]
-    E *= (np.sum(ng * wl, 1) > 0)[:, None]
+    E = state.lighting.irradiance(light, Dual(x), Dual(ng), Dual(ns), shadows=False).v   # x is lit
     L_lit = rho / np.pi * E
     dpi = cam.dpi_dA(x, ng)
     w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side) > 0)

@@ -20,7 +20,7 @@ import numpy as np
 from . import vec
 from .dual import Dual, dot, param, sqrt, where
 from .geometry import Geometry
-from .scene import Scene
+from .scene import PointLight, Scene
 from .tracer import Tracer
 
 INV_PI = 1.0 / np.pi
@@ -77,25 +77,31 @@ class DirectLighting:
         m = self.geom.material[prim]
         rho = param(self.albedo[m], self.d_albedo[m], pk)
         E = Dual(np.zeros((len(prim), 3)))
-        origin = x.v + self.tracer.offset * ng.v
-        for light in self.scene.point_lights:
+        for light in self.scene.point_lights + self.scene.sun_lights:
+            E = E + self.irradiance(light, x, ng, ns, pk)
+        return rho * E * INV_PI
+
+    def irradiance(self, light, x: Dual, ng: Dual, ns: Dual, pk=None, shadows: bool = True) -> Dual:
+        """``E`` (M,3) of one point or sun light at ``x``: ``(P c / 4π) ⟨N, ω⟩ / r²`` or
+        ``E c ⟨N, ω⟩``, zero where the light is below the shading or the geometric surface, and
+        (with ``shadows``) where a shadow ray is blocked."""
+        point = isinstance(light, PointLight)
+        if point:
             to = param(light.position, light.d_position, pk) - x
             r2 = dot(to, to)
             w = to / sqrt(r2).col()
-            cos = dot(ns, w)
-            ok = (cos.v > 0) & (vec.dot(ng.v, w.v) > 0) & (r2.v > self.tracer.offset ** 2)
-            if ok.any():
-                r = np.sqrt(r2.v[ok])
-                ok[ok] = ~self.tracer.occluded(origin[ok], w.v[ok], r - 2 * self.tracer.offset)
-            intensity = param(light.power * light.color, light.d_power * light.color + light.power * light.d_color, pk)
-            E = E + where(ok[:, None], (cos / r2).col() * intensity * (1 / (4 * np.pi)), 0.0)
-        for sun in self.scene.sun_lights:
-            w = -param(sun.direction, sun.d_direction, pk)
-            cos = dot(ns, w)
-            ok = (cos.v > 0) & (ng.v @ w.v > 0)
-            if ok.any():
-                ok[ok] = ~self.tracer.occluded(origin[ok], np.ascontiguousarray(np.broadcast_to(w.v, (int(ok.sum()), 3))),
-                                               np.full(int(ok.sum()), np.inf))
-            irradiance = param(sun.strength * sun.color, sun.d_strength * sun.color + sun.strength * sun.d_color, pk)
-            E = E + where(ok[:, None], cos.col() * irradiance, 0.0)
-        return rho * E * INV_PI
+            power = param(light.power * light.color, light.d_power * light.color + light.power * light.d_color, pk)
+            E = power * (1 / (4 * np.pi)) * (dot(ns, w) / r2).col()
+        else:
+            w = -param(light.direction, light.d_direction, pk)
+            E = param(light.strength * light.color, light.d_strength * light.color + light.strength * light.d_color,
+                      pk) * dot(ns, w).col()
+        wv = np.broadcast_to(w.v, x.v.shape)
+        ok = (dot(ns, w).v > 0) & (vec.dot(ng.v, wv) > 0)
+        if point:
+            ok &= r2.v > self.tracer.offset ** 2
+        if shadows and ok.any():
+            origin = x.v[ok] + self.tracer.offset * ng.v[ok]
+            dist = np.sqrt(r2.v[ok]) - 2 * self.tracer.offset if point else np.full(int(ok.sum()), np.inf)
+            ok[ok] = ~self.tracer.occluded(origin, np.ascontiguousarray(wv[ok]), dist)
+        return where(ok[:, None], E, 0.0)
