@@ -41,13 +41,18 @@ def set_image(pass_name: str, data: np.ndarray) -> tuple:
     return img, n_bad
 
 
-def get_image(pass_name: str) -> np.ndarray:
-    """(H, W, 3) float32, top row first, of ``PathWarp <pass_name>`` (for tests and scripts)."""
-    img = bpy.data.images[image_name(pass_name)]
+def _read_rgb(name: str) -> np.ndarray:
+    """(H, W, 3) float32, top row first, of the image datablock ``name``."""
+    img = bpy.data.images[name]
     W, H = img.size
     a = np.empty(W * H * 4, dtype=np.float32)
     img.pixels.foreach_get(a)
     return a.reshape(H, W, 4)[::-1, :, :3].copy()
+
+
+def get_image(pass_name: str) -> np.ndarray:
+    """(H, W, 3) float32, top row first, of ``PathWarp <pass_name>`` (for tests and scripts)."""
+    return _read_rgb(image_name(pass_name))
 
 
 VIEW_SUFFIX = " (view)"
@@ -86,8 +91,4 @@ def set_view_image(pass_name: str, rgb: np.ndarray):
 
 def get_view_image(pass_name: str) -> np.ndarray:
     """(H, W, 3) display values, top row first, of ``PathWarp <pass_name> (view)``."""
-    img = bpy.data.images[view_image_name(pass_name)]
-    W, H = img.size
-    a = np.empty(W * H * 4, dtype=np.float32)
-    img.pixels.foreach_get(a)
-    return a.reshape(H, W, 4)[::-1, :, :3].copy()
+    return _read_rgb(view_image_name(pass_name))
