@@ -90,14 +90,16 @@ class DirectLighting:
             to = param(light.position, light.d_position, pk) - x
             r2 = dot(to, to)
             w = to / sqrt(r2).col()
+            cos = dot(ns, w)
             power = param(light.power * light.color, light.d_power * light.color + light.power * light.d_color, pk)
-            E = power * (1 / (4 * np.pi)) * (dot(ns, w) / r2).col()
+            E = power * (1 / (4 * np.pi)) * (cos / r2).col()
         else:
             w = -param(light.direction, light.d_direction, pk)
+            cos = dot(ns, w)
             E = param(light.strength * light.color, light.d_strength * light.color + light.strength * light.d_color,
-                      pk) * dot(ns, w).col()
+                      pk) * cos.col()
         wv = np.broadcast_to(w.v, x.v.shape)
-        ok = (dot(ns, w).v > 0) & (vec.dot(ng.v, wv) > 0)
+        ok = (cos.v > 0) & (vec.dot(ng.v, wv) > 0)
         if point:
             ok &= r2.v > self.tracer.offset ** 2
         if shadows and ok.any():
