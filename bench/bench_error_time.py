@@ -10,9 +10,9 @@ Two scenes:
 * one analytic scene (``--analytic``, default ``square_occluder``: a black square moving over an
   emitter, where only the boundary term is non-zero); reference: exact.
 
-For every estimator in ``core.pipeline.IMPLEMENTED`` (FD, PATHWARP, INTERIOR, and BOUNDARY/TOTAL
-once they land) and a doubling series of spp it prints the table, the equal-error speed-ups over
-fd, and writes ``error_report.{csv,json,png}`` to ``bench/out/<scene>/``.
+For every estimator of the core's table (``core.estimators.TABLE``) and a doubling series of spp
+it prints the table, the equal-error speed-ups over fd, and writes ``error_report.{csv,json,png}``
+to ``bench/out/<scene>/``.
 
     python bench/bench_error_time.py [--spp 1..64] [--reference-spp 2048] [--analytic square_occluder]
 """
@@ -27,9 +27,10 @@ REPO = os.path.dirname(HERE)
 sys.path.insert(0, REPO)
 
 from core import errorreport as er  # noqa: E402
-from core import pipeline  # noqa: E402
+from core import estimators  # noqa: E402
 from core.analytic import ANALYTIC_SCENES  # noqa: E402
 from core.scene import FDStates  # noqa: E402
+from core.streams import REFERENCE_SEED_OFFSET  # noqa: E402
 
 
 def default_scene(cache):
@@ -51,7 +52,7 @@ def default_scene(cache):
 
 
 def bench(name, scene, reference, spps, out_dir, threads, fd_spps):
-    est = [e for e in pipeline.ESTIMATORS if e in pipeline.IMPLEMENTED]
+    est = list(estimators.NAMES)
     print(f"\n## {name}  ({scene.camera.resolution_x}x{scene.camera.resolution_y}, estimators {est})")
     print(f"reference ({reference.kind}, {reference.details.get('seconds', 0):.1f} s): {reference.note}")
     t0 = time.perf_counter()
@@ -81,7 +82,7 @@ def main(argv=None):
     spps = er.parse_spps(a.spp)
     out = os.path.join(HERE, "out")
     os.makedirs(out, exist_ok=True)
-    print(f"implemented estimators: {list(pipeline.IMPLEMENTED)}; spp {spps}; threads {a.threads or 'all'}")
+    print(f"estimators: {list(estimators.NAMES)}; spp {spps}; threads {a.threads or 'all'}")
 
     an = ANALYTIC_SCENES[a.analytic]()
     scene = an.scene(fd_step=a.fd_step)
@@ -94,7 +95,7 @@ def main(argv=None):
     if not a.skip_default:
         scene = default_scene(os.path.join(out, "default_scene.npz"))
         t = time.perf_counter()
-        ref = er.auto_reference(scene, "fd", spp=a.reference_spp, seed=er.REFERENCE_SEED_OFFSET,
+        ref = er.auto_reference(scene, "fd", spp=a.reference_spp, seed=REFERENCE_SEED_OFFSET,
                                 threads=a.threads)
         ref.details["seconds"] = time.perf_counter() - t
         bench("default scene", scene, ref, spps, os.path.join(out, "default"), a.threads, fd_spps)

@@ -18,7 +18,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from core.film import Film  # noqa: E402
-from core.render import SceneState, StageTimer  # noqa: E402
+from core.passes import render_radiance  # noqa: E402
+from core.state import SceneState, StageTimer  # noqa: E402
 from core.scene import Camera, Material, Mesh, PointLight, Scene  # noqa: E402
 
 
@@ -103,10 +104,10 @@ def main():
     print(f"{'threads':>7} {'pass s':>8} {'pass Mrays/s':>13} {'embreex s':>10} {'embreex Mrays/s':>16} {'ratio':>6}")
     for threads in (1, 2):
         state.timer = StageTimer()
-        state.render(1, 0, threads)            # warm up
+        render_radiance(state, spp=1, seed=0, threads=threads)   # warm up
         state.timer = StageTimer()
         t0 = time.perf_counter()
-        state.render(a.spp, 0, threads)
+        render_radiance(state, spp=a.spp, seed=0, threads=threads)
         t_pass = time.perf_counter() - t0
         t_raw = min(raw_embree(state, rays, threads) for _ in range(2))
         print(f"{threads:>7} {t_pass:8.2f} {n_rays / t_pass / 1e6:13.2f} {t_raw:10.2f} {n_rays / t_raw / 1e6:16.2f}"

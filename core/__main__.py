@@ -23,7 +23,9 @@ def main(argv=None) -> int:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--threads", type=int, default=None)
     r.add_argument("--max-bounces", type=int, default=0)
-    r.add_argument("--estimators", default="FD", help="comma-separated: FD,PATHWARP,INTERIOR,BOUNDARY,TOTAL")
+    r.add_argument("--estimators", default="FD", help="comma-separated: " + ",".join(_implemented()))
+    r.add_argument("--tile-samples", type=int, default=None,
+                   help="image samples per work item (bounds memory per thread; default 65536)")
     r.add_argument("--out", default="out")
     d = sub.add_parser("demo", help="save an analytic scene (with fd states) as .npz")
     d.add_argument("path")
@@ -60,8 +62,9 @@ def main(argv=None) -> int:
             if "FD" in est and scene.fd_states is None:
                 print(f"note: {a.scene} has no fd states; FD left out", file=sys.stderr)
                 est = tuple(e for e in est if e != "FD")
+            extra = {} if a.tile_samples is None else {"tile_samples": a.tile_samples}
             res = compute(scene, estimators=est, spp=a.spp, seed=a.seed, max_bounces=a.max_bounces,
-                          threads=a.threads)
+                          threads=a.threads, **extra)
             paths = write_outputs(a.out, res)
             for w in res.warnings:
                 print("warning:", w, file=sys.stderr)
@@ -88,12 +91,13 @@ def main(argv=None) -> int:
 
 
 def _implemented():
-    from .pipeline import IMPLEMENTED
-    return IMPLEMENTED
+    from .estimators import NAMES
+    return NAMES
 
 
 def _report(a) -> int:
     from . import errorreport as er
+    from .streams import REFERENCE_SEED_OFFSET
     from .scene import FDStates
     t0 = time.perf_counter()
     if (a.scene is None) == (a.analytic is None):
@@ -125,7 +129,7 @@ def _report(a) -> int:
         if k != _last[0]:
             _last[0] = k
             print(f"  {100 * f:3.0f}%  {m}", file=sys.stderr)
-    ref = er.auto_reference(scene, a.reference, spp=ref_spp, seed=a.seed + er.REFERENCE_SEED_OFFSET,
+    ref = er.auto_reference(scene, a.reference, spp=ref_spp, seed=a.seed + REFERENCE_SEED_OFFSET,
                             threads=a.threads, max_bounces=a.max_bounces, method=a.reference_method,
                             progress=progress)
     print(f"reference ({ref.kind}): {ref.note}")

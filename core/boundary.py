@@ -32,11 +32,12 @@ import time
 
 import numpy as np
 
-from . import paths
+from . import paths, streams
 from .dual import Dual, cross, dot, normalize, param
 from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
+from .lights import PointLights
 
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
@@ -78,8 +79,10 @@ def _splat(film: Film, s, values):
 
 
 # ------------------------------------------------------------------ primary silhouettes
-def primary_boundary(state, spp: int, seed: int, max_bounces: int = 0, stats=None) -> np.ndarray:
-    """``B_j`` (H, W, 3) of the moving primary silhouettes."""
+def primary_boundary(state, settings, stats=None) -> np.ndarray:
+    """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
+    pixel of silhouette length."""
+    spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     t_start = time.perf_counter()
     cam, geom = state.camera, state.geom
     film = Film(cam.width, cam.height, 1)
@@ -107,7 +110,7 @@ def primary_boundary(state, spp: int, seed: int, max_bounces: int = 0, stats=Non
     lengths = length[sel]
     total = float(lengths.sum())
     n = max(1, int(np.ceil(spp * total)))
-    rng = np.random.default_rng([seed, 11])
+    rng = streams.rng(seed, streams.PRIMARY_EDGE)
     k, frac = _stratified_on_lengths(lengths, n, rng)
     e = sel[k]
     tau = t0[e] + frac * (t1[e] - t0[e])
@@ -140,7 +143,8 @@ def primary_boundary(state, spp: int, seed: int, max_bounces: int = 0, stats=Non
     s_out = s - OUTSIDE_PX * nB
     d_out = cam.ray_directions(s_out)
     o = np.ascontiguousarray(np.broadcast_to(cam.C, d_out.shape))
-    hits, verts = paths.trace_paths(state, o, d_out, max_bounces, np.random.default_rng([seed, 12]))
+    hits, verts = paths.trace_paths(state, o, d_out, max_bounces,
+                                    streams.PathStreams(seed, 0, len(d_out), streams.PRIMARY_EDGE_PATHS))
     m = len(s)
     L_b = np.zeros((m, 3))
     u_b = np.zeros((m, 2))
@@ -159,20 +163,19 @@ def primary_boundary(state, spp: int, seed: int, max_bounces: int = 0, stats=Non
 
 
 # ------------------------------------------------------------------ shadow edges
-def shadow_boundary(state, spp: int, seed: int, stats=None) -> np.ndarray:
+def shadow_boundary(state, settings, stats=None) -> np.ndarray:
     """``S_j`` (H, W, 3) of the moving shadow edges of point and sun lights on camera-seen
-    receivers."""
+    receivers, ``settings.shadow`` samples per pixel of shadow-edge length."""
     t_start = time.perf_counter()
     cam = state.camera
     out = np.zeros((cam.height, cam.width, 3))
-    lights = [("point", l) for l in state.scene.point_lights] + [("sun", l) for l in state.scene.sun_lights]
-    for li, (kind, light) in enumerate(lights):
-        out += _shadow_of_light(state, kind, light, spp, seed, li, stats)
+    for li, (fam, k, light) in enumerate(state.lights.delta_lights()):
+        out += _shadow_of_light(state, fam, k, light, settings.shadow, settings.seed, li, stats)
     state.timer.add("boundary_shadow", t_start)
     return out
 
 
-def _shadow_of_light(state, kind, light, spp, seed, li, stats):
+def _shadow_of_light(state, fam, fk, light, spp, seed, li, stats):
     """One light's shadow edges.  Edges are chosen by a mixture of their world length (10 %)
     and, mostly, the image length of their shadow in view measured by a pilot pass of a few
     stratified points per edge, so that edges whose shadows fall outside the image (a floor's
@@ -180,7 +183,7 @@ def _shadow_of_light(state, kind, light, spp, seed, li, stats):
     cam, geom = state.camera, state.geom
     film = Film(cam.width, cam.height, 1)
     out = np.zeros((cam.height, cam.width, 3))
-    point = kind == "point"
+    point = isinstance(fam, PointLights)
     if point:
         edges = silhouettes(geom, state.edges, point=light.position)
     else:
@@ -189,11 +192,11 @@ def _shadow_of_light(state, kind, light, spp, seed, li, stats):
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     lw = np.linalg.norm(B - A, axis=1)
-    rng = np.random.default_rng([seed, 21, li])
+    rng = streams.rng(seed, streams.SHADOW_EDGE, li)
     m = 8
     k0 = np.repeat(np.arange(len(edges)), m)
     f0 = (np.tile(np.arange(m), len(edges)) + rng.random(len(k0))) / m
-    pilot = _shadow_samples(state, point, light, edges, k0, f0)
+    pilot = _shadow_samples(state, point, fam, fk, light, edges, k0, f0)
     img_len = np.zeros(len(edges))
     if pilot is not None:
         np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
@@ -201,7 +204,7 @@ def _shadow_of_light(state, kind, light, spp, seed, li, stats):
     prob = 0.1 * lw / lw.sum() + (0.9 * img_len / img_len.sum() if img_len.sum() > 0 else 0.9 * lw / lw.sum())
     n = max(len(edges), int(np.ceil(spp * img_len.sum())))
     k, frac = _stratified_on_lengths(prob, n, rng)
-    res = _shadow_samples(state, point, light, edges, k, frac)
+    res = _shadow_samples(state, point, fam, fk, light, edges, k, frac)
     if stats is not None:
         stats[f"shadow_{light.name}"] = {"edges": int(len(edges)), "samples": int(n),
                                          "used": 0 if res is None else int(len(res["s"])),
@@ -213,7 +216,7 @@ def _shadow_of_light(state, kind, light, spp, seed, li, stats):
     return _splat(film, res["s"], res["value"] * weight[:, None])
 
 
-def _shadow_samples(state, point, light, edges, k, frac):
+def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     """Shadow-edge integrand at points ``frac`` along edges ``k``: image positions, the value
     ``h``-free integrand ``|dπ/dA| L_lit ⟨V_rel, n_S⟩ |∂x/∂l|`` (per unit edge length), the
     shadow curve's image length per unit edge length, and which samples were usable."""
@@ -294,10 +297,42 @@ def _shadow_samples(state, point, light, edges, k, frac):
     flip = np.where(np.sum(ng * (x - cam.C), 1) > 0, -1.0, 1.0)[:, None]
     ng = ng * flip
     ns = geom.shading_normal(prim, bary) * flip
-    rho = state.lighting.albedo[geom.material[prim]]
-    E = state.lighting.irradiance(light, Dual(x), Dual(ng), Dual(ns), shadows=False).v   # x is lit
-    L_lit = rho / np.pi * E
+    wi, Li = fam.incident(np.full(len(prim), fk), Dual(x))                  # x is lit
+    wo = (cam.C - x) / np.linalg.norm(cam.C - x, axis=1, keepdims=True)
+    clo = state.shading.closures(prim, Dual(ns), Dual(ng), Dual(wo))
+    L_lit = (clo.eval_cos(wi) * Li).v
     dpi = cam.dpi_dA(x, ng)
     w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side) > 0)
     ds_dl = np.linalg.norm(cam.image_velocity(x, tau), axis=1)
     return {"s": s_used, "value": L_lit * w[:, None], "used": i, "ds_dl": ds_dl}
+
+
+# ------------------------------------------------------------------ the estimator
+def boundary_term(job) -> np.ndarray:
+    """``grad_boundary``: primary silhouettes + shadow edges, each only when something can move
+    relative to something (DESIGN §8); says in the report what it does not cover."""
+    state, scene, settings, moves = job.state, job.scene, job.settings, job.moves
+    H, W = state.camera.height, state.camera.width
+    img = np.zeros((H, W, 3))
+    stats = {}
+    geometry_moves = bool(moves["meshes"]) or moves["camera"]
+    if geometry_moves:
+        img += primary_boundary(state, settings, stats)
+    else:
+        job.left_out.append("primary silhouettes: no mesh and no camera moves")
+    lights_move = any(np.any(l.d_position != 0) for l in scene.point_lights) or \
+        any(np.any(l.d_direction != 0) for l in scene.sun_lights)
+    if not (scene.point_lights or scene.sun_lights):
+        job.left_out.append("shadow edges: no point or sun light casts shadows")
+    elif not (moves["meshes"] or lights_move):
+        job.left_out.append("shadow edges: no mesh and no light moves")
+    else:
+        img += shadow_boundary(state, settings, stats)
+    if settings.max_bounces > 0:
+        job.warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
+                            " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
+    if scene.info.get("area_lights"):
+        job.warnings.append(f"lights with a size ({', '.join(scene.info['area_lights'])}) are rendered as points:"
+                            " their penumbrae are not in grad_boundary")
+    job.sections["boundary"] = stats
+    return img

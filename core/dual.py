@@ -44,16 +44,6 @@ class Dual:
         self.v = np.asarray(v, dtype=np.float64)
         self.d = None if d is None else np.asarray(d, dtype=np.float64)
 
-    # ---------------------------------------------------------------- construction
-    @classmethod
-    def seed(cls, v, tangents):
-        """A variable with the given tangents (sequence of arrays shaped like ``v``)."""
-        return cls(v, np.stack([np.broadcast_to(t, np.shape(v)) for t in tangents]))
-
-    @classmethod
-    def const(cls, v):
-        return cls(v, None)
-
     @property
     def shape(self):
         return self.v.shape
@@ -123,6 +113,23 @@ class Dual:
     def sum(self, axis=-1):
         ax = axis if axis < 0 else axis + 1
         return Dual(self.v.sum(axis), None if self.d is None else self.d.sum(ax))
+
+    def scatter(self, idx: np.ndarray, n: int) -> "Dual":
+        """Rows of ``self`` (S, …) summed into ``n`` rows at ``idx`` (repeated rows add up)."""
+        return Dual(scatter_rows(self.v, idx, n),
+                    None if self.d is None else np.stack([scatter_rows(dk, idx, n) for dk in self.d]))
+
+
+def scatter_rows(a: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
+    """``out[idx[s]] += a[s]`` into zeros of ``n`` rows (bincount per column: faster than add.at)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape[0] == n and len(idx) == n and np.array_equal(idx, np.arange(n)):
+        return a.copy()
+    flat = a.reshape(len(a), -1)
+    out = np.empty((n, flat.shape[1]))
+    for c in range(flat.shape[1]):
+        out[:, c] = np.bincount(idx, weights=flat[:, c], minlength=n)
+    return out.reshape((n,) + a.shape[1:])
 
 
 PARAMETER_KINDS = ("material", "eulerian")

@@ -52,16 +52,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import estimators as estimator_table
 from . import pipeline
 from .fd import fd_gradient
+from .report import clean, json_default
 from .scene import FDStates, Scene, SceneError
-from .scenefile import json_default
+from .settings import settings_of
+from .streams import REFERENCE_SEED_OFFSET
 
 ROW_KEYS = ("estimator", "spp", "seconds", "rmse", "rel_rmse", "bias")   # the panel's 6 columns
 EXTRA_KEYS = ("seconds_with_radiance", "bias_stderr")
 CSV_KEYS = ROW_KEYS + EXTRA_KEYS
 FILES = {"csv": "error_report.csv", "json": "error_report.json", "png": "error_report.png"}
-REFERENCE_SEED_OFFSET = 1_000_003
 EXTRAPOLATE = 2.0        # equal-error times are extrapolated at most this factor in error beyond a series
 
 
@@ -133,7 +135,8 @@ def fd_reference(states_h: FDStates, states_h_half: FDStates, spp: int, seed: in
     g = {}
     for k, (st, bat) in enumerate(((a, 0), (b, 0), (a, 1), (b, 1))):
         progress(k / 4, f"fd reference, h = {st.h:g}, batch {bat + 1}/2")
-        g[st.h, bat] = fd_gradient(st, half, seed + bat, threads, None, cancel, max_bounces)
+        g[st.h, bat] = fd_gradient(st, spp=half, seed=seed + bat, threads=threads, cancel=cancel,
+                                   max_bounces=max_bounces)
     progress(1.0, "fd reference done")
 
     def rms(x):
@@ -315,15 +318,10 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
         e = str(e).strip().upper()
         if e and e not in est:
             est.append(e)
-    unknown = [e for e in est if e not in pipeline.ESTIMATORS]
-    if unknown:
-        raise SceneError(f"unknown estimator(s) {unknown}; choose from {list(pipeline.ESTIMATORS)}")
+    pipeline.check_estimators(est)
     notes = []
-    for e in [e for e in est if e not in pipeline.IMPLEMENTED]:
-        notes.append(f"estimator {e} is not implemented yet; left out")
-    est = [e for e in est if e in pipeline.IMPLEMENTED]
     if not est:
-        raise SceneError("no implemented estimator asked; choose from " + ", ".join(pipeline.IMPLEMENTED))
+        raise SceneError("no estimator asked; choose from " + ", ".join(estimator_table.NAMES))
     if "FD" in est and scene.fd_states is None:
         raise SceneError("estimator FD needs the scene states at p0 ± h (Scene.fd_states)")
     H, W = scene.camera.resolution_y, scene.camera.resolution_x
@@ -334,7 +332,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
         notes.append("the fd reference uses the estimators' seed: their noise is not independent")
     def series_of(e):
         return per.get(e, per.get("*", [])) if per else spps
-    weight = {e: (2.0 if e == "FD" else 3.0) for e in est}
+    weight = {e: estimator_table.get(e).cost for e in est}
     total = sum(weight[e] * s for e in est for s in series_of(e)) + sum(spps)
     done = 0.0
     rows, radiance = [], []
@@ -350,7 +348,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
             res = pipeline.compute(scene, estimators=(e,), spp=spp, seed=seed, max_bounces=max_bounces,
                                    threads=threads, progress=sub, cancel=cancel)
             wall = time.perf_counter() - t0
-            name = pipeline.PASS_OF[e]
+            name = estimator_table.PASS_OF[e]
             if name not in res.passes:
                 notes.append(f"estimator {e} gave no {name} pass at {spp} spp; left out")
                 done += w
@@ -388,7 +386,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
                      "max_bounces": int(max_bounces), "baseline": baseline,
                      "resolution": [int(W), int(H)], "p0": float(scene.p0),
                      "fd_step": None if scene.fd_states is None else float(scene.fd_states.h),
-                     "implemented": list(pipeline.IMPLEMENTED)})
+                     "implemented": list(estimator_table.NAMES)})
     report.seconds = time.perf_counter() - t_start
     return report
 
@@ -526,17 +524,6 @@ def plot(report: Report, path: str, title: str = "") -> None:
     fig.savefig(path, format="png")
 
 
-def _clean(o):
-    """NaN/Inf → None (strict JSON)."""
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
 def write(report: Report, out_dir: str, title: str = "") -> dict:
     """``error_report.csv``, ``.json`` and ``.png`` in ``out_dir``; returns ``{kind: path or None}``.
 
@@ -563,7 +550,7 @@ def write(report: Report, out_dir: str, title: str = "") -> dict:
         with open(tmp["csv"], "w", newline="") as f:
             f.write(csv_text(report))
         with open(tmp["json"], "w") as f:
-            json.dump(_clean(doc), f, indent=1, default=json_default, allow_nan=False)
+            json.dump(clean(doc), f, indent=1, default=json_default, allow_nan=False)
         for k in ("csv", "json") + (("png",) if png else ()):
             os.replace(tmp[k], paths[k])
         if not png and os.path.exists(paths["png"]):

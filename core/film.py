@@ -7,8 +7,12 @@ every cell of the ``(W+2)×(H+2)`` grid, jittered on an ``nx × ny = spp`` grid 
 divisors of ``spp`` allow (``n × n`` for ``spp = n²``, ``2 × 4`` for 8, ``1 × p`` for a prime).  With density ``spp`` per px², ``I_j ≈ Σ_s h_j(s) L(s) / spp``; the film divides by the weight
 ``Σ_s h_j(s)`` itself instead of its expectation ``spp`` (:meth:`Film.finish`).
 
-Samples are generated in *tiles* of rows, each with its own seeded generator, so the samples do
-not depend on how tiles are spread over threads: same seed, same image.
+Samples are generated in *tiles* (work items) of at most ``tile_samples`` samples, whatever the
+image width or ``spp``: a run of whole cells in raster order, or, when one cell holds more than
+``tile_samples`` samples, a slice of one cell's samples.  Peak memory per thread is therefore
+bounded by ``tile_samples``.  Each tile has its own seeded generator (:mod:`core.streams`), so
+the samples do not depend on how tiles are spread over threads: same seed and tile size, same
+image.
 """
 from __future__ import annotations
 
@@ -16,24 +20,56 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import streams
+from .settings import TILE_SAMPLES
+
 
 @dataclass(frozen=True)
 class Tile:
+    """Cells ``[cell0, cell1)`` of the extended grid in raster order (cell ``c`` is at column
+    ``c % (W+2)``, row ``c // (W+2)``; row 0 is one px above the image), samples ``[k0, k1)`` of
+    each cell's ``spp``."""
+
     index: int
-    row0: int      # first row of cells (in the extended grid, row 0 = one px above the image)
-    row1: int
+    cell0: int
+    cell1: int
+    k0: int
+    k1: int
+    ew: int
+
+    @property
+    def row0(self) -> int:
+        """First row of cells the tile touches."""
+        return self.cell0 // self.ew
+
+    @property
+    def row1(self) -> int:
+        """One past the last row of cells the tile touches."""
+        return (self.cell1 - 1) // self.ew + 1
+
+    @property
+    def n_samples(self) -> int:
+        return (self.cell1 - self.cell0) * (self.k1 - self.k0)
 
 
 class Film:
     """Sample layout and splatting for a ``width × height`` image at ``spp`` samples/px²."""
 
-    def __init__(self, width: int, height: int, spp: int, seed: int = 0, tile_samples: int = 1 << 16):
+    def __init__(self, width: int, height: int, spp: int, seed: int = 0, tile_samples: int = TILE_SAMPLES):
         if spp < 1:
             raise ValueError(f"spp must be at least 1, got {spp}")
+        if tile_samples < 1:
+            raise ValueError(f"tile_samples must be at least 1, got {tile_samples}")
         self.width, self.height, self.spp, self.seed = int(width), int(height), int(spp), int(seed)
         self.ew, self.eh = self.width + 2, self.height + 2
-        rows = max(1, tile_samples // (self.ew * self.spp))
-        self.tiles = [Tile(i, r, min(r + rows, self.eh)) for i, r in enumerate(range(0, self.eh, rows))]
+        cells = self.ew * self.eh
+        if self.spp <= tile_samples:
+            per = max(1, int(tile_samples) // self.spp)
+            spans = [(c, min(c + per, cells), 0, self.spp) for c in range(0, cells, per)]
+        else:
+            spans = [(c, c + 1, k, min(k + int(tile_samples), self.spp))
+                     for c in range(cells) for k in range(0, self.spp, int(tile_samples))]
+        self.tiles = [Tile(i, *span, self.ew) for i, span in enumerate(spans)]
 
     @property
     def grid(self):
@@ -41,20 +77,19 @@ class Film:
         nx = max(d for d in range(1, int(np.sqrt(self.spp)) + 1) if self.spp % d == 0)
         return nx, self.spp // nx
 
-    @property
-    def n_samples(self) -> int:
-        return self.ew * self.eh * self.spp
+    def first_sample(self, tile: Tile) -> int:
+        """Index of the tile's first sample among all of the image's (``cell·spp + k``)."""
+        return tile.cell0 * self.spp + tile.k0
 
-    def samples(self, tile: Tile, stream: int = 0) -> np.ndarray:
-        """Image positions (N,2) of the tile's samples; ``stream`` selects an independent set."""
-        rng = np.random.default_rng([self.seed, stream, tile.index])
-        nrow = tile.row1 - tile.row0
-        cy, cx = np.meshgrid(np.arange(tile.row0, tile.row1), np.arange(self.ew), indexing="ij")
-        cx = np.repeat(cx.ravel(), self.spp)
-        cy = np.repeat(cy.ravel(), self.spp)
+    def samples(self, tile: Tile, stream: int = streams.IMAGE) -> np.ndarray:
+        """Image positions (N,2) of the tile's samples; ``stream`` selects an independent set:
+        sample ``k = j·nx + i`` of a cell is uniform in stratum ``(i, j)`` of the cell."""
+        ns = tile.k1 - tile.k0
+        cell = np.repeat(np.arange(tile.cell0, tile.cell1), ns)
+        cx, cy = cell % self.ew, cell // self.ew
         nx, ny = self.grid
-        u = rng.random((nrow * self.ew * self.spp, 2))
-        k = np.tile(np.arange(self.spp), nrow * self.ew)
+        u = streams.uniforms(self.seed, stream, self.first_sample(tile), len(cell), 2)
+        k = np.tile(np.arange(tile.k0, tile.k1), tile.cell1 - tile.cell0)
         u = (np.stack([k % nx, k // nx], axis=1) + u) / [nx, ny]
         # extended cell (cx, cy) covers image [cx-1, cx] x [cy-1, cy]
         return np.stack([cx - 1.0 + u[:, 0], cy - 1.0 + u[:, 1]], axis=1)

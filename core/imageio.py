@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 
+from .report import json_default
+
 SIGNED_PREFIXES = ("grad_", "divergence", "velocity", "flow")
 
 
@@ -91,14 +93,6 @@ def write_outputs(out_dir, result, extra_report=None) -> list:
         report.update(extra_report)
     p = os.path.join(out_dir, "report.json")
     with open(p, "w") as f:
-        json.dump(report, f, indent=2, default=_json_default)
+        json.dump(report, f, indent=2, default=json_default)
     paths.append(p)
     return paths
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)

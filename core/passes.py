@@ -1,26 +1,39 @@
-"""All image passes of one scene state from one set of image samples (DESIGN §1, §3-4).
+"""The one tile driver: every image pass of one scene state from one set of image samples
+(DESIGN §1, §3-4).
 
-Every pass is a filtered per-pixel sum over the same samples, normalised by the filter weight
-(:meth:`core.film.Film.finish`).  A pass is a sum of terms ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``
-per sample; value passes (radiance, velocities, divergence) have only the ``h`` part.
+Per work item (:class:`core.film.Tile`, at most ``Settings.tile_samples`` samples): image
+samples → camera rays → paths (:func:`core.paths.trace_paths`) → the per-sample terms of every
+asked pass → one splat.  Every pass is a filtered per-pixel sum over the same samples,
+normalised by the filter weight (:meth:`core.film.Film.finish`): a pass is a sum of terms
+``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` per sample; value passes (radiance, velocities, divergence)
+have only the ``h`` part.  Tiles run on a thread pool and are summed in tile order, so the image
+depends on the seed and the tile size only (not on the thread count).
 
 Pass names (the headless interface): ``radiance``, ``grad_interior`` (:mod:`core.interior`),
 ``grad_pathwarp`` and ``divergence_gv`` (:mod:`core.pathwarp`), ``flow``, ``velocity_world``,
-``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``.
+``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``.  The plain radiance image
+is the pass set ``{"radiance"}`` (:func:`render_radiance`).
 """
 from __future__ import annotations
 
+import functools
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import interior, paths, pathwarp
+from . import interior, paths, pathwarp, streams
 from .film import Film
-from .render import accumulate
+from .parallel import ordered_map
+from .settings import settings_of
+from .state import SceneState
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv")
 MOTION_PASSES = ("flow", "velocity_world", "velocity_path", "divergence")
 ALL_PASSES = ("radiance",) + GRADIENT_PASSES + MOTION_PASSES
+#: the timer stage each pass's own work is counted under (shared work: "radiance", "splat")
+STAGE_OF = {"radiance": "radiance", "grad_interior": "grad_interior", "grad_pathwarp": "grad_pathwarp",
+            "divergence_gv": "grad_pathwarp", **{p: "motion" for p in MOTION_PASSES}}
 
 
 def bounce_passes(max_bounces: int):
@@ -28,88 +41,173 @@ def bounce_passes(max_bounces: int):
     return tuple(f"velocity_path_b{k}" for k in range(2, max_bounces + 2))
 
 
-def render_passes(state, spp: int, seed: int, wanted, threads=None, cancel=None, max_bounces: int = 0) -> dict:
-    """Images (H, W, 3) of the ``wanted`` passes of ``state`` (a :class:`core.render.SceneState`)."""
-    known = ALL_PASSES + bounce_passes(max_bounces)
+def is_motion(name: str) -> bool:
+    return name in MOTION_PASSES or name.startswith("velocity_path_b")
+
+
+def stage_of(name: str) -> str:
+    return "motion" if is_motion(name) else STAGE_OF[name]
+
+
+@dataclass
+class TileWork:
+    """One work item's traced paths, shared by every pass's terms."""
+
+    state: SceneState
+    s: np.ndarray            # (N,2) image positions
+    d: np.ndarray            # (N,3) camera-ray directions
+    hits: object
+    verts: list
+    dual: bool               # some pass needs the material tangent
+
+    @property
+    def n(self) -> int:
+        return len(self.s)
+
+    @functools.cached_property
+    def miss(self) -> np.ndarray:
+        return np.flatnonzero(~self.hits.hit)
+
+    @property
+    def has_hits(self) -> bool:
+        return len(self.verts[0].sample) > 0
+
+    @functools.cached_property
+    def mp(self):
+        """The paths on duals along the material tangent (None without hits)."""
+        return interior.MaterialPaths(self.state, self.verts, self.n) if self.has_hits else None
+
+    def zeros(self, k=3):
+        return tuple(np.zeros((self.n, 3)) for _ in range(k))
+
+
+def radiance_terms(w: TileWork) -> dict:
+    """``L`` per sample: the paths' radiance, the background where the camera ray missed."""
+    if w.dual and w.mp is not None:
+        L = w.mp.radiance()
+    elif w.has_hits:
+        L = paths.path_radiance(w.state, w.verts, w.n)
+    else:
+        L = np.zeros((w.n, 3))
+    L[w.miss] = w.state.scene.background
+    return {"radiance": (None, None, L)}
+
+
+def _background_moves(state) -> bool:
+    return state.camera.turns and bool(np.any(state.scene.background != 0))
+
+
+def interior_terms(w: TileWork) -> dict:
+    gx, gy, h = w.mp.interior_terms() if w.mp is not None else w.zeros()
+    if _background_moves(w.state) and len(w.miss):
+        gx[w.miss], gy[w.miss], h[w.miss] = interior.background_terms(w.state, w.d[w.miss])
+    return {"grad_interior": (gx, gy, h)}
+
+
+def pathwarp_terms(w: TileWork) -> dict:
+    if w.has_hits:
+        gx, gy, h, warp = pathwarp.pathwarp_terms(w.state, w.verts, w.n)
+    else:
+        gx, gy, h = w.zeros()
+        warp = w.zeros()
+    if _background_moves(w.state) and len(w.miss):
+        # directions carry no tangential velocity: the seed's form is the interior one
+        gx[w.miss], gy[w.miss], h[w.miss] = interior.background_terms(w.state, w.d[w.miss])
+    return {"grad_pathwarp": (gx, gy, h), "divergence_gv": warp}
+
+
+def motion_terms(w: TileWork, names) -> dict:
+    values = w.mp.motion_passes() if w.mp is not None else {}
+    cam = w.state.camera
+    out = {}
+    for name in names:
+        v = values.get(name, np.zeros((w.n, 3)))
+        if name == "flow" and cam.turns and len(w.miss):
+            # directions seen past the geometry move with the camera's rotation only
+            v[w.miss, :2] = cam.image_velocity(cam.C + w.d[w.miss], np.broadcast_to(cam.dC, (len(w.miss), 3)))
+        out[name] = (None, None, v)
+    return out
+
+
+def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
+    """Images (H, W, 3), top row first, of the ``wanted`` passes of ``state`` (``radiance``
+    always included); ``on_tile(done, total)`` after each work item."""
+    settings = settings_of(settings)
+    known = ALL_PASSES + bounce_passes(settings.max_bounces)
     unknown = set(wanted) - set(known)
     if unknown:
         raise ValueError(f"unknown pass(es) {sorted(unknown)}")
     wanted = [p for p in known if p in set(wanted) | {"radiance"}]
-    film = Film(state.camera.width, state.camera.height, spp, seed)
+    motion = [p for p in wanted if is_motion(p)]
+    film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples)
     nch = 3 * len(wanted) + 1
-    needs_dual = len(wanted) > 1
-    cam = state.camera
-    background_moves = cam.turns and bool(np.any(state.scene.background != 0))
+    cam, timer, seed = state.camera, state.timer, settings.seed
 
     def tile_fn(tile):
-        timer = state.timer
         t = time.perf_counter()
         s = film.samples(tile)
-        n = len(s)
-        o = np.ascontiguousarray(np.broadcast_to(cam.C, (n, 3)))
+        o = np.ascontiguousarray(np.broadcast_to(cam.C, (len(s), 3)))
         d = cam.ray_directions(s)
-        hits, verts = paths.trace_paths(state, o, d, max_bounces, bounce_rng(seed, tile))
-        t = timer.add("trace", t)
-        miss = np.flatnonzero(~hits.hit)
-        has_hits = len(verts[0].sample) > 0
-        terms = {}
-        mp = None
-        if needs_dual and has_hits:
-            mp = interior.MaterialPaths(state, verts, n)
-            L = mp.radiance()
-        elif has_hits:
-            L = paths.path_radiance(state, verts, n)
-        else:
-            L = np.zeros((n, 3))
-        L[miss] = state.scene.background
-        terms["radiance"] = (None, None, L)
-        t = timer.add("shade", t)
+        hits, verts = paths.trace_paths(state, o, d, settings.max_bounces,
+                                        streams.PathStreams(seed, film.first_sample(tile), len(s)))
+        w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1)
+        terms = radiance_terms(w)
+        t = timer.add("radiance", t)
         if "grad_interior" in wanted:
-            gx, gy, h = mp.interior_terms() if mp else tuple(np.zeros((n, 3)) for _ in range(3))
-            if background_moves and len(miss):
-                gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
-            terms["grad_interior"] = (gx, gy, h)
-            t = timer.add("interior", t)
+            terms.update(interior_terms(w))
+            t = timer.add("grad_interior", t)
         if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-            if has_hits:
-                gx, gy, h, warp = pathwarp.pathwarp_terms(state, verts, n)
-            else:
-                gx, gy, h = (np.zeros((n, 3)) for _ in range(3))
-                warp = tuple(np.zeros((n, 3)) for _ in range(3))
-            if background_moves and len(miss):
-                # directions carry no tangential velocity: the seed's form is the interior one
-                gx[miss], gy[miss], h[miss] = interior.background_terms(state, d[miss])
-            terms["grad_pathwarp"] = (gx, gy, h)
-            terms["divergence_gv"] = warp
-            t = timer.add("pathwarp", t)
-        motion = [p for p in wanted if p in MOTION_PASSES or p.startswith("velocity_path_b")]
+            terms.update(pathwarp_terms(w))
+            t = timer.add("grad_pathwarp", t)
         if motion:
-            values = mp.motion_passes() if mp else {}
-            for name in motion:
-                v = values.get(name, np.zeros((n, 3)))
-                if name == "flow" and cam.turns and len(miss):
-                    # directions seen past the geometry move with the camera's rotation only
-                    v[miss, :2] = cam.image_velocity(cam.C + d[miss], np.broadcast_to(cam.dC, (len(miss), 3)))
-                terms[name] = (None, None, v)
-        idx, w, fgx, fgy = film.footprint(s)
-        r0, r1 = film.tile_rows(tile)
-        acc = np.zeros(((r1 - r0) * film.stride, nch))
-        off = r0 * film.stride
-        for k, name in enumerate(wanted):
-            gx, gy, h = terms[name]
-            view = acc[:, 3 * k:3 * k + 3]
-            film.splat(view, idx, w, h, off)
-            if gx is not None:
-                film.splat(view, idx, fgx, gx, off)
-                film.splat(view, idx, fgy, gy, off)
-        film.splat(acc[:, -1:], idx, w, np.ones((n, 1)), off)
+            terms.update(motion_terms(w, motion))
+            t = timer.add("motion", t)
+        acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
-        return r0, r1, acc
+        return acc
 
-    img = accumulate(film, tile_fn, nch, threads, cancel)
+    img = accumulate(film, tile_fn, nch, settings, on_tile)
     return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
 
 
-def bounce_rng(seed: int, tile) -> np.random.Generator:
-    """Bounce directions: their own stream per tile, the same for every scene state (CRN)."""
-    return np.random.default_rng([seed, 7, tile.index])
+def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
+    """One tile's accumulator ``(r0, r1, acc)``: every pass's ``(gx, gy, h)`` splatted with the
+    tent weights and their gradients, and the filter weight in the last channel."""
+    idx, w, fgx, fgy = film.footprint(s)
+    r0, r1 = film.tile_rows(tile)
+    acc = np.zeros(((r1 - r0) * film.stride, 3 * len(terms) + 1))
+    off = r0 * film.stride
+    for k, (gx, gy, h) in enumerate(terms):
+        view = acc[:, 3 * k:3 * k + 3]
+        film.splat(view, idx, w, h, off)
+        if gx is not None:
+            film.splat(view, idx, fgx, gx, off)
+            film.splat(view, idx, fgy, gy, off)
+    film.splat(acc[:, -1:], idx, w, np.ones((len(s), 1)), off)
+    return r0, r1, acc
+
+
+def accumulate(film: Film, tile_fn, channels: int, settings, on_tile=None) -> np.ndarray:
+    """Sum the per-tile accumulators of ``tile_fn`` in tile order and finish the image.
+
+    Each accumulator's last channel is the filter weight (see :meth:`core.film.Film.finish`).
+    Cancelling is checked after every work item.
+    """
+    img = film.new_image(channels)
+    total = len(film.tiles)
+    for k, (r0, r1, acc) in enumerate(ordered_map(tile_fn, film.tiles, settings.threads)):
+        settings.check_cancel()
+        img[r0 * film.stride:r1 * film.stride] += acc
+        if on_tile is not None:
+            on_tile(k + 1, total)
+    out = film.finish(img)
+    if not np.all(np.isfinite(out)):
+        raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
+    return out
+
+
+def render_radiance(scene, settings=None, **fields) -> np.ndarray:
+    """Radiance image (H, W, 3) of a :class:`core.scene.Scene` or :class:`SceneState`, tent
+    filter, top row first; ``max_bounces`` as in Cycles (0 = direct light only)."""
+    state = scene if isinstance(scene, SceneState) else SceneState(scene)
+    return render_passes(state, settings_of(settings, **fields), ("radiance",))["radiance"]

@@ -1,18 +1,21 @@
 """Paths up to ``max_bounces`` (Cycles' meaning), traced once at ``p0``, evaluated on duals.
 
-Tracing (values only): vertex 1 is the camera-ray hit; from vertex ``k`` a direction is drawn
-from the cosine distribution about the shading normal, ``pdf_ω = ⟨n_s, ω⟩/π``, and traced to
-vertex ``k+1``.  Next-event estimation at every vertex (:class:`core.radiance.DirectLighting`).
+Tracing (:func:`trace_paths`, values only): vertex 1 is the camera-ray hit; at every vertex the
+lights are sampled and their shadow rays traced (:meth:`core.lights.LightSet.sample`), and a
+bounce direction is drawn from the BSDF (:meth:`core.bsdf.Closures.sample`, density ``pdf_ω``)
+and traced to the next vertex.  Every random decision and every visibility is taken here, at
+``p0``, and then held fixed.
 
-Evaluation in material form (DESIGN §3): every vertex is a material point (triangle +
-barycentrics), so the path's measurement is written in area measure,
+Evaluation in material form (:func:`contributions`, DESIGN §3): every vertex is a material
+point (triangle + barycentrics), so the path's measurement is written in area measure,
 
-    C_k = T_1 ⋯ T_{k−1} R(x_k),    T_i = (ρ_i/π) ⟨n_s,i, ω⟩ |⟨n_f,i+1, ω⟩| / r² / pdf_A,
+    C_k = T_1 ⋯ T_{k−1} R(x_k),    T_i = f_i(ω_{i−1}, ω) ⟨n_s,i, ω⟩ |⟨n_f,i+1, ω⟩| / r² / pdf_A,
 
 with ``pdf_A = pdf_ω |⟨n_f,i+1, ω⟩| / r²`` evaluated at ``p0`` and held fixed (the sample is
-fixed; only the integrand moves), so ``T_i = ρ_i`` in value and carries the derivative of the
-geometry term.  ``R`` is the reflected direct light; vertex 1 adds its emission.  Emission met
-after a bounce is not counted (emissive meshes light nothing in this core).
+fixed; only the integrand moves), so ``T_i`` is the usual throughput ``f cos / pdf_ω`` in value
+and carries the derivative of the geometry term.  ``R`` is the reflected direct light of
+next-event estimation (:meth:`core.lights.LightSet.reflected`); vertex 1 adds its emission.
+Emission met after a bounce is not counted (emitters are seen directly only in this core).
 """
 from __future__ import annotations
 
@@ -20,10 +23,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import vec
 from .divergence import face_divergence
-from .dual import Dual, absolute, dot, param, sqrt
-from .radiance import INV_PI, SurfacePoints, surface_points
+from .dual import Dual, absolute, dot, normalize, sqrt
+from .geometry import Geometry
 from .surface import SurfaceVertex, surface_vertex
+
+
+@dataclass
+class SurfacePoints:
+    """Ray hits with the normals oriented towards where the ray came from."""
+
+    idx: np.ndarray        # (M,) indices into the ray batch
+    prim: np.ndarray       # (M,) triangle ids
+    x: np.ndarray          # (M,3) positions (float64, refined)
+    bary: np.ndarray       # (M,3)
+    ng: np.ndarray         # (M,3) geometric normal, facing the incoming ray
+    ns: np.ndarray         # (M,3) shading normal, flipped like ng
+
+
+def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
+    idx = np.flatnonzero(hits.hit)
+    prim = hits.prim[idx]
+    x = o[idx] + hits.t[idx, None] * d[idx]
+    bary = geom.barycentric(prim, x)
+    ng = geom.face_normal[prim]
+    ns = geom.shading_normal(prim, bary)
+    flip = np.where(vec.dot(ng, d[idx]) > 0, -1.0, 1.0)[:, None]
+    return SurfacePoints(idx, prim, x, bary, ng * flip, ns * flip)
 
 
 @dataclass
@@ -32,41 +59,38 @@ class Vertex:
     sample: np.ndarray      # (M,) index of the image sample each path belongs to
     parent: np.ndarray      # (M,) index into the previous vertex's arrays (None for vertex 1)
     d_in: np.ndarray        # (M,3) direction the vertex was reached along
+    lights: list            # next-event samples here: [(family, LightSamples), …] (core.lights)
+    pdf_w: np.ndarray = None  # (M,) density at p0 of the bounce direction that reached it
 
 
-def cosine_directions(ns: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Directions about unit normals ``ns`` with density ``cos θ / π`` from uniforms ``u`` (M,2)."""
-    r = np.sqrt(u[:, 0])
-    phi = 2 * np.pi * u[:, 1]
-    a = np.where(np.abs(ns[:, 0:1]) > 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
-    t1 = np.cross(ns, a)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(ns, t1)
-    z = np.sqrt(np.maximum(0.0, 1.0 - u[:, 0]))
-    return (r * np.cos(phi))[:, None] * t1 + (r * np.sin(phi))[:, None] * t2 + z[:, None] * ns
-
-
-def trace_paths(state, o, d, max_bounces: int, rng) -> tuple:
-    """Camera hits and their bounces: ``(hits, [Vertex, ...])`` (vertex 1 first)."""
+def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
+    """Camera hits and their bounces: ``(hits, [Vertex, ...])`` (vertex 1 first).  ``rand`` is
+    the batch's :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch)."""
     hits = state.tracer.intersect(o, d)
     sp = surface_points(state.geom, o, d, hits)
-    verts = [Vertex(sp, sp.idx, None, d[sp.idx])]
-    albedo = state.lighting.albedo
-    for _ in range(max_bounces):
+    lights = state.lights
+    verts = [Vertex(sp, sp.idx, None, d[sp.idx], lights.sample(sp.x, sp.ng, sp.ns, _at(lights, rand, 0, sp.idx)))]
+    for depth in range(max_bounces):
         v = verts[-1]
-        u = rng.random((len(v.sample), 2))
         if not len(v.sample):
             break
-        w = cosine_directions(v.sp.ns, u)
-        alive = (np.sum(w * v.sp.ng, axis=1) > 0) & (np.sum(w * v.sp.ns, axis=1) > 0) \
-            & np.any(albedo[state.geom.material[v.sp.prim]] > 0, axis=1)
-        keep = np.flatnonzero(alive)
+        u = rand.bounce(depth)[v.sample]
+        clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in))
+        w, pdf = clo.sample(u)
+        keep = np.flatnonzero((pdf > 0) & clo.reflective)
         o2 = v.sp.x[keep] + state.tracer.offset * v.sp.ng[keep]
         h2 = state.tracer.intersect(o2, w[keep])
         sp2 = surface_points(state.geom, o2, w[keep], h2)
         parent = keep[sp2.idx]
-        verts.append(Vertex(sp2, v.sample[parent], parent, w[parent]))
+        sample = v.sample[parent]
+        verts.append(Vertex(sp2, sample, parent, w[parent],
+                            lights.sample(sp2.x, sp2.ng, sp2.ns, _at(lights, rand, depth + 1, sample)), pdf[parent]))
     return hits, verts
+
+
+def _at(lights, rand, depth, sample):
+    """The light-sampling uniforms of the paths ``sample`` at ``depth`` (None: no light needs any)."""
+    return rand.light(depth)[sample] if lights.random_width else None
 
 
 def dual_vertices(state, verts, kinds_of):
@@ -74,28 +98,45 @@ def dual_vertices(state, verts, kinds_of):
     return [surface_vertex(state.geom, v.sp.prim, v.sp.bary, v.d_in, kinds_of(i)) for i, v in enumerate(verts)]
 
 
+def outgoing(state, verts, svs, k, pk):
+    """``ω_o`` (dual, unit) at vertex ``k``: towards the camera centre or the previous vertex."""
+    if k == 0:
+        C, _, _ = state.camera.pose(pk)
+        return normalize(C - svs[0].x)
+    return normalize(svs[k - 1].x[verts[k].parent] - svs[k].x)
+
+
 def contributions(state, verts, svs, pk):
     """``C_k`` (dual, (M_k,3), aligned with vertex k) of every path prefix, NEE at each vertex."""
-    light = state.lighting
-    out, P = [], None
+    shading, lights = state.shading, state.lights
+    out, P, prev = [], None, None
     for k, (v, sv) in enumerate(zip(verts, svs)):
+        wo = outgoing(state, verts, svs, k, pk) if shading.uses_wo else None
+        clo = shading.closures(v.sp.prim, sv.ns, sv.ng, wo, pk)
+        R = lights.reflected(v.lights, sv.x, clo, pk)
         if k == 0:
-            C = light.shade(sv.x, sv.ng, sv.ns, v.sp.prim, pk)
+            C = shading.emitted(v.sp.prim, pk) + R
         else:
-            pv, ps, par = verts[k - 1], svs[k - 1], v.parent
-            w = sv.x - ps.x[par]
+            par = v.parent
+            w = sv.x - svs[k - 1].x[par]
             r2 = dot(w, w)
             w = w / sqrt(r2).col()
-            cos_i = dot(ps.ns[par], w)
             cos_o = absolute(dot(sv.ng, w))
-            pdf_area = (cos_i.v * INV_PI) * cos_o.v / r2.v
-            m = state.geom.material[pv.sp.prim[par]]
-            rho = param(light.albedo[m], light.d_albedo[m], pk)
-            T = rho * ((cos_i * cos_o / r2) * (INV_PI / pdf_area)).col()
+            pdf_area = v.pdf_w * cos_o.v / r2.v
+            T = prev.take(par).eval_cos(w) * (cos_o / r2 * (1.0 / pdf_area)).col()
             P = T if P is None else P[par] * T
-            C = P * light.reflected(sv.x, sv.ng, sv.ns, v.sp.prim, pk)
+            C = P * R
         out.append(C)
+        prev = clo
     return out
+
+
+def shade(state, prim, x: Dual, ng: Dual, ns: Dual, pk=None, u=None) -> Dual:
+    """``L_e + R`` (M,3) at surface points seen directly (lights sampled at ``x``'s value with
+    the uniforms ``u``)."""
+    clo = state.shading.closures(prim, ns, ng, None, pk)
+    samples = state.lights.sample(x.v, ng.v, ns.v, u)
+    return state.shading.emitted(prim, pk) + state.lights.reflected(samples, x, clo, pk)
 
 
 def to_samples(n, vert, values):
@@ -122,6 +163,6 @@ def jacobian_rates(state, verts, svs):
 def path_radiance(state, verts, n) -> np.ndarray:
     """Plain radiance (N,3) of traced paths (no tangents); zero for rays that missed.  The
     traced values are the vertices: no dual work, no surface frames."""
-    svs = [SurfaceVertex(Dual(v.sp.x), Dual(v.sp.ng), Dual(v.sp.ns), None, None, None, None, None)
-           for v in verts]
+    svs = [SurfaceVertex(Dual(v.sp.x), Dual(v.sp.ng), Dual(v.sp.ns), None, None, None, None, None,
+                         Dual(v.sp.bary)) for v in verts]
     return sum(to_samples(n, v, C.v) for v, C in zip(verts, contributions(state, verts, svs, None)))

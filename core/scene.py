@@ -25,11 +25,11 @@ from typing import Optional
 
 import numpy as np
 
+from .errors import SceneError  # noqa: F401  (re-exported: the scene model's error)
+
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 
 
-class SceneError(ValueError):
-    """Bad input: the message names the object or setting that is wrong."""
 
 
 def _vec(x, n=3):

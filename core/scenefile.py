@@ -16,6 +16,7 @@ from dataclasses import fields
 
 import numpy as np
 
+from .report import json_default
 from .scene import (Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight)
 
 FORMAT = "path-warp-gradient scene"
@@ -74,15 +75,6 @@ def save_scene(path, scene: Scene) -> None:
     out["version"] = np.array(VERSION if scene.fd_extra else 1)
     out["header"] = np.array(json.dumps(header, default=json_default))
     np.savez_compressed(path, **out)
-
-
-def json_default(o):
-    """``json.dumps`` fallback for numpy scalars and arrays."""
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 def _unpack(header: dict, data, prefix: str) -> Scene:

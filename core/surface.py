@@ -34,6 +34,7 @@ class SurfaceVertex:
     t1: np.ndarray     # (M,3) face frame at p0
     t2: np.ndarray
     flip: np.ndarray   # (M,1) ±1: orientation towards the viewer
+    labels: Dual = None  # (M,3) barycentric labels of the material point there (textures)
 
 
 def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming: np.ndarray,
@@ -90,4 +91,4 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
         n_lin = Dual(cn[:, 0]) * bl[:, 0:1] + Dual(cn[:, 1]) * bl[:, 1:2] + Dual(cn[:, 2]) * bl[:, 2:3]
         ns = normalize(n_lin + cross(cross(nf0, nf), n_lin))
     V = (Dual(Vc[:, 0]) * bl[:, 0:1] + Dual(Vc[:, 1]) * bl[:, 1:2] + Dual(Vc[:, 2]) * bl[:, 2:3])
-    return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip)
+    return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip, bl)

@@ -20,13 +20,11 @@ modal operator polls it from a window-manager timer: the interface stays alive, 
 the status bar and the panel, Esc cancels.  In background mode and from ``execute`` (scripts,
 ``bpy.ops...()`` without ``'INVOKE_DEFAULT'``) everything runs synchronously, as before.
 
-Estimators not in ``core.pipeline.IMPLEMENTED`` are accepted, left out with a warning and listed
-in the report's ``left_out`` (so scripts written for the full set keep working as estimators
-arrive).  :func:`request_cancel` stops a run at the next Blender evaluation or core tile.
+The estimators and their order come from the core's table (``core.estimators.TABLE``).
+:func:`request_cancel` stops a run at the next Blender evaluation or core work item.
 """
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
@@ -34,9 +32,11 @@ from dataclasses import dataclass, field
 
 import bpy
 
+from ..core import estimators as core_estimators
 from ..core import pipeline
+from ..core.report import dumps as report_dumps
 from ..core import scene as cs
-from ..core.render import Cancelled
+from ..core.errors import Cancelled
 from ..ui import display, images, preferences, results
 from . import export, parameter, state
 from .worker import Job
@@ -158,12 +158,8 @@ def prepare(context, s, cancel=None) -> Prepared:
         snap.restore()
         seconds["restore"] = time.perf_counter() - t
     seconds["export"] = time.perf_counter() - t_export
-    order = pipeline.ESTIMATORS
-    asked = tuple(e for e in order if e in s.estimators)
+    asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
     left_out = list(log.left_out)
-    for e in asked:
-        if e not in pipeline.IMPLEMENTED:   # the core lists it in report["left_out"]; tell the user too
-            log.warn(f"estimator {e} is not implemented yet; left out")
     scene.info["warnings"] = list(log.warnings)
     scene.info["left_out"] = left_out
     scene.info["area_lights"] = list(log.area_lights)
@@ -194,12 +190,12 @@ def run(context, s, progress=None, cancel=None):
 
 
 def default_pass(names) -> str:
-    """The pass shown after a compute: the first gradient estimate, else radiance."""
-    for pref in ("grad_total", "grad_interior", "grad_pathwarp", "grad_boundary", "grad_fd"):
-        if pref in names:
-            return pref
-    grads = [n for n in names if n.startswith("grad_")]
-    return grads[0] if grads else (names[0] if names else "radiance")
+    """The pass shown after a compute: the asked estimator's pass with the highest ``shown`` in
+    the core's table, else radiance."""
+    grads = [e for e in core_estimators.TABLE if e.pass_name in names]
+    if grads:
+        return max(grads, key=lambda e: e.shown).pass_name
+    return names[0] if names else "radiance"
 
 
 def finish(context, s, prep: Prepared, result) -> tuple:
@@ -217,8 +213,7 @@ def finish(context, s, prep: Prepared, result) -> tuple:
     had_results = bool(results.pass_names(s))
     report = dict(result.report)
     report.update(extra)
-    from ..core.imageio import _json_default
-    s.report_json = json.dumps(report, default=_json_default)
+    s.report_json = report_dumps(report)
     names = list(result.passes)
     if not had_results or s.display_pass not in names:   # keep the user's choice when it exists
         s.display_pass = default_pass(names)       # its update re-maps the shown pass
@@ -229,7 +224,7 @@ def finish(context, s, prep: Prepared, result) -> tuple:
         from ..core import imageio
         imageio.write_outputs(out, result, extra_report=extra)
     report["blender"] = extra["blender"]
-    s.report_json = json.dumps(report, default=_json_default)
+    s.report_json = report_dumps(report)
     summary = ", ".join(images.image_name(n) for n in names)
     s.last_report = f"{len(names)} passes: {summary}\n{len(warnings)} warnings" + \
                     (f"\nwritten to {out}" if out else "")

@@ -36,9 +36,11 @@ import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
 from ..core import errorreport as er
-from ..core import pipeline
+from ..core import estimators as core_estimators
+from ..core.report import dumps as report_dumps
 from ..core import scene as cs
-from ..core.render import Cancelled
+from ..core.errors import Cancelled
+from ..core.streams import REFERENCE_SEED_OFFSET
 from ..ui import images, preferences
 from . import compute, export, parameter, state
 
@@ -150,8 +152,8 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
     if errs:
         raise ValueError("; ".join(errs))
     scene = export_for_report(context, s, cancel)
-    asked = tuple(e for e in pipeline.ESTIMATORS if e in s.estimators)
-    notes = [f"estimator {e} is not implemented yet; left out" for e in asked if e not in pipeline.IMPLEMENTED]
+    asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
+    notes = []
     ref_spp = int(reference_spp) or 16 * max(spps)
     extra = {"file": bpy.data.filepath, "scene": context.scene.name, "version": bpy.app.version_string,
              "settings": dict(compute.settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
@@ -166,7 +168,7 @@ def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
     cost_run = 3 * len(prep.estimators) * sum(prep.spps)
     share = cost_ref / max(cost_ref + cost_run, 1)
     ref = er.auto_reference(prep.scene, "fd", spp=prep.reference_spp,
-                            seed=prep.seed + er.REFERENCE_SEED_OFFSET, threads=prep.threads,
+                            seed=prep.seed + REFERENCE_SEED_OFFSET, threads=prep.threads,
                             max_bounces=prep.max_bounces, method=prep.reference_method, cancel=cancel,
                             progress=lambda f, m: progress(share * f, m))
     rep = er.run(prep.scene, prep.estimators, prep.spps, ref, seed=prep.seed, threads=prep.threads,
@@ -206,7 +208,7 @@ def finish(context, s, prep: Prepared, rep: er.Report) -> tuple:
     doc["error_report"] = {"rows": rep.panel_rows(), "reference": rep.reference.to_dict(),
                            "equal_error_speedup": rep.summary, "notes": rep.notes,
                            "files": paths, "image": IMAGE_NAME if paths["png"] else None}
-    s.report_json = json.dumps(er._clean(doc), default=er.json_default)
+    s.report_json = report_dumps(doc)
     sp = ", ".join(f"{e} {v['speedup']:.3g}x" for e, v in rep.summary.items())
     base = next(iter(rep.summary.values()))["baseline"] if rep.summary else ""
     summary = (f"Path Warp error report: {len(rep.rows)} rows, reference {rep.reference.kind}, "

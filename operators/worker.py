@@ -16,7 +16,7 @@ import threading
 import time
 import traceback
 
-from ..core.render import Cancelled
+from ..core.errors import Cancelled
 
 
 class Job:

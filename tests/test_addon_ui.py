@@ -257,7 +257,9 @@ def test_error_report_table_and_messages_from_the_report():
     s = sc.path_warp
     assert results.error_table(s) is None and not bpy.types.VIEW3D_PT_path_warp_errors.poll(bpy.context)
     rep = {"passes": {"radiance": {"min": 0.0, "max": 2.0, "rms": 1.0}},
-           "seconds": {"wall": {"passes (radiance, interior, path warp, motion)": 1.5}},
+           "seconds": {"wall": {"image passes": 1.5},
+                       "passes": {"radiance": {"seconds": 1.5, "steps": ["image passes"],
+                                               "shared_with": ["grad_interior"]}}},
            "warnings": ["w1"], "left_out": ["fd renders: FD not asked"],
            "exporter": {"left_out": [{"name": "Spot", "kind": "light", "reason": "spot lights"}]},
            "error_report": [{"estimator": "interior", "spp": 4, "rmse": 0.125},
@@ -300,14 +302,14 @@ def test_pick_animated_property_fills_the_data_path():
 
 def test_estimator_list_comes_from_the_core():
     bu.reset_scene((16, 12))
-    from path_warp_gradient.core import pipeline
+    from path_warp_gradient.core import estimators
     from path_warp_gradient.ui import properties
-    assert properties.IMPLEMENTED == frozenset(pipeline.IMPLEMENTED)
-    items = {i.identifier: i.description for i in
+    items = {i.identifier: (i.name, i.description) for i in
              properties.PathWarpSettings.bl_rna.properties["estimators"].enum_items}
-    assert set(items) == set(pipeline.ESTIMATORS)
-    for e, d in items.items():
-        assert ("not implemented yet" in d) == (e not in pipeline.IMPLEMENTED), (e, d)
+    assert set(items) == set(estimators.NAMES)
+    for e in estimators.TABLE:
+        assert items[e.name] == (e.label, e.description)
+        assert "not implemented yet" not in e.description
 
 
 def test_invoke_in_background_is_synchronous():
@@ -352,9 +354,6 @@ def test_overlay_placement_on_a_real_camera(res, shift):
 def test_motion_passes_get_their_maps():
     """With the interior / path-warp estimators the core adds flow, velocity and divergence
     passes: each gets a data image and a view image with its automatic map."""
-    from path_warp_gradient.core import pipeline
-    if not {"INTERIOR", "PATHWARP"} <= set(pipeline.IMPLEMENTED):
-        pytest.skip("interior / path warp estimators not implemented in this core")
     sc, ob = build()
     from path_warp_gradient.ui import colormaps, display, images
     res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=1,

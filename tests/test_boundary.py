@@ -93,7 +93,7 @@ def test_closed_mesh_in_front_of_itself_matches_fd():
     h = 0.015                                   # fd: O(h²) bias vs 1/sqrt(h spp) noise, checked
     scene = at(0.0)
     scene.fd_states = FDStates(h, at(-h), at(h))
-    ref = fd_gradient(scene.fd_states, 4096, 9)
+    ref = fd_gradient(scene.fd_states, spp=4096, seed=9)
     errs = [_rel(compute(scene, estimators=("TOTAL",), spp=spp, seed=2).passes["grad_total"], ref)
             for spp in (4, 256)]
     assert errs[-1] < 0.06 and errs[-1] < errs[0] / 2, errs

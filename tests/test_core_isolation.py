@@ -4,7 +4,7 @@ import sys
 
 
 def test_core_never_imports_bpy():
-    code = ("import sys, core.pipeline, core.render, core.fd, core.analytic, core.scenefile, core.imageio;"
+    code = ("import sys, core.pipeline, core.passes, core.state, core.estimators, core.fd, core.analytic, core.scenefile, core.imageio;"
             "print('bpy' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

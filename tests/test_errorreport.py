@@ -177,13 +177,10 @@ def test_equal_error_speedup_by_loglog_interpolation():
     assert summ["speedup"] == pytest.approx(4.0) and summ["points"] == 3 and not summ["extrapolated"]
 
 
-def test_unimplemented_estimators_are_left_out_with_a_note():
+def test_only_the_asked_estimators_run_and_bad_names_are_refused():
     a, scene = two_step_scene("x")
-    missing = [e for e in pipeline.ESTIMATORS if e not in pipeline.IMPLEMENTED]
-    rep = er.run(scene, ("INTERIOR", *missing), [2], er.exact_reference(a))
+    rep = er.run(scene, ("INTERIOR",), [2], er.exact_reference(a))
     assert {r["estimator"] for r in rep.rows} == {"INTERIOR"}
-    for e in missing:
-        assert any(e in n and "not implemented" in n for n in rep.notes)
     with pytest.raises(SceneError, match="unknown estimator"):
         er.run(scene, ("NOPE",), [2], er.exact_reference(a))
     with pytest.raises(SceneError, match="spp series"):

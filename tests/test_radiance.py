@@ -1,9 +1,9 @@
-"""Radiance against closed forms: point light, sun, emission, shadows (core/radiance.py)."""
+"""Radiance against closed forms: point light, sun, emission, shadows (core/lights.py, core/bsdf.py)."""
 import numpy as np
 import pytest
 
 from core.camera import PinholeCamera
-from core.render import render_radiance
+from core.passes import render_radiance
 from core.scene import Camera, Material, Mesh, PointLight, Scene, SunLight
 
 W, H = 40, 30
@@ -84,11 +84,11 @@ def test_back_side_is_lit_like_cycles_two_sided():
     # plane facing away from the camera (clockwise winding), light on the camera's side
     p = plane(); p.triangles = p.triangles[:, ::-1].copy()
     zl = [0.0, 0.0, 1.0]
-    front = render_radiance(Scene(down_camera(), [plane()], [Material()], [PointLight("L", zl, 100)]), 16)
-    back = render_radiance(Scene(down_camera(), [p], [Material()], [PointLight("L", zl, 100)]), 16)
+    front = render_radiance(Scene(down_camera(), [plane()], [Material()], [PointLight("L", zl, 100)]), spp=16)
+    back = render_radiance(Scene(down_camera(), [p], [Material()], [PointLight("L", zl, 100)]), spp=16)
     np.testing.assert_allclose(back, front, rtol=1e-10)
     # a light below the plane does not shine through it
-    below = render_radiance(Scene(down_camera(), [plane()], [Material()], [PointLight("L", [0, 0, -1], 100)]), 4)
+    below = render_radiance(Scene(down_camera(), [plane()], [Material()], [PointLight("L", [0, 0, -1], 100)]), spp=4)
     assert np.all(below == 0)
 
 
@@ -130,8 +130,8 @@ def test_scene_scale_does_not_change_the_image(scale):
         # power scales with k² so irradiance P/(4π r²) is unchanged
         return Scene(cam, [pl, oc], [Material()], [PointLight("L", zl * k, 100.0 * k * k)])
 
-    ref = render_radiance(make(1.0), 16)
-    img = render_radiance(make(scale), 16)
+    ref = render_radiance(make(1.0), spp=16)
+    img = render_radiance(make(scale), spp=16)
     np.testing.assert_allclose(img, ref, rtol=1e-6, atol=1e-9)
 
 
@@ -143,8 +143,8 @@ def test_smooth_normals_shade_smoothly():
     pl.smooth = np.array([True, True])
     d = np.array([0.0, 0.0, -1.0])
     scene = Scene(down_camera(), [pl], [Material("m", albedo=RHO)], sun_lights=[SunLight("S", d, 2.0)])
-    img = render_radiance(scene, 4)
+    img = render_radiance(scene, spp=4)
     np.testing.assert_allclose(img, np.broadcast_to(RHO / np.pi * 2.0 * 0.8, img.shape), rtol=1e-12)
     pl.smooth = np.array([False, True])  # flat triangle uses the face normal
-    img2 = render_radiance(scene, 4)
+    img2 = render_radiance(scene, spp=4)
     assert np.isclose(img2, RHO / np.pi * 2.0).all(axis=2).any()

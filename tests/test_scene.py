@@ -7,7 +7,7 @@ import pytest
 
 from core.analytic import moving_square
 from core.pipeline import compute
-from core.render import render_radiance
+from core.passes import render_radiance
 from core.scene import Camera, Material, Mesh, PointLight, Scene, SceneError, SunLight
 from core.scenefile import load_scene, save_scene
 
@@ -31,19 +31,19 @@ def test_npz_round_trip_with_fd_states(tmp_path):
     assert back.fd_states.h == 0.02 and back.info == scene.info
     np.testing.assert_array_equal(back.fd_states.plus.meshes[0].vertices, scene.fd_states.plus.meshes[0].vertices)
     np.testing.assert_array_equal(back.meshes[0].velocity, scene.meshes[0].velocity)
-    np.testing.assert_array_equal(render_radiance(back, 4), render_radiance(scene, 4))
+    np.testing.assert_array_equal(render_radiance(back, spp=4), render_radiance(scene, spp=4))
     s2 = lit_scene()
     save_scene(p, s2)
     b2 = load_scene(p)
     assert b2.materials[1].name == "b" and b2.sun_lights[0].strength == 0.5
-    np.testing.assert_array_equal(render_radiance(b2, 4), render_radiance(s2, 4))
+    np.testing.assert_array_equal(render_radiance(b2, spp=4), render_radiance(s2, spp=4))
 
 
 def test_same_seed_same_image_whatever_the_threads():
     s = lit_scene()
-    a = render_radiance(s, 9, seed=5, threads=1)
-    b = render_radiance(s, 9, seed=5, threads=2)
-    c = render_radiance(s, 9, seed=6, threads=2)
+    a = render_radiance(s, spp=9, seed=5, threads=1)
+    b = render_radiance(s, spp=9, seed=5, threads=2)
+    c = render_radiance(s, spp=9, seed=6, threads=2)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
 
@@ -65,13 +65,13 @@ def test_bad_input_names_what_is_wrong(mutate, message):
     s = lit_scene()
     mutate(s)
     with pytest.raises(SceneError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        render_radiance(s, 1)
+        render_radiance(s, spp=1)
 
 
 def test_empty_scene_renders_the_background():
     m = np.eye(4)
     s = Scene(Camera(resolution_x=8, resolution_y=8, matrix_world=m), [], background=[0.1, 0.2, 0.3])
-    img = render_radiance(s, 4)
+    img = render_radiance(s, spp=4)
     np.testing.assert_allclose(img, np.broadcast_to([0.1, 0.2, 0.3], img.shape))
 
 

@@ -9,9 +9,11 @@ from core.divergence import face_divergence, grad_phi, tangential
 from core.dual import Dual
 from core.fd import fd_gradient
 from core.geometry import Geometry
-from core.passes import render_passes
+from core.passes import render_passes, render_radiance
+from core.paths import shade
+from core.settings import Settings
 from core.pipeline import compute
-from core.render import SceneState
+from core.state import SceneState
 from core.scene import Camera, Material, Mesh, PointLight, Scene
 from core.surface import surface_vertex
 from scenes import icosphere, lit_grid, with_fd
@@ -125,7 +127,7 @@ PW_SCENES = ["rotate", "deform", "scale", "camera", "light"]
 @pytest.mark.parametrize("kind", PW_SCENES)
 def test_pathwarp_equals_interior_per_pixel(kind):
     st = SceneState(lit_grid(kind, 0.0, size=6.0))          # small grid: silhouettes in view too
-    P = render_passes(st, 16, 2, ["grad_interior", "grad_pathwarp"])
+    P = render_passes(st, Settings(spp=16, seed=2), ["grad_interior", "grad_pathwarp"])
     gi, gp = P["grad_interior"], P["grad_pathwarp"]
     assert np.abs(gi).max() > 1e-3
     np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-12 * np.abs(gi).max())
@@ -142,7 +144,7 @@ def test_pathwarp_equals_interior_with_shadows_and_smooth_normals():
     scene = Scene(Camera(resolution_x=32, resolution_y=32, matrix_world=m),
                   [floor, sphere], [Material("f"), Material("b", albedo=[0.9, 0.2, 0.2])],
                   [PointLight("L", [1, 1, 4], 500, d_position=[0.2, 0, 0])])
-    P = render_passes(SceneState(scene), 9, 1, ["grad_interior", "grad_pathwarp"])
+    P = render_passes(SceneState(scene), Settings(spp=9, seed=1), ["grad_interior", "grad_pathwarp"])
     gi, gp = P["grad_interior"], P["grad_pathwarp"]
     np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
 
@@ -160,7 +162,7 @@ def test_directional_derivatives_match_finite_differences_on_the_surface():
     bary = np.tile([0.3, 0.3, 0.4], (len(prim), 1))
     inc = -st.geom.face_normal[prim]
     sv = surface_vertex(st.geom, prim, bary, inc, ("eulerian", "t1", "t2"))
-    L = st.lighting.shade(sv.x, sv.ng, sv.ns, prim, np.array([1.0, 0, 0]))
+    L = shade(st, prim, sv.x, sv.ng, sv.ns, np.array([1.0, 0, 0]))
     eps = 1e-6
     for k, t in ((1, sv.t1), (2, sv.t2)):
         vals = []
@@ -168,7 +170,7 @@ def test_directional_derivatives_match_finite_differences_on_the_surface():
             x = sv.x.v + sgn * eps * t
             b = st.geom.barycentric(prim, x)
             ns = st.geom.shading_normal(prim, b) * sv.flip
-            vals.append(st.lighting.shade(Dual(x), Dual(sv.ng.v), Dual(ns), prim).v)
+            vals.append(shade(st, prim, Dual(x), Dual(sv.ng.v), Dual(ns)).v)
         np.testing.assert_allclose(L.d[k], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
 
 
@@ -185,10 +187,10 @@ def test_interior_converges_on_emitting_squares_and_misses_the_boundary_term(cap
         st = SceneState(a.scene(fd_step=0.01))
         for spp in (4, 16, 64, 256):
             t0 = time.perf_counter()
-            P = render_passes(st, spp, 11, ["grad_interior", "grad_pathwarp"])
+            P = render_passes(st, Settings(spp=spp, seed=11), ["grad_interior", "grad_pathwarp"])
             t_int = time.perf_counter() - t0
             t0 = time.perf_counter()
-            g_fd = fd_gradient(st.scene.fd_states, spp, 11)
+            g_fd = fd_gradient(st.scene.fd_states, spp=spp, seed=11)
             t_fd = time.perf_counter() - t0
             rows.append((kind, spp, _rel(P["grad_interior"], exact), _rel(P["grad_pathwarp"], exact),
                          _rel(g_fd, exact), t_int, t_fd))
@@ -210,9 +212,9 @@ def test_interior_converges_on_emitting_squares_and_misses_the_boundary_term(cap
 def test_interior_matches_fd_without_visibility_changes(kind):
     """With no silhouette or shadow edge in view the interior term is all of dI/dp."""
     scene = with_fd(lit_grid, kind, 1e-3)
-    fd = fd_gradient(scene.fd_states, 1024, 3)
+    fd = fd_gradient(scene.fd_states, spp=1024, seed=3)
     st = SceneState(scene)
-    errs = [np.sqrt(np.mean((render_passes(st, spp, 5, ["grad_interior"])["grad_interior"] - fd) ** 2))
+    errs = [np.sqrt(np.mean((render_passes(st, Settings(spp=spp, seed=5), ["grad_interior"])["grad_interior"] - fd) ** 2))
             for spp in (16, 64, 256)]
     scale = max(np.sqrt(np.mean(fd ** 2)), 0.05)  # "scale": dI/dp = 0 exactly (the plane slides in itself)
     assert errs[1] < errs[0] / 2 and errs[2] < errs[1] / 2, errs
@@ -269,11 +271,11 @@ def _ball_on_floor(smooth=True):
 @pytest.mark.parametrize("bounces", [1, 2])
 def test_pathwarp_equals_interior_with_bounces(bounces):
     st = SceneState(_ball_on_floor())
-    P = render_passes(st, 9, 1, ["grad_interior", "grad_pathwarp", "velocity_path_b2"], max_bounces=bounces)
+    P = render_passes(st, Settings(spp=9, seed=1, max_bounces=bounces), ["grad_interior", "grad_pathwarp", "velocity_path_b2"])
     gi, gp = P["grad_interior"], P["grad_pathwarp"]
     np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
     assert np.abs(P["velocity_path_b2"]).max() > 0       # second vertices on the moving ball
-    direct = render_passes(st, 9, 1, ["grad_interior"])["grad_interior"]
+    direct = render_passes(st, Settings(spp=9, seed=1), ["grad_interior"])["grad_interior"]
     assert np.abs(gi - direct).max() > 1e-3 * np.abs(gi).max()   # the bounce changes the answer
 
 
@@ -282,11 +284,11 @@ def test_interior_with_a_bounce_matches_fd(kind):
     """Wall-to-floor interreflection, nothing changing visibility: interior = dI/dp, bounce included."""
     from scenes import corner
     scene = with_fd(corner, kind, 1e-3)
-    fd = fd_gradient(scene.fd_states, 1024, 3, max_bounces=1)
-    fd_direct = fd_gradient(scene.fd_states, 256, 3, max_bounces=0)
+    fd = fd_gradient(scene.fd_states, spp=1024, seed=3, max_bounces=1)
+    fd_direct = fd_gradient(scene.fd_states, spp=256, seed=3, max_bounces=0)
     bounce_part = np.sqrt(np.mean((fd - fd_direct) ** 2))
     st = SceneState(scene)
-    errs = [np.sqrt(np.mean((render_passes(st, spp, 5, ["grad_interior"], max_bounces=1)["grad_interior"] - fd) ** 2))
+    errs = [np.sqrt(np.mean((render_passes(st, Settings(spp=spp, seed=5, max_bounces=1), ["grad_interior"])["grad_interior"] - fd) ** 2))
             for spp in (16, 64, 256)]
     assert errs[2] < errs[0] / 2.5, errs
     assert errs[2] < 0.3 * bounce_part, (errs, bounce_part)
@@ -295,7 +297,7 @@ def test_interior_with_a_bounce_matches_fd(kind):
 def test_radiance_with_bounces_is_brighter_and_deterministic():
     from scenes import corner
     st = SceneState(corner("light", 0.0))
-    a = st.render(16, 2, max_bounces=1)
-    b = st.render(16, 2, threads=1, max_bounces=1)
+    a = render_radiance(st, spp=16, seed=2, max_bounces=1)
+    b = render_radiance(st, spp=16, seed=2, threads=1, max_bounces=1)
     np.testing.assert_array_equal(a, b)
-    assert a.mean() > 1.05 * st.render(16, 2).mean()
+    assert a.mean() > 1.05 * render_radiance(st, spp=16, seed=2).mean()

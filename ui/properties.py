@@ -6,9 +6,8 @@ The names are an interface (scripts depend on them): ``parameter``, ``target``, 
 ``output_dir``.  ``velocity_step`` (0 = automatic) and ``threads`` (0 = the add-on preference,
 whose own 0 means all cores) are extras.
 
-Which estimators work comes from ``core.pipeline.IMPLEMENTED`` (one source of truth: the core);
-the others stay selectable, so scripts written for the full set keep working, and are left out
-with a warning.
+The estimators, their labels and descriptions come from the core's table
+(``core.estimators.TABLE``: one source of truth).
 
 Display (issue 6 §2-3): ``show_overlay``, ``display_pass``, ``colormap``, ``range_mode``,
 ``range_percentile``, ``range_max``, ``overlay_opacity``, ``show_colorbar``.  Changing any of them
@@ -21,20 +20,9 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from ..core import pipeline
+from ..core import estimators as core_estimators
 
-IMPLEMENTED = frozenset(pipeline.IMPLEMENTED)
-_DESCRIPTIONS = {
-    "FD": ("FD", "Central difference of two full renders at p0 ± fd_step (common random numbers)"),
-    "PATHWARP": ("Path Warp", "The seed paper's estimator: ∂g/∂p + ∇·(g v) (interior only)"),
-    "INTERIOR": ("Interior", "Interior term of the material-form derivative"),
-    "BOUNDARY": ("Boundary", "Moving visibility boundaries by edge sampling"),
-    "TOTAL": ("Total", "Interior + boundary"),
-}
-ESTIMATORS = tuple(
-    (e, _DESCRIPTIONS.get(e, (e.title(), e))[0],
-     _DESCRIPTIONS.get(e, (e.title(), e))[1] + ("" if e in IMPLEMENTED else " (not implemented yet)"))
-    for e in pipeline.ESTIMATORS)
+ESTIMATORS = tuple((e.name, e.label, e.description) for e in core_estimators.TABLE)
 
 COLORMAPS = (
     ("AUTO", "Auto", "Diverging for gradients and divergence, flow wheel for flow, sequential for "

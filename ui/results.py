@@ -33,19 +33,16 @@ def pass_names(settings) -> list:
 
 
 def pass_seconds(rep: dict, name: str):
-    """``(seconds, shared)`` of a pass from ``report["seconds"]["wall"]``: its own entry, or the
-    entry of the stage that made it together with other passes (``shared`` True), or None."""
-    wall = rep.get("seconds", {}).get("wall", {}) or {}
-    if name in wall:
-        return float(wall[name]), False
-    stem = name.split("_", 1)[1] if name.startswith("grad_") else name
-    words = {name, stem, stem.replace("pathwarp", "path warp")}
-    if name in ("flow", "divergence") or name.startswith("velocity"):
-        words.add("motion")
-    for key, sec in wall.items():
-        if any(w in key for w in words):
-            return float(sec), True
-    return None, False
+    """``(seconds, shared)`` of a pass from the core's structured timings
+    (``report["seconds"]["passes"][name]``: the wall seconds of the steps that made it, and the
+    passes made in the same steps), or ``(None, False)`` when the report has none."""
+    entry = (rep.get("seconds", {}) or {}).get("passes", {}).get(name)
+    if not isinstance(entry, dict):
+        return None, False
+    sec = entry.get("seconds")
+    if isinstance(sec, bool) or not isinstance(sec, (int, float)):
+        return None, False
+    return float(sec), bool(entry.get("shared_with"))
 
 
 def stats_rows(settings) -> list:

@@ -1,0 +1,80 @@
+"""What a job is asked to do, in one value (instead of loose arguments through every signature).
+
+:class:`Settings` holds the sample counts, the seed, the path depth, the thread count, the work
+item size that bounds memory, and the two callbacks a long job needs (``progress`` and
+``cancel``).  Every core entry point takes one; :meth:`Settings.checked` validates it and names
+the bad field.
+
+Sample counts (DESIGN §5, issue 13): ``spp`` are image samples per pixel for the radiance and
+every pass made from the same samples (interior, path warp, motion passes); the edge-sampled
+boundary terms have their own densities, in samples per pixel of edge length in the image
+(``primary_spp`` for primary silhouettes, ``shadow_spp`` for shadow edges); ``None`` means "as
+``spp``".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional
+
+from .errors import Cancelled, SceneError
+
+#: default work item: at most this many image samples are in flight per thread (memory bound)
+TILE_SAMPLES = 1 << 16
+
+
+def _no_progress(fraction: float, message: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class Settings:
+    spp: int = 16
+    seed: int = 0
+    max_bounces: int = 0
+    threads: Optional[int] = None           # None = all cores
+    primary_spp: Optional[int] = None       # edge samples per px of primary silhouette (None = spp)
+    shadow_spp: Optional[int] = None        # edge samples per px of shadow edge (None = spp)
+    tile_samples: int = TILE_SAMPLES        # image samples per work item: bounds peak memory
+    progress: Callable[[float, str], None] = field(default=_no_progress, compare=False, repr=False)
+    cancel: Optional[Callable[[], bool]] = field(default=None, compare=False, repr=False)
+
+    def checked(self) -> "Settings":
+        """``self`` if every field is valid, else :class:`SceneError` naming the field."""
+        def count(name, v, lo):
+            if isinstance(v, bool) or int(v) != v or v < lo:
+                kind = "a positive" if lo == 1 else "a non-negative"
+                raise SceneError(f"{name} must be {kind} integer, got {v!r}")
+        count("spp", self.spp, 1)
+        count("seed", self.seed, 0)
+        count("max_bounces", self.max_bounces, 0)
+        count("tile_samples", self.tile_samples, 1)
+        for name in ("primary_spp", "shadow_spp"):
+            if getattr(self, name) is not None:
+                count(name, getattr(self, name), 1)
+        if self.threads is not None:
+            count("threads", self.threads, 1)
+        return self
+
+    @property
+    def primary(self) -> int:
+        return self.spp if self.primary_spp is None else self.primary_spp
+
+    @property
+    def shadow(self) -> int:
+        return self.spp if self.shadow_spp is None else self.shadow_spp
+
+    def with_(self, **changes) -> "Settings":
+        return replace(self, **changes)
+
+    def check_cancel(self) -> None:
+        """Raise :class:`Cancelled` if the job was asked to stop."""
+        if self.cancel is not None and self.cancel():
+            raise Cancelled()
+
+
+def settings_of(settings: Optional[Settings] = None, **kw) -> Settings:
+    """A checked :class:`Settings` from an existing one and/or keyword fields (``progress=None``
+    and ``cancel=None`` mean none)."""
+    s = settings or Settings()
+    kw = {k: v for k, v in kw.items() if not (k == "progress" and v is None)}
+    return (replace(s, **kw) if kw else s).checked()
