@@ -42,6 +42,8 @@ from .lights import PointLights
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
 OUTSIDE_PX = 1e-3
+#: camera-space near plane of an edge, relative to the edge's larger depth
+NEAR_REL = 1e-6
 
 
 def _clip_box(sa, sb, lo, hi):
@@ -69,6 +71,35 @@ def _stratified_on_lengths(lengths, n, rng):
     return k, np.clip(frac, 0.0, 1.0)
 
 
+def _seen_from(tracer, z, x, f0, f1):
+    """True where the segment from the point ``z`` to the surface points ``x`` (on the faces
+    ``f0``, and ``f1`` where ≥ 0: an edge's two faces, or a receiver) is clear.  A closest-hit
+    query towards ``x``: clear where it misses, or first meets one of ``x``'s own faces (even a
+    grazing one, which a shortened segment would not clear), or anything no nearer than ``x``
+    less the faces' local offset.  Nothing is shortened by a fraction of the segment's length."""
+    to = x - z
+    dist = np.linalg.norm(to, axis=1)
+    h = tracer.intersect(np.ascontiguousarray(np.broadcast_to(z, x.shape)), to / dist[:, None])
+    tol = np.maximum(tracer.face_offset[f0], np.where(f1 >= 0, tracer.face_offset[np.maximum(f1, 0)], 0.0))
+    return ~h.hit | (h.prim == f0) | (h.prim == f1) | (h.t >= dist - tol)
+
+
+def _first_hit_past(tracer, o, d, f0, f1):
+    """Closest hits from points ``o`` on an edge along ``d``, skipping the edge's own faces
+    ``f0``/``f1`` (met at ``t ≈ 0`` whatever the angle): each such hit is passed by its face's
+    local offset and the ray traced on (at most twice).  ``t`` is measured from ``o``."""
+    h = tracer.intersect(o, d)
+    for _ in range(2):
+        own = np.flatnonzero(h.hit & ((h.prim == f0) | (h.prim == f1)))
+        if not len(own):
+            break
+        t0 = h.t[own] + tracer.face_offset[h.prim[own]]
+        h2 = tracer.intersect(o[own] + t0[:, None] * d[own], d[own])
+        h.prim[own] = h2.prim
+        h.t[own] = h2.t + t0
+    return h
+
+
 def _splat(film: Film, s, values):
     inside = (s[:, 0] > -1) & (s[:, 0] < film.width + 1) & (s[:, 1] > -1) & (s[:, 1] < film.height + 1)
     acc = film.new_image(3)
@@ -92,8 +123,10 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
-    near = 1e-6 * state.scene.extent
-    keep = (zA > near) | (zB > near)
+    # near plane per edge, relative to its own depth: what is clipped lies within NEAR_REL of
+    # the pinhole at the edge's scale, and the clipped end projects to ≤ 1/NEAR_REL × its size
+    near = NEAR_REL * np.maximum(zA, zB)
+    keep = near > 0
     # clip at the near plane in world space so the projection stays valid
     fa = np.where(zA < near, (near - zA) / np.where(zB != zA, zB - zA, 1.0), 0.0)[:, None]
     fb = np.where(zB < near, (near - zB) / np.where(zA != zB, zA - zB, 1.0), 0.0)[:, None]
@@ -128,9 +161,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     valid = (np.abs(side) > 1e-9) & (zq > 0)
     nB *= np.sign(side)[:, None]
     # the edge point must be seen by the camera
-    to = Xe - cam.C
-    dist = np.linalg.norm(to, axis=1)
-    valid &= ~state.tracer.occluded(np.broadcast_to(cam.C, to.shape).copy(), to / dist[:, None], dist * (1 - 1e-4))
+    valid &= _seen_from(state.tracer, cam.C, Xe, edges.f0[e], edges.f1[e])
     idx = np.flatnonzero(valid)
     if stats is not None:
         stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(idx)),
@@ -176,10 +207,18 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
 
 
 def _shadow_of_light(state, fam, fk, light, spp, seed, li, stats):
-    """One light's shadow edges.  Edges are chosen by a mixture of their world length (10 %)
-    and, mostly, the image length of their shadow in view measured by a pilot pass of a few
-    stratified points per edge, so that edges whose shadows fall outside the image (a floor's
-    rim, say) cost nothing; every edge keeps a non-zero probability, so nothing is biased."""
+    """One light's shadow edges, as two independent stratified estimates that together cover
+    every silhouette edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points
+    per edge (no random numbers) measures the image length of each edge's shadow in view:
+
+    * edges whose shadow the pilot saw are sampled by a mixture of that length (90 %) and their
+      world length (10 %), ``spp`` samples per pixel of shadow curve;
+    * the others (a floor's rim, geometry far out of view) by world length, one sample per edge
+      on average, in case the pilot stepped over a short stretch of shadow in view.
+
+    Each estimate has its own random stream, so edges the pilot does not see (another object far
+    away, say) change nothing in the first, and nothing at all where their shadows are not in
+    view."""
     cam, geom = state.camera, state.geom
     film = Film(cam.width, cam.height, 1)
     out = np.zeros((cam.height, cam.width, 3))
@@ -192,28 +231,39 @@ def _shadow_of_light(state, fam, fk, light, spp, seed, li, stats):
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     lw = np.linalg.norm(B - A, axis=1)
-    rng = streams.rng(seed, streams.SHADOW_EDGE, li)
     m = 8
     k0 = np.repeat(np.arange(len(edges)), m)
-    f0 = (np.tile(np.arange(m), len(edges)) + rng.random(len(k0))) / m
+    f0 = (np.tile(np.arange(m), len(edges)) + 0.5) / m
     pilot = _shadow_samples(state, point, fam, fk, light, edges, k0, f0)
     img_len = np.zeros(len(edges))
     if pilot is not None:
         np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
     img_len = img_len / m * lw                       # px of shadow curve in view, per edge
-    prob = 0.1 * lw / lw.sum() + (0.9 * img_len / img_len.sum() if img_len.sum() > 0 else 0.9 * lw / lw.sum())
-    n = max(len(edges), int(np.ceil(spp * img_len.sum())))
-    k, frac = _stratified_on_lengths(prob, n, rng)
-    res = _shadow_samples(state, point, fam, fk, light, edges, k, frac)
+    seen = np.flatnonzero(img_len > 0)
+    unseen = np.flatnonzero(img_len == 0)
+    parts = []
+    if len(seen):
+        prob = 0.1 * lw[seen] / lw[seen].sum() + 0.9 * img_len[seen] / img_len[seen].sum()
+        parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum()))), 1))
+    if len(unseen):
+        parts.append((unseen, lw[unseen] / lw[unseen].sum(), len(unseen), 2))
+    n_all = used = 0
+    for sub, prob, n, part in parts:
+        rng = streams.rng(seed, streams.SHADOW_EDGE, li, part)
+        j, frac = _stratified_on_lengths(prob, n, rng)
+        k = sub[j]
+        res = _shadow_samples(state, point, fam, fk, light, edges, k, frac)
+        n_all += n
+        if res is None:
+            continue
+        used += len(res["s"])
+        ju = j[res["used"]]
+        weight = lw[k[res["used"]]] / (n * prob[ju])      # 1 / (N pdf(e)) per unit edge length
+        out += _splat(film, res["s"], res["value"] * weight[:, None])
     if stats is not None:
-        stats[f"shadow_{light.name}"] = {"edges": int(len(edges)), "samples": int(n),
-                                         "used": 0 if res is None else int(len(res["s"])),
+        stats[f"shadow_{light.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
                                          "shadow_length_px": float(img_len.sum())}
-    if res is None:
-        return out
-    ku = k[res["used"]]
-    weight = lw[ku] / (n * prob[ku])                 # 1 / (N pdf(e)) per unit edge length
-    return _splat(film, res["s"], res["value"] * weight[:, None])
+    return out
 
 
 def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
@@ -223,31 +273,22 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     cam, geom, tracer = state.camera, state.geom, state.tracer
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     e_pt = A[k] + frac[:, None] * (B[k] - A[k])
+    f0, f1 = edges.f0[k], edges.f1[k]
     if point:
-        to_e = e_pt - light.position
-        dist = np.linalg.norm(to_e, axis=1)
-        dirs = to_e / dist[:, None]
-        lit = ~tracer.occluded(np.broadcast_to(light.position, dirs.shape).copy(), dirs, dist * (1 - 1e-4))
+        lit = _seen_from(tracer, light.position, e_pt, f0, f1)
+        dirs = e_pt - light.position
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     else:
         dirs = np.broadcast_to(light.direction, e_pt.shape).copy()
-        lit = ~tracer.occluded(e_pt - dirs * 2 * tracer.offset, -dirs, np.full(len(e_pt), np.inf))
-    # the receiver: continue the ray past the edge (retrying past the edge's own faces)
-    o = e_pt + dirs * (2 * tracer.offset)
-    h = tracer.intersect(o, dirs)
-    own = (h.prim == edges.f0[k]) | (h.prim == edges.f1[k])
-    if own.any():
-        o2 = o[own] + dirs[own] * (h.t[own, None] + 2 * tracer.offset)
-        h2 = tracer.intersect(o2, dirs[own])
-        h.prim[own] = h2.prim
-        h.t[own] = h2.t + h.t[own] + 2 * tracer.offset
-    ok = lit & (h.prim >= 0)
-    x = o + np.where(ok, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
+        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1).hit
+    # the receiver: continue the ray past the edge (and past the edge's own faces)
+    h = _first_hit_past(tracer, e_pt, dirs, f0, f1)
+    ok = lit & h.hit
+    x = e_pt + np.where(ok, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
     s, depth = cam.project(x)
     ok &= (depth > 0) & (s[:, 0] > -1) & (s[:, 0] < cam.width + 1) & (s[:, 1] > -1) & (s[:, 1] < cam.height + 1)
-    to_c = x - cam.C
-    dc = np.linalg.norm(to_c, axis=1)
-    ok[ok] &= ~tracer.occluded(np.broadcast_to(cam.C, (int(ok.sum()), 3)).copy(), to_c[ok] / dc[ok, None],
-                               dc[ok] * (1 - 1e-4))
+    j = np.flatnonzero(ok)
+    ok[j] = _seen_from(tracer, cam.C, x[j], h.prim[j], np.full(len(j), -1))
     i = np.flatnonzero(ok)
     if not len(i):
         return None

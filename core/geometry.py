@@ -1,9 +1,15 @@
 """All meshes of a scene as one triangle soup, with the per-face quantities everything uses.
 
 Faces are flat (DESIGN §2): the geometric normal ``n_f = (b−a)×(c−a)/|…|`` (counter-clockwise
-winding) carries every geometric quantity; shading normals are for shading only.  Degenerate
-triangles (area below ``1e-14·extent²``, i.e. zero to float64 rounding at the scene's scale) have
-no normal and no measure: they are dropped here, counted, and reported by name.
+winding) carries every geometric quantity; shading normals are for shading only.
+
+A triangle is **degenerate** by its own shape, wherever it is and whatever else is in the scene:
+``|(b−a)×(c−a)| ≤ SLIVER · L²`` with ``L`` its longest edge, i.e. its height over the longest
+edge is below ``SLIVER·L`` (zero-area triangles, repeated vertices, collinear corners, slivers).
+Above that bound the float64 normal is good to ``ε₆₄/SLIVER ≈ 2e-6`` and the barycentrics
+(computed by cross products, not by the normal equations whose error grows as ``1/SLIVER²``) as
+well, so everything downstream is finite and accurate.  Degenerate triangles have no normal and
+no measure: they are dropped here, counted, and reported by mesh name.
 """
 from __future__ import annotations
 
@@ -11,6 +17,9 @@ import numpy as np
 
 from . import vec
 from .scene import Scene
+
+#: degenerate when twice the area is at most this times the longest edge squared
+SLIVER = 1e-10
 
 
 class Geometry:
@@ -21,14 +30,15 @@ class Geometry:
         self.names = [m.name for m in scene.meshes]
         self.warnings = []
         base = 0
-        ext2 = scene.extent ** 2
         for k, m in enumerate(scene.meshes):
             t = m.triangles.astype(np.int64)
             a, b, c = (m.vertices[t[:, i]] for i in range(3))
             area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-            keep = area2 > 2e-14 * ext2
+            longest2 = np.maximum(np.maximum(vec.dot(b - a, b - a), vec.dot(c - b, c - b)), vec.dot(a - c, a - c))
+            keep = area2 > SLIVER * longest2
             if not keep.all():
-                self.warnings.append(f"mesh '{m.name}': {int((~keep).sum())} degenerate triangle(s) left out")
+                self.warnings.append(f"mesh '{m.name}': {int((~keep).sum())} degenerate (zero-area or sliver)"
+                                     " triangle(s) left out")
             t = t[keep]
             verts.append(m.vertices)
             vel.append(m.velocity)
@@ -67,14 +77,15 @@ class Geometry:
         return self.vertices[t[:, 0]], self.vertices[t[:, 1]], self.vertices[t[:, 2]]
 
     def barycentric(self, prim: np.ndarray, X: np.ndarray):
-        """Barycentric ``(b0, b1, b2)`` of points ``X`` (on the planes of triangles ``prim``)."""
+        """Barycentric ``(b0, b1, b2)`` of points ``X`` (projected on the planes of triangles
+        ``prim``): ``b1 = ⟨w × e2, n_f⟩ / 2A``, ``b2 = ⟨e1 × w, n_f⟩ / 2A`` with ``w = X − a``
+        (the part of ``w`` along ``n_f`` drops out)."""
         a, b, c = self.corners(prim)
-        e1, e2, w = b - a, c - a, X - a
-        d11, d12, d22 = vec.dot(e1, e1), vec.dot(e1, e2), vec.dot(e2, e2)
-        w1, w2 = vec.dot(w, e1), vec.dot(w, e2)
-        den = d11 * d22 - d12 * d12
-        b1 = (d22 * w1 - d12 * w2) / den
-        b2 = (d11 * w2 - d12 * w1) / den
+        w = X - a
+        n = self.face_normal[prim]
+        inv = 1.0 / (2 * self.area[prim])
+        b1 = vec.dot(np.cross(w, c - a), n) * inv
+        b2 = vec.dot(np.cross(b - a, w), n) * inv
         return np.stack([1 - b1 - b2, b1, b2], axis=1)
 
     def shading_normal(self, prim: np.ndarray, bary: np.ndarray) -> np.ndarray:

@@ -106,12 +106,16 @@ class LightSet:
     def __len__(self):
         return sum(len(f) for f in self.families)
 
-    def sample(self, x: np.ndarray, ng: np.ndarray, ns: np.ndarray, u=None) -> list:
-        """``[(family, LightSamples), …]`` for shading points ``x`` with normals ``ng``, ``ns``
-        oriented towards the viewer, from uniforms ``u`` (M, random_width): one sample per delta
-        light and point, kept where the light is above both surfaces, not on the point itself,
-        and unshadowed at ``p0``."""
-        off = self.tracer.offset
+    def sample(self, x: np.ndarray, ng: np.ndarray, ns: np.ndarray, prim: np.ndarray, u=None) -> list:
+        """``[(family, LightSamples), …]`` for shading points ``x`` on triangles ``prim`` with
+        normals ``ng``, ``ns`` oriented towards the viewer, from uniforms ``u`` (M, random_width):
+        one sample per delta light and point, kept where the light is above both surfaces,
+        farther than the triangle's spawn offset (nearer, it cannot be resolved from the
+        surface), and unshadowed at ``p0``.  Shadow rays start at the local offset of
+        :meth:`core.tracer.Tracer.spawn` and stop :meth:`core.tracer.Tracer.end_margin` short of
+        a point light."""
+        tr = self.tracer
+        off = tr.face_offset[prim]
         out = []
         for fam in self.families:
             verts, lights = [], []
@@ -119,8 +123,13 @@ class LightSet:
                 w, r = fam.direction(k, x)
                 ok = (vec.dot(ns, w) > 0) & (vec.dot(ng, w) > 0) & (r > off)
                 if ok.any():
-                    origin = x[ok] + off * ng[ok]
-                    ok[ok] = ~self.tracer.occluded(origin, np.ascontiguousarray(w[ok]), r[ok] - 2 * off)
+                    origin = tr.spawn(x[ok], ng[ok], prim[ok])
+                    if fam.kind == "point":
+                        z = fam.position[k]
+                        w_o, r_o = fam.direction(k, origin)
+                        ok[ok] = ~tr.occluded(origin, w_o, r_o - tr.end_margin(z, r_o))
+                    else:
+                        ok[ok] = ~tr.occluded(origin, np.ascontiguousarray(w[ok]), r[ok])
                 idx = np.flatnonzero(ok)
                 verts.append(idx)
                 lights.append(np.full(len(idx), k))

@@ -69,7 +69,8 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
     hits = state.tracer.intersect(o, d)
     sp = surface_points(state.geom, o, d, hits)
     lights = state.lights
-    verts = [Vertex(sp, sp.idx, None, d[sp.idx], lights.sample(sp.x, sp.ng, sp.ns, _at(lights, rand, 0, sp.idx)))]
+    verts = [Vertex(sp, sp.idx, None, d[sp.idx],
+                    lights.sample(sp.x, sp.ng, sp.ns, sp.prim, _at(lights, rand, 0, sp.idx)))]
     for depth in range(max_bounces):
         v = verts[-1]
         if not len(v.sample):
@@ -78,13 +79,14 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
         clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in))
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective)
-        o2 = v.sp.x[keep] + state.tracer.offset * v.sp.ng[keep]
+        o2 = state.tracer.spawn(v.sp.x[keep], v.sp.ng[keep], v.sp.prim[keep])
         h2 = state.tracer.intersect(o2, w[keep])
         sp2 = surface_points(state.geom, o2, w[keep], h2)
         parent = keep[sp2.idx]
         sample = v.sample[parent]
         verts.append(Vertex(sp2, sample, parent, w[parent],
-                            lights.sample(sp2.x, sp2.ng, sp2.ns, _at(lights, rand, depth + 1, sample)), pdf[parent]))
+                            lights.sample(sp2.x, sp2.ng, sp2.ns, sp2.prim, _at(lights, rand, depth + 1, sample)),
+                            pdf[parent]))
     return hits, verts
 
 
@@ -135,7 +137,7 @@ def shade(state, prim, x: Dual, ng: Dual, ns: Dual, pk=None, u=None) -> Dual:
     """``L_e + R`` (M,3) at surface points seen directly (lights sampled at ``x``'s value with
     the uniforms ``u``)."""
     clo = state.shading.closures(prim, ns, ng, None, pk)
-    samples = state.lights.sample(x.v, ng.v, ns.v, u)
+    samples = state.lights.sample(x.v, ng.v, ns.v, prim, u)
     return state.shading.emitted(prim, pk) + state.lights.reflected(samples, x, clo, pk)
 
 

@@ -28,6 +28,12 @@ import numpy as np
 from .errors import SceneError  # noqa: F401  (re-exported: the scene model's error)
 
 SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
+#: Largest coordinate (world units, any axis) of a rendered vertex, the camera or a point light.
+#: Embree intersects in float32, where a triangle's determinants grow as the cube of its
+#: coordinates: beyond (float32 max)^(1/3) ≈ 7e12 they overflow and the triangle silently
+#: vanishes (measured: a unit square scaled by 3e12 is hit, by 7e12 never).  Such input is
+#: refused by name rather than rendered wrong.
+MAX_COORDINATE = 1e12
 
 
 
@@ -220,6 +226,7 @@ class Scene:
                 raise SceneError(f"camera '{cam.name}': {k} is not finite (NaN or Inf)")
         if abs(np.linalg.det(cam.matrix_world[:3, :3])) < 1e-300:
             raise SceneError(f"camera '{cam.name}': matrix_world is singular")
+        _check_range(f"camera '{cam.name}'", "location", cam.matrix_world[:3, 3])
         if not self.materials:
             raise SceneError("the scene has no materials (at least one is needed)")
         for m in self.materials:
@@ -232,6 +239,7 @@ class Scene:
             for k in ("position", "color", "d_position", "d_color", "power", "d_power"):
                 if not np.all(np.isfinite(getattr(l, k))):
                     raise SceneError(f"point light '{l.name}': {k} is not finite")
+            _check_range(f"point light '{l.name}'", "position", l.position)
         for l in self.sun_lights:
             for k in ("direction", "color", "d_direction", "d_color", "strength", "d_strength"):
                 if not np.all(np.isfinite(getattr(l, k))):
@@ -286,6 +294,13 @@ class Scene:
         return replace(self, **changes)
 
 
+def _check_range(who: str, what: str, x) -> None:
+    x = np.asarray(x, np.float64)
+    if np.abs(x).max() > MAX_COORDINATE:
+        raise SceneError(f"{who}: {what} ({', '.join(f'{c:.3g}' for c in x)}) is beyond ±{MAX_COORDINATE:.0e} on"
+                         " an axis, where the float32 ray tracer (Embree) cannot intersect; move it closer")
+
+
 def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
     who = f"mesh '{mesh.name}'"
     v, t = mesh.vertices, mesh.triangles
@@ -301,6 +316,14 @@ def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
                          f" ({int(bad.sum())} such vertices)")
     if t.size and (t.min() < 0 or t.max() >= len(v)):
         raise SceneError(f"{who}: triangle indices out of range [0, {len(v)})")
+    far = np.abs(v).max(axis=1, initial=0.0) > MAX_COORDINATE
+    if far.any():
+        used = np.zeros(len(v), bool)
+        used[t.ravel()] = True
+        far &= used                                  # loose vertices are not rendered
+        if far.any():
+            i = int(np.flatnonzero(far)[0])
+            _check_range(f"{who}: vertex {i} ({int(far.sum())} such vertices)", "position", v[i])
     if mesh.material.shape != (len(t),):
         raise SceneError(f"{who}: material must have shape ({len(t)},), got {mesh.material.shape}")
     if len(t) and (mesh.material.min() < 0 or mesh.material.max() >= n_materials):

@@ -45,7 +45,7 @@ class SceneState:
         t0 = time.perf_counter()
         self.scene = scene
         self.geom = Geometry(scene)
-        self.tracer = Tracer(self.geom, scene.extent)
+        self.tracer = Tracer(self.geom)
         self.camera = PinholeCamera(scene.camera)
         self.lights = LightSet(scene, self.tracer)
         self.shading = Shading(scene, self.geom)

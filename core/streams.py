@@ -29,7 +29,8 @@ LIGHT = 8
 PRIMARY_EDGE = 11
 #: the paths traced just outside primary silhouettes (:mod:`core.boundary`)
 PRIMARY_EDGE_PATHS = 12
-#: points on shadow edges, per light (:mod:`core.boundary`)
+#: points on shadow edges, per light and part (1: edges whose shadow the pilot saw, 2: the
+#: others; :mod:`core.boundary`)
 SHADOW_EDGE = 21
 #: seed offset of the fd reference of the error report (independent of the estimators' noise)
 REFERENCE_SEED_OFFSET = 1_000_003

@@ -2,10 +2,24 @@
 
 Embree works in float32; the hit distance is recomputed in float64 against the plane of the hit
 triangle, so positions (and everything differentiated from them) are exact to float64 rounding
-whatever the scene's scale.  Rays that leave a surface start ``offset`` along its normal, with
-``offset`` a fixed fraction of the scene's size (so a scene scaled by 1e-4 or 1e4 renders the
-same image).  embreex releases the GIL while it traces, so calls from several threads run in
-parallel (:mod:`core.parallel`).
+whatever the scene's scale.
+
+**Offsets are local** (as pbrt-v4's spawned rays, *Physically Based Rendering* 4th ed. §6.8.6):
+what Embree knows of a surface point is its float32 rounding, so a ray that leaves triangle
+``f`` starts ``δ_f`` along the face's geometric normal (on the side it leaves to), with
+
+    δ_f = OFFSET_ULPS · 2⁻²⁴ · ( Σ_axis |n_f,axis| · max_vertex |v_axis|  +  L_f ),
+
+``2⁻²⁴`` the float32 unit roundoff, ``max_vertex |v_axis|`` the largest coordinate of the
+triangle's own vertices on each axis (the rounding of the hit point and of the vertices, seen
+along the normal: an axis the plane does not lean on adds nothing) and ``L_f`` its longest edge
+(Embree's own arithmetic, relative to the triangle's size).  It depends on the triangle alone:
+another object anywhere else changes nothing, and a scene scaled by any factor within float32's
+range gets offsets scaled alike.  A ray that ends at a point ``z`` (a light) stops
+:meth:`Tracer.end_margin` short of it, the float32 rounding of ``z`` and of the ray's length.
+
+embreex releases the GIL while it traces, so calls from several threads run in parallel
+(:mod:`core.parallel`).
 """
 from __future__ import annotations
 
@@ -16,8 +30,22 @@ import numpy as np
 from . import vec
 from .geometry import Geometry
 
-#: Self-intersection offset as a fraction of the scene's length scale (float32 has 6e-8).
-RELATIVE_OFFSET = 1e-5
+#: float32 unit roundoff: Embree holds vertices, origins and directions in float32
+EPS32 = 2.0 ** -24
+#: spawn offset in float32 roundings of the triangle's own coordinates.  Measured on lit planes
+#: at 1e3…3e5 from the origin and of sizes 1e3…1e5, tilted at random: acne below 1 (0.5 for the
+#: size term alone), none from 1 on; 4 leaves a margin for Embree's own arithmetic.
+OFFSET_ULPS = 4.0
+
+
+def face_offsets(geom: Geometry) -> np.ndarray:
+    """``δ_f`` (T,) of every triangle (module docstring)."""
+    if len(geom) == 0:
+        return np.zeros(0)
+    a, b, c = geom.corners()
+    m = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))          # (T,3) per axis
+    longest = np.sqrt(np.maximum(np.maximum(vec.dot(b - a, b - a), vec.dot(c - b, c - b)), vec.dot(a - c, a - c)))
+    return OFFSET_ULPS * EPS32 * (vec.dot(np.abs(geom.face_normal), m) + longest)
 
 
 @dataclass
@@ -35,10 +63,9 @@ class Hits:
 class Tracer:
     """Closest hit and occlusion queries for one :class:`core.geometry.Geometry`."""
 
-    def __init__(self, geom: Geometry, scale: float):
+    def __init__(self, geom: Geometry):
         self.geom = geom
-        scale = max(scale, float(np.abs(geom.vertices).max()) if len(geom.vertices) else 0.0, 1e-300)
-        self.offset = RELATIVE_OFFSET * scale
+        self.face_offset = face_offsets(geom)
         self._scene = None
         if len(geom):
             from embreex import mesh_construction, rtcore_scene
@@ -49,6 +76,17 @@ class Tracer:
     @staticmethod
     def _f32(a):
         return np.ascontiguousarray(a, dtype=np.float32)
+
+    def spawn(self, x: np.ndarray, n: np.ndarray, prim: np.ndarray) -> np.ndarray:
+        """Origins for rays leaving triangles ``prim`` at ``x`` to the side of the unit normals
+        ``n`` (± the face normal): ``x + δ_f n``."""
+        return x + self.face_offset[prim, None] * n
+
+    @staticmethod
+    def end_margin(z: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """How far short of an end point ``z`` (N,3) a ray of ``length`` (N,) stops: the float32
+        rounding of ``z`` and of the ray's own length, in :data:`OFFSET_ULPS`."""
+        return OFFSET_ULPS * EPS32 * (np.max(np.abs(z), axis=-1) + length)
 
     def intersect(self, o: np.ndarray, d: np.ndarray) -> Hits:
         """Closest hit along unit directions ``d`` from origins ``o`` (both (N,3))."""
@@ -74,7 +112,3 @@ class Tracer:
         dist = np.minimum(np.asarray(tmax, np.float64), 3.0e38)
         r = self._scene.run(self._f32(o), self._f32(d), dists=self._f32(dist), query="OCCLUDED")
         return np.asarray(r) >= 0
-
-    def raw_intersect(self, o32: np.ndarray, d32: np.ndarray) -> np.ndarray:
-        """Embree's answer alone (primitive ids), for benchmarks against the refined query."""
-        return self._scene.run(o32, d32)
