@@ -73,9 +73,16 @@ def rays_of_pass(state, film):
     return f(o_all), f(d_all), f(o_sh), f(d_sh), f(t_sh)
 
 
-def raw_embree(state, rays, threads, chunk=1 << 16):
+def raw_scene(geom):
+    """embreex's own scene of the same triangles (float32), built here, apart from the Tracer."""
+    from embreex import mesh_construction, rtcore_scene
+    sc = rtcore_scene.EmbreeScene()
+    mesh_construction.TriangleMesh(sc, geom.vertices.astype(np.float32), geom.triangles.astype(np.int32))
+    return sc
+
+
+def raw_embree(sc, rays, threads, chunk=1 << 16):
     oc, dc, os_, ds, ts = rays
-    sc = state.tracer._scene
 
     def work(i):
         sl = slice(i, i + chunk)
@@ -98,6 +105,7 @@ def main():
     state = SceneState(scene)
     film = Film(a.size, a.size, a.spp, 0)
     rays = rays_of_pass(state, film)
+    sc = raw_scene(state.geom)
     n_rays = len(rays[0]) + len(rays[2])
     print(f"{a.size}x{a.size} px, {a.spp} spp: {len(rays[0]):,} camera + {len(rays[2]):,} shadow rays,"
           f" {sum(len(m.triangles) for m in scene.meshes):,} triangles, {os.cpu_count()} cores")
@@ -109,7 +117,7 @@ def main():
         t0 = time.perf_counter()
         render_radiance(state, spp=a.spp, seed=0, threads=threads)
         t_pass = time.perf_counter() - t0
-        t_raw = min(raw_embree(state, rays, threads) for _ in range(2))
+        t_raw = min(raw_embree(sc, rays, threads) for _ in range(2))
         print(f"{threads:>7} {t_pass:8.2f} {n_rays / t_pass / 1e6:13.2f} {t_raw:10.2f} {n_rays / t_raw / 1e6:16.2f}"
               f" {t_pass / t_raw:6.2f}")
         print("        stages (s, summed over threads): " +
