@@ -11,7 +11,8 @@ seconds (best of ``--repeat``) of
   per-face offsets) — what every pass pays once per scene state;
 * the edge table built the old way (``np.unique(axis=0)`` over sorted rows, kept here only for
   this comparison) and the new way (:func:`core.edges.edge_table`, one sort of int64 keys),
-  with the peak memory of the build (tracemalloc, numpy's allocations) and the table's size;
+  with the peak memory of the build (tracemalloc, numpy's allocations) and the table's size,
+  and the new build again on the triangles shuffled (sorts may profit from the mesh's order);
 * ``silhouettes`` from the camera and from the light;
 
 and checks that the two tables hold the same entries.
@@ -133,6 +134,8 @@ def main():
         m_old, _ = peak_mb(lambda: old_mesh_edges(geom.triangles))
         m_new, _ = peak_mb(lambda: edge_table(geom.triangles, len(geom.vertices)))
         same = len(old) == len(new) and np.array_equal(rows(old), rows(new))
+        shuffled = geom.triangles[np.random.default_rng(0).permutation(len(geom))]
+        t_shuf, _ = best(lambda: edge_table(shuffled, len(geom.vertices)), a.repeat)
         cam_c = scene.camera.matrix_world[:3, 3]
         light = scene.point_lights[0].position
         t_sc, sc = best(lambda: silhouettes(geom, new, point=cam_c), a.repeat)
@@ -143,6 +146,7 @@ def main():
         print(f"  edge table, old np.unique(axis=0): {t_old:.3f} s, peak {m_old:.0f} MB, table {nbytes(old):.0f} MB")
         print(f"  edge table, new int64 keys:        {t_new:.3f} s, peak {m_new:.0f} MB, table {nbytes(new):.0f} MB"
               f"   ({t_old / t_new:.1f}x faster; {t_new / t_bvh:.2f} of the BVH build)")
+        print(f"  new, triangles in random order:    {t_shuf:.3f} s")
         print(f"  tables identical up to order: {same}")
         print(f"  silhouettes from the camera {t_sc * 1e3:.1f} ms ({len(sc):,} edges),"
               f" from the light {t_sl * 1e3:.1f} ms ({len(sl):,} edges)")

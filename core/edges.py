@@ -17,6 +17,9 @@ import numpy as np
 from . import vec
 from .geometry import Geometry
 
+#: pack ``(key, half-edge)`` into one int64 for a plain sort when it needs fewer bits than this
+PACK_BITS = 63
+
 
 @dataclass
 class Edges:
@@ -42,62 +45,51 @@ def edge_table(triangles: np.ndarray, n_vertices: int) -> Edges:
     """Edges of triangles (T,3) over ``n_vertices`` vertices, grouped by an integer key.
 
     Half-edge ``h = k·T + f`` is edge ``k`` of face ``f``: ``(t[f,k], t[f,k+1])``, opposite
-    corner ``t[f,k+2]``.  Its undirected key is ``min·V + max`` (int64); one sort of the keys
-    groups the half-edges of each edge.  A group of two is one manifold entry whose ``f0`` (and
-    ends, and ``q``) come from the lower half-edge index; every half-edge of a group of one
+    corner ``t[f,k+2]``.  Its undirected key is ``min·V + max``; one sort of the half-edges by
+    ``(key, h)`` (of ``key·3T + h`` packed in an int64 when it fits, else a stable argsort)
+    groups the half-edges of each edge in half-edge order.  A group of two is one manifold entry
+    whose ends, ``q`` and ``f0`` come from its lower half-edge; every half-edge of a group of one
     (boundary) or of three and more (non-manifold) is an entry of its own with ``f1 = −1``.
-    Entries are in key order (ties in half-edge order), so faces appended after the others add
-    their edges after the others'.  Indices are int32 (Embree's own index type).
+    Entries are in key order, so faces appended after the others (another mesh) add their edges
+    after the others'.  Indices are int32 (Embree's own index type).
     """
     t = np.asarray(triangles)
     T = len(t)
     if T == 0:
         z = np.zeros(0, np.int32)
         return Edges(z, z, z, z, z)
-    a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]]).astype(np.int64, copy=False)
-    b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]]).astype(np.int64, copy=False)
-    key = np.minimum(a, b)
-    np.maximum(a, b, out=a)
-    del b
+    n = 3 * T
+    t32 = t.astype(np.int32, copy=False)
+    a = np.concatenate([t32[:, 0], t32[:, 1], t32[:, 2]])          # half-edge h -> its ends, q
+    b = np.concatenate([t32[:, 1], t32[:, 2], t32[:, 0]])
+    key = np.minimum(a, b).astype(np.int64)
     key *= n_vertices
-    key += a
-    del a
-    order = np.argsort(key)                              # not stable: ties are ordered below
-    key.sort()
-    first = np.empty(len(key), bool)
-    first[0] = True
-    np.not_equal(key[1:], key[:-1], out=first[1:])
+    key += np.maximum(a, b)
+    if np.log2(max(n_vertices, 2)) * 2 + np.log2(n) < PACK_BITS:
+        key *= n
+        key += np.arange(n)
+        key.sort()
+        half = key % n
+        key //= n
+    else:
+        half = np.argsort(key, kind="stable")
+        key = key[half]
+    # group structure over sorted positions: a group starts where the key changes
+    first = np.ones(n + 2, bool)
+    np.not_equal(key[1:], key[:-1], out=first[1:n])
     del key
-    starts = np.flatnonzero(first)
-    counts = np.diff(np.append(starts, len(order)))
-    many = counts > 2
-    if many.any():                                       # non-manifold: half-edge order within
-        cm = counts[many]
-        gid = np.repeat(np.arange(len(cm)), cm)
-        pos = np.arange(int(cm.sum())) + np.repeat(starts[many] - (np.cumsum(cm) - cm), cm)
-        order[pos] = order[pos][np.lexsort((order[pos], gid))]
-    keep = first                                         # one entry per pair, all others
-    if many.any():
-        keep[pos] = True
-    pair_start = starts[counts == 2]
-    del first, starts, counts
-    P = np.flatnonzero(keep)
-    del keep
-    h = order[P]                                         # half-edge of each entry
-    pair = np.searchsorted(P, pair_start)                # entries that are manifold pairs
-    other = order[pair_start + 1]
-    del P, order, pair_start
-    f1 = np.full(len(h), -1, np.int32)
-    f1[pair] = np.maximum(h[pair], other) % T
-    h[pair] = np.minimum(h[pair], other)
-    del other
-    k, face = np.divmod(h, T)
-    del h
-    flat = t.ravel()
-    corner = face * 3
-    out = [flat[corner + k].astype(np.int32), flat[corner + (k + 1) % 3].astype(np.int32),
-           flat[corner + (k + 2) % 3].astype(np.int32)]
-    return Edges(*out, f0=face.astype(np.int32), f1=f1)
+    pair = first[:n] & ~first[1:n + 1] & first[2:n + 2]
+    second = np.zeros(n, bool)
+    second[1:] = pair[:-1]
+    P = np.flatnonzero(~second)                 # pairs once (their lower half-edge), all others
+    del first, second
+    h = half[P]
+    is_pair = pair[P]
+    f1 = np.full(len(P), -1, np.int32)
+    f1[is_pair] = half[P[is_pair] + 1] % T
+    del half, pair, P
+    q = np.concatenate([t32[:, 2], t32[:, 0], t32[:, 1]])
+    return Edges(a=a[h], b=b[h], q=q[h], f0=(h % T).astype(np.int32), f1=f1)
 
 
 def silhouettes(geom: Geometry, edges: Edges, point=None, direction=None) -> Edges:

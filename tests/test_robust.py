@@ -10,6 +10,7 @@ import pytest
 from bench.bench_edges import old_mesh_edges, rows
 from core.analytic import ANALYTIC_SCENES
 from core.camera import PinholeCamera
+from core import edges as edges_module
 from core.edges import edge_table
 from core.geometry import Geometry
 from core.pipeline import compute
@@ -183,8 +184,12 @@ def _random_soup(rng, n_vertices, n_tris):
     return t[rng.permutation(len(t))]
 
 
+@pytest.mark.parametrize("packed", [True, False])
 @pytest.mark.parametrize("seed", range(6))
-def test_edge_table_equals_the_old_one_and_a_dictionary(seed):
+def test_edge_table_equals_the_old_one_and_a_dictionary(seed, packed, monkeypatch):
+    """Both sorts (packed int64 keys, and the stable argsort for meshes too large to pack)."""
+    if not packed:
+        monkeypatch.setattr(edges_module, "PACK_BITS", 0)
     rng = np.random.default_rng(seed)
     nv = 40 + 10 * seed
     t = _random_soup(rng, nv, 30 * seed)
