@@ -87,6 +87,11 @@ def main(argv=None) -> int:
     except (SceneError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except MemoryError:
+        # validate() refuses images that cannot fit; this is what is left (many samples, passes)
+        what = getattr(a, "scene", None) or getattr(a, "analytic", None) or a.cmd
+        print(f"error: {what}: out of memory (lower the resolution, --spp or --threads)", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -20,6 +20,7 @@ Conventions (DESIGN §2):
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 from typing import Optional
 
@@ -34,6 +35,23 @@ SENSOR_FITS = ("AUTO", "HORIZONTAL", "VERTICAL")
 #: vanishes (measured: a unit square scaled by 3e12 is hit, by 7e12 never).  Such input is
 #: refused by name rather than rendered wrong.
 MAX_COORDINATE = 1e12
+# The least a render holds at once: the film's accumulator and the finished image, each (H, W, 3)
+# float64 (every estimator needs at least this; passes and samples come on top).
+IMAGE_COPIES = 2
+BYTES_PER_PIXEL = 3 * 8
+
+
+def physical_memory() -> Optional[int]:
+    """Bytes of physical memory of this machine (``None`` when the OS does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def image_memory(width: int, height: int) -> int:
+    """Bytes the smallest render of a ``width`` × ``height`` image needs (see IMAGE_COPIES)."""
+    return IMAGE_COPIES * BYTES_PER_PIXEL * int(width) * int(height)
 
 
 
@@ -218,6 +236,12 @@ class Scene:
             v = getattr(cam, k)
             if int(v) != v or v < 1:
                 raise SceneError(f"camera '{cam.name}': {k} must be a positive integer, got {v}")
+        need, have = image_memory(cam.resolution_x, cam.resolution_y), physical_memory()
+        if have is not None and need > have:
+            raise SceneError(f"camera '{cam.name}': resolution {int(cam.resolution_x)} x "
+                             f"{int(cam.resolution_y)} needs at least {need / 1e9:.3g} GB for its "
+                             f"images ({IMAGE_COPIES} float64 RGB copies), more than this machine's "
+                             f"{have / 1e9:.3g} GB of memory: lower the resolution (or the resolution %)")
         for k in ("matrix_world", "d_matrix_world"):
             m = getattr(cam, k)
             if m.shape != (4, 4):

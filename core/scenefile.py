@@ -12,6 +12,9 @@ scene without them is still written as version 1, so older cores read it; this c
 from __future__ import annotations
 
 import json
+import os
+import zipfile
+import zlib
 from dataclasses import fields
 
 import numpy as np
@@ -92,28 +95,64 @@ def _unpack(header: dict, data, prefix: str) -> Scene:
                  info=header.get("info", {}), **lists)
 
 
+# What a damaged file raises somewhere inside numpy / zipfile / zlib / json: a truncated archive
+# (BadZipFile, EOFError), a flipped byte (zlib.error, BadZipFile on the CRC), a missing member
+# (KeyError), a broken header (JSONDecodeError is a ValueError), a member whose header claims
+# a huge array (MemoryError).
+_DAMAGE = (OSError, ValueError, EOFError, KeyError, TypeError, IndexError, AttributeError,
+           zipfile.BadZipFile, zlib.error, MemoryError)
+
+
 def load_scene(path) -> Scene:
-    """Read and validate a scene written by :func:`save_scene`."""
+    """Read and validate a scene written by :func:`save_scene`.
+
+    Every way a file can be unreadable (missing, empty, truncated, corrupt, not a scene, a
+    malformed header) is a :class:`SceneError` naming the file and what is wrong with it."""
+    if not os.path.isfile(path):
+        what = "a folder" if os.path.isdir(path) else "no such file"
+        raise SceneError(f"{path}: not a readable .npz file ({what})")
+    if os.path.getsize(path) == 0:
+        raise SceneError(f"{path}: not a readable .npz file (the file is empty, 0 bytes)")
     try:
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise SceneError(f"{path}: not a readable .npz file ({e})") from None
+    except _DAMAGE as e:
+        raise SceneError(f"{path}: not a readable .npz file (truncated or corrupt: "
+                         f"{type(e).__name__}: {e})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise SceneError(f"{path}: not a Path Warp Gradient scene file (a single .npy array, not an .npz)")
     with data:
-        if "format" not in data.files or str(data["format"]) != FORMAT:
-            raise SceneError(f"{path}: not a Path Warp Gradient scene file")
-        version = int(data["version"])
-        if version not in READS:
-            raise SceneError(f"{path}: scene file version {version}, this core reads {list(READS)}")
-        header = json.loads(str(data["header"]))
         try:
-            scene = _unpack(header, data, "")
-            if "fd" in header:
-                fd = header["fd"]
-                scene.fd_states = FDStates(fd["h"], _unpack(fd["minus"], data, "fd_minus/"),
-                                           _unpack(fd["plus"], data, "fd_plus/"))
-            for k, fd in enumerate(header.get("fd_extra", [])):
-                scene.fd_extra.append(FDStates(fd["h"], _unpack(fd["minus"], data, f"fd_extra/{k}/minus/"),
-                                               _unpack(fd["plus"], data, f"fd_extra/{k}/plus/")))
-        except (KeyError, TypeError) as e:
-            raise SceneError(f"{path}: malformed scene file ({e})") from None
-    return scene.validate()
+            scene = _read(path, data)
+        except SceneError:
+            raise
+        except json.JSONDecodeError as e:
+            raise SceneError(f"{path}: malformed scene file (its header is not valid JSON: {e})") from None
+        except _DAMAGE as e:
+            raise SceneError(f"{path}: corrupt or malformed scene file ({type(e).__name__}: {e})") from None
+    try:
+        return scene.validate()
+    except SceneError as e:
+        raise SceneError(f"{path}: {e}") from None
+
+
+def _read(path, data) -> Scene:
+    if "format" not in data.files or str(data["format"]) != FORMAT:
+        raise SceneError(f"{path}: not a Path Warp Gradient scene file")
+    for k in ("version", "header"):
+        if k not in data.files:
+            raise SceneError(f"{path}: malformed scene file (no '{k}' entry)")
+    version = int(data["version"])
+    if version not in READS:
+        raise SceneError(f"{path}: scene file version {version}, this core reads {list(READS)}")
+    header = json.loads(str(data["header"]))
+    if not isinstance(header, dict):
+        raise SceneError(f"{path}: malformed scene file (its header is not a JSON object)")
+    scene = _unpack(header, data, "")
+    if "fd" in header:
+        fd = header["fd"]
+        scene.fd_states = FDStates(fd["h"], _unpack(fd["minus"], data, "fd_minus/"),
+                                   _unpack(fd["plus"], data, "fd_plus/"))
+    for k, fd in enumerate(header.get("fd_extra", [])):
+        scene.fd_extra.append(FDStates(fd["h"], _unpack(fd["minus"], data, f"fd_extra/{k}/minus/"),
+                                       _unpack(fd["plus"], data, f"fd_extra/{k}/plus/")))
+    return scene
