@@ -37,7 +37,7 @@ to a factor 2 in error outside its range, by the least-squares power law of the 
 
 :func:`write` puts ``error_report.csv``, ``error_report.json`` and ``error_report.png`` (log-log
 error against seconds; matplotlib is optional and imported only there: without it there is no
-plot and the JSON says so) into a folder, all or nothing (temporary files, then renames).
+plot and the JSON says so) into a folder, all or nothing (one whole run, :mod:`core.outdir`).
 No bpy here.
 """
 from __future__ import annotations
@@ -46,7 +46,6 @@ import csv
 import io
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -527,37 +526,31 @@ def plot(report: Report, path: str, title: str = "") -> None:
 def write(report: Report, out_dir: str, title: str = "") -> dict:
     """``error_report.csv``, ``.json`` and ``.png`` in ``out_dir``; returns ``{kind: path or None}``.
 
-    Everything is made first in temporary files, then renamed into place, so a failure leaves
-    the folder as it was (or with the complete set).  Without matplotlib: no PNG (a stale one from
-    an earlier run is removed so the three files always agree) and a note in the JSON."""
+    One whole run (:class:`core.outdir.Run`): everything is written beside the folder and swapped
+    in, so a failure leaves the folder as it was; the compute's files in the same folder are
+    kept; ``error_report.json["run"]`` says which run.  Without matplotlib: no PNG (the three
+    files always agree) and a note in the JSON."""
+    from .outdir import Run
     if not out_dir:
         raise SceneError("the error report needs an output folder (output_dir is empty)")
-    os.makedirs(out_dir, exist_ok=True)
-    paths = {k: os.path.join(out_dir, v) for k, v in FILES.items()}
-    tmp = {k: p + f".tmp{os.getpid()}" for k, p in paths.items()}
     notes = list(report.notes)
     png = True
-    try:
+    with Run(out_dir, "error_report") as run:
         try:
-            plot(report, tmp["png"], title)
+            plot(report, run.path(FILES["png"]), title)
         except ImportError as e:
             png = False
+            run.discard(FILES["png"])
             notes.append(f"matplotlib is not available ({e}): no plot written")
         doc = report.to_dict()
         doc["notes"] = notes
-        doc["files"] = {k: (os.path.basename(p) if (k != "png" or png) else None) for k, p in paths.items()}
+        doc["files"] = {k: (v if (k != "png" or png) else None) for k, v in FILES.items()}
         doc["plot"] = FILES["png"] if png else None
-        with open(tmp["csv"], "w", newline="") as f:
+        with open(run.path(FILES["csv"]), "w", newline="") as f:
             f.write(csv_text(report))
-        with open(tmp["json"], "w") as f:
+        json_path = run.path(FILES["json"])
+        doc["run"] = run.info()
+        with open(json_path, "w") as f:
             json.dump(clean(doc), f, indent=1, default=json_default, allow_nan=False)
-        for k in ("csv", "json") + (("png",) if png else ()):
-            os.replace(tmp[k], paths[k])
-        if not png and os.path.exists(paths["png"]):
-            os.remove(paths["png"])
-    finally:
-        for p in tmp.values():
-            if os.path.exists(p):
-                os.remove(p)
     report.notes = notes
-    return {k: (p if (k != "png" or png) else None) for k, p in paths.items()}
+    return {k: (run.final_path(v) if (k != "png" or png) else None) for k, v in FILES.items()}

@@ -7,7 +7,6 @@ around zero at the 99th percentile of ``|value|``.
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 
@@ -79,20 +78,19 @@ def write_png(path, rgb8: np.ndarray) -> None:
 
 
 def write_outputs(out_dir, result, extra_report=None) -> list:
-    """``<pass>.exr``, ``<pass>.png`` and ``report.json`` into ``out_dir``; returns the paths."""
-    os.makedirs(out_dir, exist_ok=True)
-    paths = []
-    for name, img in result.passes.items():
-        p = os.path.join(out_dir, f"{name}.exr")
-        write_exr(p, img)
-        q = os.path.join(out_dir, f"{name}.png")
-        write_png(q, preview(name, img))
-        paths += [p, q]
+    """``<pass>.exr``, ``<pass>.png`` and ``report.json`` into ``out_dir`` as one whole run
+    (:class:`core.outdir.Run`: written beside it, then swapped in; a failure changes nothing);
+    ``report.json["run"]`` says which run.  Returns the final paths."""
+    from .outdir import Run
     report = dict(result.report)
     if extra_report:
         report.update(extra_report)
-    p = os.path.join(out_dir, "report.json")
-    with open(p, "w") as f:
-        json.dump(report, f, indent=2, default=json_default)
-    paths.append(p)
-    return paths
+    with Run(out_dir, "passes") as run:
+        for name, img in result.passes.items():
+            write_exr(run.path(f"{name}.exr"), img)
+            write_png(run.path(f"{name}.png"), preview(name, img))
+        report["run"] = run.info()
+        with open(run.path("report.json"), "w") as f:
+            json.dump(report, f, indent=2, default=json_default)
+    return [run.final_path(n) for n in run.files]
+
