@@ -65,9 +65,12 @@ def main(argv=None) -> int:
             extra = {} if a.tile_samples is None else {"tile_samples": a.tile_samples}
             res = compute(scene, estimators=est, spp=a.spp, seed=a.seed, max_bounces=a.max_bounces,
                           threads=a.threads, **extra)
-            paths = write_outputs(a.out, res)
+            run = {}
+            paths = write_outputs(a.out, res, run_info=run)
             for w in res.warnings:
                 print("warning:", w, file=sys.stderr)
+            for name, n in run["nonfinite_pixels"].items():
+                print(f"warning: pass {name}: {n} non-finite pixels written as 0", file=sys.stderr)
             for lo in res.report["left_out"]:
                 print("left out:", lo, file=sys.stderr)
             print(f"wrote {len(paths)} files to {a.out} in {time.perf_counter() - t0:.2f} s")

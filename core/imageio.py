@@ -77,20 +77,37 @@ def write_png(path, rgb8: np.ndarray) -> None:
         out.close()
 
 
-def write_outputs(out_dir, result, extra_report=None) -> list:
+def finite(img: np.ndarray) -> tuple:
+    """``(image with every non-finite value set to 0, number of pixels that had one)``."""
+    img = np.asarray(img)
+    bad = ~np.isfinite(img)
+    if not bad.any():
+        return img, 0
+    return np.where(bad, 0, img).astype(img.dtype), int(bad.reshape(*img.shape[:2], -1).any(axis=2).sum())
+
+
+def write_outputs(out_dir, result, extra_report=None, run_info=None) -> list:
     """``<pass>.exr``, ``<pass>.png`` and ``report.json`` into ``out_dir`` as one whole run
     (:class:`core.outdir.Run`: written beside it, then swapped in; a failure changes nothing);
-    ``report.json["run"]`` says which run.  Returns the final paths."""
+    ``report.json["run"]`` says which run (and ``run_info``, a dict, receives the same).
+    Non-finite pixels are written as 0 and counted in ``run["nonfinite_pixels"]``.  Returns the
+    final paths."""
     from .outdir import Run
     report = dict(result.report)
     if extra_report:
         report.update(extra_report)
+    bad = {}
     with Run(out_dir, "passes") as run:
         for name, img in result.passes.items():
+            img, n = finite(img)
+            if n:
+                bad[name] = n
             write_exr(run.path(f"{name}.exr"), img)
             write_png(run.path(f"{name}.png"), preview(name, img))
-        report["run"] = run.info()
+        report["run"] = dict(run.info(), folder=run.target, nonfinite_pixels=bad)
         with open(run.path("report.json"), "w") as f:
             json.dump(report, f, indent=2, default=json_default)
+    if run_info is not None:
+        run_info.update(report["run"])
     return [run.final_path(n) for n in run.files]
 

@@ -26,11 +26,13 @@ The estimators and their order come from the core's table (``core.estimators.TAB
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
 
 import bpy
+import numpy as np
 
 from ..core import estimators as core_estimators
 from ..core import pipeline
@@ -38,7 +40,7 @@ from ..core.report import dumps as report_dumps
 from ..core import scene as cs
 from ..core.errors import Cancelled
 from ..ui import display, images, preferences, results
-from . import export, parameter, state
+from . import export, output, parameter, state
 from .worker import Job
 
 CANCEL = threading.Event()
@@ -146,6 +148,7 @@ def prepare(context, s, cancel=None) -> Prepared:
     """Main thread: validate, export (scene restored before returning or raising).
     Raises ``ExportError``, ``SceneError``, ``Cancelled``."""
     cancel = cancel or CANCEL.is_set
+    out = output.folder(context, s)               # before anything is exported or replaced
     param = parameter.Parameter(context, s)       # validates data_path / target before touching
     log = export.ExportLog()
     seconds = {}
@@ -166,7 +169,6 @@ def prepare(context, s, cancel=None) -> Prepared:
     scene.validate()
     _check(cancel)
     threads = preferences.threads(s, context)
-    out = preferences.output_dir(s, context)
     extra = {"blender": {"file": bpy.data.filepath, "scene": context.scene.name,
                          "version": bpy.app.version_string,
                          "settings": dict(settings_dict(s), threads_used=threads, output_dir_used=out),
@@ -199,20 +201,37 @@ def default_pass(names) -> str:
 
 
 def finish(context, s, prep: Prepared, result) -> tuple:
-    """Main thread: images, view images, panel data, files.  Returns ``(warnings, summary)``."""
+    """Main thread: files, images, view images, panel data.  Returns ``(warnings, summary)``.
+
+    The files go first (one whole run, :mod:`.output`): when they cannot be written the
+    ``OSError`` leaves the folder and every image in ``bpy.data`` as they were.  The data
+    images are then backed by the run's EXRs, or packed into the .blend without an output
+    folder, so they survive save and reopen (:mod:`..ui.images`)."""
     t = time.perf_counter()
     extra = prep.extra
     warnings = list(dict.fromkeys(result.warnings))
     for name, data in result.passes.items():
-        _, n_bad = images.set_image(name, data)
+        n_bad = int((~np.isfinite(np.asarray(data))).any(axis=-1).sum())
         if n_bad:
             warnings.append(f"pass {name}: {n_bad} non-finite pixels set to 0")
     if len(warnings) != len(result.warnings):
         extra["warnings"] = warnings
     out = prep.out_dir
+    run = {}
+    if out:
+        output.write_passes(out, result, extra, run)
     had_results = bool(results.pass_names(s))
+    for name, data in result.passes.items():
+        if out:
+            images.show_file(name, os.path.join(run["folder"], f"{name}.exr"))
+        else:
+            images.set_image(name, data)
+            images.pack(name)
+    results.set_stale(s, [])
     report = dict(result.report)
     report.update(extra)
+    if run:
+        report["run"] = run
     s.report_json = report_dumps(report)
     names = list(result.passes)
     if not had_results or s.display_pass not in names:   # keep the user's choice when it exists
@@ -220,9 +239,6 @@ def finish(context, s, prep: Prepared, result) -> tuple:
     warnings += display.refresh(context.scene, all_passes=True)
     show_in_image_editors(context, s.display_pass)
     extra["blender"]["seconds"]["images"] = time.perf_counter() - t
-    if out:
-        from ..core import imageio
-        imageio.write_outputs(out, result, extra_report=extra)
     report["blender"] = extra["blender"]
     s.report_json = report_dumps(report)
     summary = ", ".join(images.image_name(n) for n in names)

@@ -42,7 +42,7 @@ from ..core import scene as cs
 from ..core.errors import Cancelled
 from ..core.streams import REFERENCE_SEED_OFFSET
 from ..ui import images, preferences
-from . import compute, export, parameter, state
+from . import compute, export, output, parameter, state
 
 IMAGE_NAME = images.PREFIX + "error_report"      # "PathWarp error_report"
 
@@ -94,8 +94,12 @@ class Prepared:
 def check(context, s, spp_series="", reference_spp=0) -> tuple:
     """``(errors, spps, out_dir)``: errors name the setting (empty list = fine)."""
     errs = compute.check_settings(s)
-    out = preferences.output_dir(s, context)
-    if not out:
+    try:
+        out = output.folder(context, s)
+    except output.OutputFolderError as e:
+        errs.append(str(e))
+        out = None
+    if out == "":
         errs.append("Output Directory (scene.path_warp.output_dir) is empty: the error report writes "
                     "error_report.csv, .json and .png there; set it (or the add-on preference "
                     "Default Output Folder)")
@@ -189,6 +193,7 @@ def load_plot(path: str):
         bpy.data.images.remove(img)
     img = bpy.data.images.load(path, check_existing=False)
     img.name = IMAGE_NAME
+    img.use_fake_user = True                # kept by a saved file (it is the run's PNG)
     return img
 
 

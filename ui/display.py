@@ -34,7 +34,7 @@ def refresh(scene, all_passes: bool = False) -> list:
     if scene is None or not hasattr(scene, "path_warp"):
         return []
     s = scene.path_warp
-    names = [n for n in results.pass_names(s) if images.image_name(n) in bpy.data.images]
+    names = [n for n in results.pass_names(s) if images.has_pixels(n)]
     warnings = []
     shown = s.display_pass if names else None
     prev = getattr(SHOWN.get(key(scene)), "pass_name", None)
@@ -72,3 +72,16 @@ def tag_redraw(types=("VIEW_3D", "IMAGE_EDITOR")):
 def clear():
     SHOWN.clear()
     VERSION[0] += 1
+
+
+def restore(scene) -> list:
+    """After a file is opened: rebuild the view images and the overlay from the data images the
+    file kept (issue 10 §11) and mark the results stale when some did not come back (a missing
+    or moved output folder).  Returns the passes whose images are missing."""
+    if scene is None or not hasattr(scene, "path_warp"):
+        return []
+    s = scene.path_warp
+    missing = [n for n in results.pass_names(s) if not images.has_pixels(n)]
+    results.set_stale(s, missing)
+    refresh(scene, all_passes=True)
+    return missing

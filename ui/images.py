@@ -3,6 +3,13 @@
 Core images are (H, W, 3) top row first; Blender pixels are RGBA bottom row first.  Radiance is
 scene linear (``Linear Rec.709``); every other pass is data (``Non-Color``).  Non-finite values
 never go in silently: they are set to 0 and reported.
+
+Surviving save and reopen (issue 10 §11): a data image has no users, so Blender would not save
+it, and a generated image comes back blank.  With an output folder, :func:`show_file` makes
+``PathWarp <pass>`` an image of source FILE whose file is the run's ``<pass>.exr`` (float32,
+read back bit for bit); without one, :func:`pack` packs the pixels into the .blend as float
+EXR.  Both get a fake user so the file keeps them.  The ``(view)`` images are rebuilt from the
+data images after a file is opened (``ui.display.restore``).
 """
 import bpy
 import numpy as np
@@ -35,10 +42,48 @@ def set_image(pass_name: str, data: np.ndarray) -> tuple:
         img = None
     if img is None:
         img = bpy.data.images.new(name, W, H, alpha=True, float_buffer=True)
-    img.colorspace_settings.name = "Linear Rec.709" if pass_name == "radiance" else "Non-Color"
+    _colorspace(img, pass_name)
     img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
     img.update()
     return img, n_bad
+
+
+def _colorspace(img, pass_name):
+    img.colorspace_settings.name = "Linear Rec.709" if pass_name == "radiance" else "Non-Color"
+
+
+def show_file(pass_name: str, path: str):
+    """``PathWarp <pass_name>`` backed by the EXR at ``path`` (source FILE, reloaded now; the
+    same datablock when it exists, so editors showing it keep it)."""
+    name = image_name(pass_name)
+    img = bpy.data.images.get(name)
+    if img is None:
+        img = bpy.data.images.load(path, check_existing=False)
+        img.name = name
+    else:
+        if img.packed_file is not None:
+            img.unpack(method="REMOVE")
+        img.source = "FILE"
+        img.filepath_raw = path
+        img.reload()
+    _colorspace(img, pass_name)
+    img.use_fake_user = True
+    return img
+
+
+def pack(pass_name: str):
+    """Pack ``PathWarp <pass_name>``'s pixels into the .blend (float EXR, exact)."""
+    img = bpy.data.images[image_name(pass_name)]
+    img.file_format = "OPEN_EXR"
+    img.pack()
+    img.use_fake_user = True
+    return img
+
+
+def has_pixels(pass_name: str) -> bool:
+    """The data image exists and holds pixels (a FILE image whose file is gone has none)."""
+    img = bpy.data.images.get(image_name(pass_name))
+    return img is not None and tuple(img.size) != (0, 0)
 
 
 def _read_rgb(name: str) -> np.ndarray:

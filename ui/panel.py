@@ -58,6 +58,18 @@ def draw_stats_table(layout, s, highlight=None):
         grid.label(text=sec + (" (shared)" if r["shared"] else ""))
 
 
+def draw_stale(layout, s):
+    """The stored report lists passes whose images did not come back with the file."""
+    missing = results.stale(s)
+    if not missing:
+        return
+    box = layout.box()
+    box.alert = True
+    box.label(text=f"Results are stale: {len(missing)} pass images are missing", icon="ERROR")
+    box.label(text=f"({', '.join(missing[:4])}{'…' if len(missing) > 4 else ''}): "
+                   f"output folder moved or deleted? Compute again")
+
+
 def draw_display(layout, s):
     layout.use_property_split = True
     layout.use_property_decorate = False
@@ -107,6 +119,7 @@ class VIEW3D_PT_path_warp(bpy.types.Panel):
         layout.prop(s, "estimators", expand=True)
         layout.prop(s, "output_dir")
         draw_button_or_progress(layout)
+        draw_stale(layout, s)
         if s.last_report:
             draw_lines(layout.box(), s.last_report.splitlines())
 

@@ -17,6 +17,7 @@ class PathWarpPreferences(bpy.types.AddonPreferences):
     threads: IntProperty(name="Threads", default=0, min=0,
                          description="Core threads when the scene setting is 0 (0 = all cores)")
     output_dir: StringProperty(name="Default Output Folder", subtype="DIR_PATH", default="",
+                               options={"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set(),
                                description="Where results are written when the scene's Output "
                                            "Directory is empty ('' = nowhere)")
 

@@ -33,6 +33,9 @@ COLORMAPS = (
     ("IMAGE", "Image", "Linear RGB shown with the sRGB curve (radiance as a picture)"),
 )
 
+# Blender 4.5+ warns on '//' paths unless the property says it supports them (older: no flag).
+PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
+
 # Enum items returned by a callback must stay referenced from Python (Blender keeps pointers).
 _pass_items = [("radiance", "radiance", "Pass to show")]
 
@@ -82,7 +85,9 @@ class PathWarpSettings(bpy.types.PropertyGroup):
                          description="0 = the add-on preference (whose 0 = all cores)")
     estimators: EnumProperty(name="Estimators", items=ESTIMATORS, options={"ENUM_FLAG"}, default={"FD"})
     output_dir: StringProperty(name="Output Directory", subtype="DIR_PATH", default="",
-                               description="Write <pass>.exr, PNG previews and report.json here "
+                               options=PATH_OPTIONS,
+                               description="Write <pass>.exr, PNG previews and report.json here, "
+                                           "replacing the folder's last run as a whole "
                                            "('' = the add-on preference; both empty = nothing)")
     last_report: StringProperty(name="Last Result", default="", options={"SKIP_SAVE"})
     report_json: StringProperty(name="Report", default="",

@@ -10,6 +10,7 @@ import json
 import math
 
 _cache = {"text": None, "report": {}}
+_stale = {}        # owner (scene) name -> passes listed in the report whose images are missing
 
 
 def report(settings) -> dict:
@@ -26,6 +27,24 @@ def report(settings) -> dict:
 
 def clear():
     _cache["text"], _cache["report"] = None, {}
+    _stale.clear()
+
+
+def _owner(settings):
+    return getattr(getattr(settings, "id_data", None), "name", None)
+
+
+def set_stale(settings, missing):
+    """Record which passes of the stored report have no image (after a file was opened)."""
+    if missing:
+        _stale[_owner(settings)] = list(missing)
+    else:
+        _stale.pop(_owner(settings), None)
+
+
+def stale(settings) -> list:
+    """Passes listed in the stored report whose images did not come back ([] = results intact)."""
+    return list(_stale.get(_owner(settings), []))
 
 
 def pass_names(settings) -> list:
