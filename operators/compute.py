@@ -82,12 +82,21 @@ def check_settings(s) -> list[str]:
 
 
 def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
-    """Blender → core Scene at ``p0`` with velocities and (for FD) the states at ``p0 ± fd_step``."""
+    """Blender → core Scene at ``p0`` with velocities and (for FD) the states at ``p0 ± fd_step``.
+
+    Steps Blender cannot take (outside its frame / value range, or below what it resolves at
+    ``p0``) are refused first, naming the setting; a step the scene's data do not resolve
+    (nothing changes) is refused after the fact instead of giving silent zeros."""
     for ob in getattr(context, "objects_in_mode", None) or ():
         if ob.mode == "EDIT":
             ob.update_from_editmode()     # export what the user sees in edit mode
     p0 = float(s.p0)
-    h = float(s.velocity_step) or parameter.auto_step(p0, param.kind)
+    auto = parameter.auto_step(p0, param.kind)
+    h = float(s.velocity_step) or auto
+    side = getattr(s, "velocity_side", "CENTRED")
+    fd_on = "FD" in s.estimators
+    parameter.check_steps(param, p0, ([("FD Step", float(s.fd_step), float(s.fd_step))] if fd_on else [])
+                          + [("Velocity Step" if s.velocity_step else "the automatic velocity step", h, h / 2)])
     t = time.perf_counter()
     raw0 = parameter.evaluate(context, param, p0, log)
     seconds["export_p0"] = time.perf_counter() - t
@@ -95,28 +104,37 @@ def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
     if param.kind == "FRAME":
         parameter.constant_interpolation_warnings(context, p0, log)
     t = time.perf_counter()
-    deriv, err = parameter.velocities(context, param, raw0, h, log)
+    vel = {}
+    deriv, err = parameter.velocities(context, param, raw0, h, log, side=side, out=vel)
+    parameter.check_velocity_resolved(context, param, raw0, vel["unchanged"], h, auto, log)
     seconds["export_velocities"] = time.perf_counter() - t
     _check(cancel)
     rigid = sorted(m.name for m in raw0.meshes.values() if m.rigid)
     deforming = sorted(m.name for m in raw0.meshes.values() if not m.rigid)
     err_summary = parameter.summarize_error(deriv, err)
+    method = {"CENTRED": "central differences D(h), D(h/2) of Blender evaluations, Richardson "
+                         "(4D(h/2)-D(h))/3; error estimate |D(h/2)-D(h)| (|R-L|/2 at a kink)",
+              "LEFT": "left differences L(h), L(h/2) of Blender evaluations, Richardson 2L(h/2)-L(h); "
+                      "error estimate |L(h/2)-L(h)|",
+              "RIGHT": "right differences R(h), R(h/2) of Blender evaluations, Richardson 2R(h/2)-R(h); "
+                       "error estimate |R(h/2)-R(h)|"}[side]
     info = {"parameter": dict(param.describe(), p0=p0), "velocity_step": h,
-            "velocity_method": "central differences D(h), D(h/2) of Blender evaluations, "
-                               "Richardson (4D(h/2)-D(h))/3; error estimate |D(h/2)-D(h)|",
+            "velocity_side": side, "velocity_method": method, "velocity_kinks": vel["kinks"],
             "velocity_error_max": max((v["max_error"] for v in err_summary.values()), default=0.0),
             "velocity_error": err_summary,
             "rigid_objects": rigid, "deforming_objects": deforming}
     scene = export.build_scene(raw0, deriv, info)
-    if "FD" in s.estimators:
+    if fd_on:
         t = time.perf_counter()
         fd = float(s.fd_step)
-        minus = export.build_scene(parameter.evaluate(context, param, p0 - fd, log), None,
-                                   {"p": p0 - fd})
+        raw_m = parameter.evaluate(context, param, p0 - fd, log)
+        minus = export.build_scene(raw_m, None, {"p": raw_m.p})
         _check(cancel)
-        plus = export.build_scene(parameter.evaluate(context, param, p0 + fd, log), None,
-                                  {"p": p0 + fd})
-        scene.fd_states = cs.FDStates(fd, minus, plus)
+        raw_p = parameter.evaluate(context, param, p0 + fd, log)
+        plus = export.build_scene(raw_p, None, {"p": raw_p.p})
+        parameter.check_fd_resolved(raw0, deriv, raw_m, raw_p, fd)
+        # the step Blender took (p0 ± fd_step rounded as it stores p), within 1 % of fd_step
+        scene.fd_states = cs.FDStates((raw_p.p - raw_m.p) / 2.0, minus, plus)
         seconds["export_fd_states"] = time.perf_counter() - t
     return scene
 
@@ -124,7 +142,8 @@ def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
 def settings_dict(s) -> dict:
     return {"parameter": s.parameter, "target": s.target.name if s.target else None,
             "data_path": s.data_path, "array_index": s.array_index, "p0": s.p0,
-            "fd_step": s.fd_step, "velocity_step": s.velocity_step, "spp": s.spp,
+            "fd_step": s.fd_step, "velocity_step": s.velocity_step,
+            "velocity_side": getattr(s, "velocity_side", "CENTRED"), "spp": s.spp,
             "max_bounces": s.max_bounces, "seed": s.seed, "threads": s.threads,
             "estimators": sorted(s.estimators), "output_dir": s.output_dir}
 
@@ -210,6 +229,10 @@ def finish(context, s, prep: Prepared, result) -> tuple:
     t = time.perf_counter()
     extra = prep.extra
     warnings = list(dict.fromkeys(result.warnings))
+    if prep.scene.fd_states is not None:
+        w = parameter.fd_zero_warning(result, prep.scene.fd_states.h)
+        if w:
+            warnings.append(w)
     for name, data in result.passes.items():
         n_bad = int((~np.isfinite(np.asarray(data))).any(axis=-1).sum())
         if n_bad:

@@ -123,20 +123,23 @@ def export_for_report(context, s, cancel=None, log=None, reference_step=0.0) -> 
     seconds = {}
     snap = state.Snapshot(context, param)
     t0 = time.perf_counter()
+    k = float(reference_step) or float(s.fd_step)
+    p0 = float(s.p0)
+    steps = [k, k / 2.0] if k != float(s.fd_step) else [k / 2.0]
+    parameter.check_steps(param, p0, [("FD Step (the reference's step)", h, h) for h in steps])
     try:
         scene = compute.export_all(context, _WithFD(s), param, cancel, log, seconds)
         if cancel():
             raise Cancelled()
-        k = float(reference_step) or float(s.fd_step)
-        p0 = float(s.p0)
-        steps = [k, k / 2.0] if k != float(s.fd_step) else [k / 2.0]
         scene.fd_extra = []
         for h in steps:
-            minus = export.build_scene(parameter.evaluate(context, param, p0 - h, log), None, {"p": p0 - h})
+            raw_m = parameter.evaluate(context, param, p0 - h, log)
+            minus = export.build_scene(raw_m, None, {"p": raw_m.p})
             if cancel():
                 raise Cancelled()
-            plus = export.build_scene(parameter.evaluate(context, param, p0 + h, log), None, {"p": p0 + h})
-            scene.fd_extra.append(cs.FDStates(h, minus, plus))
+            raw_p = parameter.evaluate(context, param, p0 + h, log)
+            plus = export.build_scene(raw_p, None, {"p": raw_p.p})
+            scene.fd_extra.append(cs.FDStates((raw_p.p - raw_m.p) / 2.0, minus, plus))
     finally:
         t = time.perf_counter()
         snap.restore()

@@ -24,6 +24,7 @@ import numpy as np
 from .export import ExportError, ExportLog, RawState, gather
 
 EPS32 = float(np.finfo(np.float32).eps)
+FLT_MAX = float(np.finfo(np.float32).max)
 _IDENT = re.compile(r"[A-Za-z_]\w*$")
 
 
@@ -54,6 +55,9 @@ class Parameter:
         self.index = int(settings.array_index)
         if self.kind == "FRAME":
             self.owner, self.data_path = self.scene, "frame"
+            fr = self.scene.bl_rna.properties["frame_current"]     # MINAFRAME, MAXFRAME
+            self.hard_range = (float(fr.hard_min), float(fr.hard_max))
+            self.who = "the frame"
             return
         self.owner = settings.target if settings.target is not None else self.scene
         self.data_path = settings.data_path.strip()
@@ -79,12 +83,18 @@ class Parameter:
             if isinstance(v, bool) or (isinstance(v, int)):
                 raise ExportError(f"{self.who} is an integer/boolean custom property; p must be a "
                                   f"float (e.g. set it to {float(v)!r})")
+            if isinstance(v, (str, bytes)):
+                raise ExportError(f"{self.who} is a string custom property ({str(v)[:40]!r}); p must "
+                                  f"be a float custom property (e.g. set it to 0.0)")
             if self.is_array:
                 try:
                     n = len(v)
-                    float(v[0])
+                    ok = n > 0 and all(isinstance(x, float) for x in v)
                 except TypeError:
-                    raise ExportError(f"{self.who} is not a number") from None
+                    ok = False
+                if not ok:
+                    raise ExportError(f"{self.who} is a {type(v).__name__} custom property, not a float "
+                                      f"or an array of floats; p must be a float")
                 self._check_index(n)
         else:
             prop = self.parent.bl_rna.properties.get(self.attr)
@@ -95,11 +105,57 @@ class Parameter:
             if prop.is_readonly:
                 raise ExportError(f"{self.who} is read-only")
             self.is_array = prop.is_array
+            dims = [d for d in tuple(getattr(prop, "array_dimensions", ())) if d]
+            if len(dims) > 1:
+                raise ExportError(
+                    f"{self.who} is a {' x '.join(map(str, dims))} matrix; p must be one float: use "
+                    f"the property it is made from (e.g. location, rotation_euler or scale, with Array "
+                    f"Index for the component)")
             if self.is_array:
                 self._check_index(prop.array_length)
+            self.hard_range = (float(prop.hard_min), float(prop.hard_max))
+        self._check_not_driven()
         v = self.get()
         if not math.isfinite(v):
             raise ExportError(f"{self.who} is not finite ({v})")
+
+    hard_range = (-FLT_MAX, FLT_MAX)     # what the property accepts (custom: float32 via drivers)
+
+    def id_path(self):
+        """``(ID, data path from it)`` of the property, as drivers and f-curves name it."""
+        idd = getattr(self.parent, "id_data", None) or self.owner
+        if self.parent == idd:
+            base = ""
+        else:
+            try:
+                base = self.parent.path_from_id()
+            except (ValueError, TypeError):
+                return idd, None
+        leaf = f'["{self.key}"]' if self.key is not None else (("." if base else "") + self.attr)
+        return idd, base + leaf
+
+    def driver(self):
+        """The driver f-curve that computes this property, or ``None``."""
+        idd, path = self.id_path()
+        ad = getattr(idd, "animation_data", None)
+        if path is None or ad is None:
+            return None
+        fc = ad.drivers.find(path, index=self.index if self.is_array else 0)
+        return fc if fc is not None and not fc.mute else None
+
+    def _check_not_driven(self):
+        """Blender recomputes a driven property from its driver on every update, so writing p
+        there changes nothing ('moves nothing'): name the driver and suggest its inputs."""
+        fc = self.driver()
+        if fc is None:
+            return
+        drv = fc.driver
+        what = f"'{drv.expression}'" if drv.type == "SCRIPTED" else drv.type.lower()
+        inputs = driver_inputs(drv)
+        hint = ("; use one of its inputs as p instead: " + "; ".join(inputs)) if inputs else \
+               "; it has no variables to use as p instead"
+        raise ExportError(f"{self.who} is driven (driver {what}): Blender recomputes it from the "
+                          f"driver's inputs, so setting p there would move nothing{hint}")
 
     def _check_index(self, n):
         if not 0 <= self.index < n:
@@ -159,12 +215,109 @@ class Parameter:
             self._write(raw)
 
 
+_TRANSFORM = {"LOC": "location", "ROT": "rotation_euler", "SCALE": "scale"}
+
+
+def driver_inputs(drv) -> list:
+    """What a driver reads, each said as a setting of p (``Target`` / ``Data Path`` / ``Array
+    Index``), for the 'driven' error."""
+    out = []
+    for var in drv.variables:
+        n = {"SINGLE_PROP": 1, "TRANSFORMS": 1, "CONTEXT_PROP": 1}.get(var.type, 2)
+        for t in list(var.targets)[:n]:
+            idb = t.id
+            if var.type == "SINGLE_PROP":
+                if idb is None or not t.data_path:
+                    continue
+                kind = type(idb).__name__
+                owner = "Target empty (the scene)" if kind == "Scene" else \
+                    (f"Target '{idb.name}'" if kind == "Object" else f"the {kind.lower()} '{idb.name}'")
+                out.append(f"{owner}, Data Path '{t.data_path}' (variable {var.name})")
+            elif var.type == "TRANSFORMS" and idb is not None:
+                kind, _, axis = t.transform_type.partition("_")
+                path = _TRANSFORM.get(kind)
+                if path and axis in "XYZ" and len(axis) == 1:
+                    out.append(f"Target '{idb.name}', Data Path '{path}', Array Index "
+                               f"{'XYZ'.index(axis)} (variable {var.name})")
+            elif idb is not None:
+                out.append(f"the transform of '{idb.name}' (variable {var.name})")
+    if drv.type == "SCRIPTED" and re.search(r"\bframe\b", drv.expression or ""):
+        out.append("Parameter 'Frame' (the expression reads the frame)")
+    return list(dict.fromkeys(out))
+
+
+# ---------------------------------------------------------------------------------- steps
+# Blender keeps the frame as frame_current (int) + frame_subframe, but frame_set() adds the two
+# and evaluates the animation at that sum rounded to float32 (measured: the smallest resolved
+# sub-frame is the float32 spacing of the frame number: 1.2e-7 at frame 1, 1.5e-5 at frame 250,
+# 0.0625 at frame 1e6; below it p0 ± h is p0 itself).  Float properties are float32 too, and
+# custom (double) properties reach the scene through drivers, which read float32.
+STEP_TOLERANCE = 0.01      # a step is resolved when p0 ± h land within 1 % of h of where asked
+
+
+def blender_value(p: float, kind: str = "FRAME") -> float:
+    """Where Blender puts ``p``: a frame as :meth:`Parameter.set` hands it over, ``frame_set(f,
+    subframe=p − f)`` with ``f = ⌊p⌋``, which Blender sums in float32 after rounding the sub-frame
+    to float32 (so ``−1e-9`` becomes frame 0); a property value: the nearest float32."""
+    with np.errstate(over="ignore"):            # beyond float32: inf, refused by check_steps
+        if kind != "FRAME" or not math.isfinite(p):
+            return float(np.float32(p))
+        f = math.floor(p)
+        return float(np.float32(f + float(np.float32(p - f))))
+
+
+def step_error(p0: float, h: float, kind: str = "FRAME") -> float:
+    """Largest relative error of the one-sided steps Blender really takes at ``p0 ± h``."""
+    b0 = blender_value(p0, kind)
+    return max(abs((blender_value(p0 + h, kind) - b0) - h), abs((b0 - blender_value(p0 - h, kind)) - h)) / h
+
+
+def smallest_step(p0: float, h: float, kind: str = "FRAME") -> float:
+    """The smallest power of two ≥ ``h`` that Blender resolves at ``p0`` (see :func:`step_error`)."""
+    h = 2.0 ** math.ceil(math.log2(max(h, 1e-300)))
+    while step_error(p0, h, kind) > STEP_TOLERANCE and h < FLT_MAX / 4:
+        h *= 2.0
+    return h
+
+
+def check_steps(param: "Parameter", p0: float, steps) -> None:
+    """``steps``: ``(setting, h, smallest offset used)`` — e.g. ``("Velocity Step", h, h/2)``.
+    Refuse, naming the setting and the reason, ``p0`` or ``p0 ± h`` outside what Blender accepts
+    (it would clamp them silently) and offsets that Blender does not resolve at ``p0`` (silent
+    zeros)."""
+    lo, hi = param.hard_range
+    kind = param.kind
+    unit = "frame" if kind == "FRAME" else "value"
+    what = ("the frame (Blender evaluates frame + sub-frame as one 32-bit float)" if kind == "FRAME"
+            else f"{param.who} (a 32-bit float as Blender stores and drivers read it)")
+    if not (lo <= p0 <= hi):
+        raise ExportError(f"p0 = {p0:.10g} is outside the {unit} range Blender accepts [{lo:.10g}, "
+                          f"{hi:.10g}] (it would clamp it silently)")
+    for setting, h, d in steps:
+        for q, tag in ((p0 - h, "p0 - h"), (p0 + h, "p0 + h")):
+            if not (lo <= q <= hi):
+                raise ExportError(f"{setting} {h:g} at p0 = {p0:.10g}: {tag} = {q:.10g} is outside the "
+                                  f"{unit} range Blender accepts [{lo:.10g}, {hi:.10g}] (it would clamp "
+                                  f"it silently); keep p0 ± {setting} inside it")
+        if step_error(p0, d, kind) > STEP_TOLERANCE:
+            ulp = float(np.spacing(np.float32(abs(p0) + d)))
+            at = blender_value(p0 + d, kind)
+            need = smallest_step(p0, d, kind) * (h / d)
+            raise ExportError(
+                f"{setting} {h:g} is below what Blender resolves at p0 = {p0:g}: {what} has a "
+                f"spacing of {ulp:.3g} there, so p0 + {d:g} becomes {at:.10g} (a step of "
+                f"{at - blender_value(p0, kind):.3g}, not {d:g}) and the result would be silently "
+                f"wrong or zero; use at least {need:g} (a power of two: exact there) or any step of "
+                f"at least {100 * ulp * (h / d):.3g}")
+
+
 def auto_step(p0: float, kind: str = "PROPERTY") -> float:
     """Power of two nearest ``ε^(1/5)·scale`` (see module docstring): ``scale`` is one frame for
     ``FRAME`` (animation varies on the scale of frames whatever the frame number) and
-    ``max(1, |p0|)`` for a property."""
+    ``max(1, |p0|)`` for a property; doubled until Blender resolves ``p0 ± h/2`` (far frames)."""
     scale = 1.0 if kind == "FRAME" else max(1.0, abs(p0))
-    return 2.0 ** round(math.log2(EPS32 ** 0.2 * scale))
+    h = 2.0 ** round(math.log2(EPS32 ** 0.2 * scale))
+    return 2.0 * smallest_step(p0, h / 2.0, kind)
 
 
 # ---------------------------------------------------------------------------------- checks
@@ -307,8 +460,11 @@ def constant_interpolation_warnings(context, p0: float, log: ExportLog):
 
 # ---------------------------------------------------------------------------------- velocities
 def evaluate(context, param: Parameter, p: float, log: ExportLog, rigid_cache=None) -> RawState:
+    """The scene at ``p``; ``raw.p`` is where Blender really is (the frame or the stored value,
+    see :func:`blender_value`), so differences divide by the step Blender took."""
     param.set(p)
     raw = gather(context, log, p, rigid_cache)
+    raw.p = param.get()
     check_finite(context, raw, param)
     check_drivers(context, p)
     return raw
@@ -330,40 +486,199 @@ def _same_topology(a: RawState, b: RawState):
             raise ExportError(f"the set of {attr} changes between p = {a.p:g} and p = {b.p:g}")
 
 
-def velocities(context, param: Parameter, raw0: RawState, h: float, log: ExportLog):
+SIDES = ("CENTRED", "LEFT", "RIGHT")
+
+
+def velocities(context, param: Parameter, raw0: RawState, h: float, log: ExportLog,
+               side: str = "CENTRED", out: dict | None = None):
     """``(deriv, error)``: Richardson derivatives of every quantity and their error estimates.
+
+    From the evaluations at ``p0``, ``p0 ± h/2``, ``p0 ± h`` (steps as Blender took them):
+
+    * centred: ``D(h)``, ``D(h/2)`` central differences, ``(4 D(h/2) − D(h)) / 3`` (``O(h⁴)``),
+      error ``|D(h/2) − D(h)|``;
+    * one-sided: ``R(h) = (x(p0+h) − x(p0)) / h`` and ``R(h/2)``, ``2 R(h/2) − R(h)`` (``O(h²)``),
+      error ``|R(h/2) − R(h)|``; ``L`` the same to the left.
+
+    A **kink** (the derivative does not exist: a key of a linear f-curve, the first or last key
+    with constant extrapolation, ``abs`` in a driver) is where the left and right derivatives
+    disagree beyond their own errors and the float32 noise: ``|R − L| > 4 (e_R + e_L) +
+    16 τ/h``, ``τ = 64 ε₃₂ (1 + |x₀|)``; for smooth data ``R − L = O(h³)`` while ``e_R + e_L ≈
+    |x''| h / 2``.  There the centred value is the mean of the two sides and its own error
+    estimate is 0, so the error is set to ``|R − L| / 2`` and a warning names the object, the
+    f-curve and the key's frame; ``side`` (``CENTRED``, ``LEFT``, ``RIGHT``) chooses which
+    derivative every velocity is.  ``out`` (a dict) receives ``kinks`` (one dict per kinked
+    quantity) and ``unchanged`` (nothing at all differs between the five evaluations).
 
     Rigid meshes are evaluated through their matrix only (``raw0`` is the cache).
     """
+    if side not in SIDES:
+        raise ExportError(f"Velocity Side must be one of {SIDES}, got {side!r}")
     p0 = raw0.p
     cache = {k: m for k, m in raw0.meshes.items() if m.rigid}
     st = {}
     for s in (-1.0, -0.5, 0.5, 1.0):
         st[s] = evaluate(context, param, p0 + s * h, log, cache)
         _same_topology(raw0, st[s])
+    pr = {s: r.p for s, r in st.items()}
     q = {s: r.quantities() for s, r in st.items()}
     q0 = raw0.quantities()
     deriv, err = {}, {}
+    found = []
     for k, x0 in q0.items():
-        D1 = (q[1.0][k] - q[-1.0][k]) / (2 * h)
-        D2 = (q[0.5][k] - q[-0.5][k]) / h
-        deriv[k] = (4 * D2 - D1) / 3
-        e = np.abs(D2 - D1)
-        err[k] = e
-        # discontinuity check: smooth → |second diff at h/2| ≈ |second diff at h| / 4
-        s1 = np.abs(q[1.0][k] - 2 * x0 + q[-1.0][k])
-        s2 = np.abs(q[0.5][k] - 2 * x0 + q[-0.5][k])
+        xm1, xm, xp, xp1 = q[-1.0][k], q[-0.5][k], q[0.5][k], q[1.0][k]
+        D1 = (xp1 - xm1) / (pr[1.0] - pr[-1.0])
+        D2 = (xp - xm) / (pr[0.5] - pr[-0.5])
+        R1, R2 = (xp1 - x0) / (pr[1.0] - p0), (xp - x0) / (pr[0.5] - p0)
+        L1, L2 = (x0 - xm1) / (p0 - pr[-1.0]), (x0 - xm) / (p0 - pr[-0.5])
+        right, e_right = 2 * R2 - R1, np.abs(R2 - R1)
+        left, e_left = 2 * L2 - L1, np.abs(L2 - L1)
+        centred, e_centred = (4 * D2 - D1) / 3, np.abs(D2 - D1)
         tol = 64 * EPS32 * (1.0 + np.abs(x0))
-        jump = (s2 > 0.5 * s1) & (s2 > tol)
+        # discontinuity: smooth → |second diff at h/2| ≈ |at h| / 4; a kink gives 1/2, a jump 1
+        s1 = np.abs(xp1 - 2 * x0 + xm1)
+        s2 = np.abs(xp - 2 * x0 + xm)
+        jump = (s2 > 0.75 * s1) & (s2 > tol)
+        kink = ~jump & (np.abs(right - left) > 4 * (e_right + e_left) + 16 * tol / h)
+        if side == "CENTRED":
+            deriv[k], e = centred, np.where(kink, np.abs(right - left) / 2, e_centred)
+        elif side == "LEFT":
+            deriv[k], e = left, e_left
+        else:
+            deriv[k], e = right, e_right
+        err[k] = e
         if jump.any():
             log.warn(f"{k} jumps near p0 = {p0:g} (a discontinuity within ±{h / 2:g}: constant "
                      f"keyframes, a switch or a driver step?): its velocity is meaningless there",
                      key=("jump", k))
-        big = e > np.maximum(0.1 * np.abs(deriv[k]), tol / h)
-        if big.any() and not jump.any():
-            log.warn(f"{k}: velocity error estimate {float(e.max()):.3g} is large (a kink or "
+        elif kink.any():
+            i = int(np.argmax(np.where(kink, np.abs(right - left), -1.0)))
+            found.append({"quantity": k, "object": _quantity_label(raw0, k), "elements": int(kink.sum()),
+                          "left": float(left.flat[i]), "right": float(right.flat[i])})
+        big = e_centred > np.maximum(0.1 * np.abs(centred), tol / h)
+        if big.any() and not jump.any() and not kink.any():
+            log.warn(f"{k}: velocity error estimate {float(e_centred.max()):.3g} is large (a kink or "
                      f"discontinuity within ±{h:g} of p0?)", key=("verr", k))
+    if found:
+        _warn_kinks(context, param, p0, h, side, found, log)
+    if out is not None:
+        out["kinks"] = found
+        out["unchanged"] = all(_first_change(q0, q[s]) is None for s in q)
     return deriv, err
+
+
+def _quantity_label(raw0: RawState, k: str) -> str:
+    kind, _, rest = k.partition("/")
+    name = rest.rpartition("/")[0] or rest
+    if kind == "mesh":
+        m = raw0.meshes.get(name)
+        return f"object '{m.name if m is not None else name}'"
+    if kind == "camera":
+        return f"camera '{raw0.camera.get('name', 'Camera')}'"
+    return {"point": "point light", "sun": "sun", "material": "material"}.get(kind, kind) + f" '{name}'"
+
+
+def keys_near(context, p0: float, h: float) -> list:
+    """F-curves with a key within ``±h`` of frame ``p0`` whose one-sided slopes differ there
+    (evaluated on the f-curve itself: the scene is not touched)."""
+    out = []
+    for idb in _animated_ids(context):
+        for fc in _fcurves(idb):
+            kps = fc.keyframe_points
+            if not len(kps):
+                continue
+            co = np.empty(2 * len(kps), dtype=np.float64)
+            kps.foreach_get("co", co)
+            near = [float(t) for t in co[0::2] if abs(t - p0) <= h]
+            if not near:
+                continue
+            t = min(near, key=lambda t: abs(t - p0))
+            v = {d: fc.evaluate(t + d * h) for d in (-1.0, -0.5, 0.0, 0.5, 1.0)}
+            r1, r2 = (v[1.0] - v[0.0]) / h, 2 * (v[0.5] - v[0.0]) / h
+            l1, l2 = (v[0.0] - v[-1.0]) / h, 2 * (v[0.0] - v[-0.5]) / h
+            sr, sl = 2 * r2 - r1, 2 * l2 - l1           # the same one-sided Richardson as velocities
+            tol = 64 * EPS32 * (1.0 + abs(v[0.0]))
+            if abs(sr - sl) > 4 * (abs(r2 - r1) + abs(l2 - l1)) + 16 * tol / h:
+                out.append({"id": f"{type(idb).__name__} '{idb.name}'", "data_path": fc.data_path,
+                            "index": fc.array_index, "frame": t, "slope_left": sl, "slope_right": sr})
+    return out
+
+
+def _warn_kinks(context, param, p0, h, side, found, log):
+    use = {"CENTRED": "the centred value (the mean of both sides; set Velocity Side to Left or "
+                      "Right for a one-sided derivative)",
+           "LEFT": "the left derivative (Velocity Side)", "RIGHT": "the right derivative (Velocity Side)"}[side]
+    objects = ", ".join(dict.fromkeys(f["object"] for f in found))
+    keys = keys_near(context, p0, h) if param.kind == "FRAME" else []
+    for f in found:
+        f["keys"] = keys
+    if keys:
+        for kk in keys:
+            log.warn(f"velocity kink at p0 = {p0:g}: {kk['id']} {kk['data_path']}[{kk['index']}] has a "
+                     f"key at frame {kk['frame']:g} where its slope changes from {kk['slope_left']:.4g} "
+                     f"to {kk['slope_right']:.4g} per frame, so the derivative does not exist there "
+                     f"(kinked: {objects}); using {use}", key=("kink", kk["id"], kk["data_path"], kk["index"]))
+        return
+    for f in found:
+        log.warn(f"velocity kink at p0 = {p0:g}: {f['object']} ({f['quantity']}) has left derivative "
+                 f"{f['left']:.4g} and right derivative {f['right']:.4g} per unit p, so the derivative "
+                 f"does not exist there; using {use}", key=("kink", f["quantity"]))
+
+
+def _first_change(a: dict, b: dict):
+    """The first quantity that differs between two ``quantities()`` dicts (``None``: identical)."""
+    for k, x in a.items():
+        if k in b and not np.array_equal(x, b[k]):
+            return k
+    return None
+
+
+def check_velocity_resolved(context, param, raw0: RawState, unchanged: bool, h: float, auto: float,
+                            log: ExportLog):
+    """A Velocity Step the scene's float32 data do not resolve makes every velocity exactly 0
+    ('moves nothing'): when nothing at all changes within ±h of a user step, look at ±(automatic
+    step) and refuse if something does change there."""
+    if h == auto or not unchanged:
+        return
+    q0 = raw0.quantities()
+    cache = {k: m for k, m in raw0.meshes.items() if m.rigid}
+    for sgn in (1.0, -1.0):
+        k = _first_change(q0, evaluate(context, param, raw0.p + sgn * auto, log, cache).quantities())
+        if k is not None:
+            raise ExportError(
+                f"Velocity Step {h:g}: nothing in the scene changes between p0 - h and p0 + h, but "
+                f"{_quantity_label(raw0, k)} ({k}) does within ±{auto:g}: the step is below what the "
+                f"scene's 32-bit data resolve, so every velocity would be a silent 0; use a larger "
+                f"Velocity Step (or 0 = automatic, {auto:g})")
+
+
+def check_fd_resolved(raw0: RawState, deriv: dict, minus: RawState, plus: RawState, fd: float):
+    """The states at ``p0 − h``, ``p0`` and ``p0 + h`` all identical while something moves:
+    grad_fd would be ≡ 0 (a symmetric motion, ``abs(p)`` at 0, differs at ``p0`` and passes)."""
+    qm = minus.quantities()
+    if _first_change(qm, plus.quantities()) is not None or \
+            _first_change(raw0.quantities(), qm) is not None:
+        return
+    moving = [k for k, v in deriv.items() if np.any(v != 0)]
+    if moving:
+        raise ExportError(
+            f"FD Step {fd:g}: the scene at p0 - h, p0 and p0 + h is exactly the same (its 32-bit data "
+            f"do not resolve so small a step), so grad_fd would be a silent 0 although "
+            f"{_quantity_label(raw0, moving[0])} moves; use a larger FD Step")
+
+
+def fd_zero_warning(result, fd_step: float):
+    """``grad_fd`` exactly 0 everywhere although something moves with ``p``: with common random
+    numbers no sample changed between ``p0 ± h`` (edges moved far less than a pixel), a silent
+    zero the user must hear about.  Returns the warning or ``None``."""
+    g = result.passes.get("grad_fd")
+    moves = result.report.get("depends_on_p", {})
+    what = [f"mesh '{m}'" for m in moves.get("meshes", [])] + (["the camera"] if moves.get("camera") else []) \
+        + [f"light '{n}'" for n in moves.get("lights", [])] + [f"material '{n}'" for n in moves.get("materials", [])]
+    if g is None or np.any(g != 0) or not what:
+        return None
+    return (f"grad_fd is exactly 0 everywhere although {', '.join(what[:3])} moves with p: over p0 ± "
+            f"{fd_step:g} no sample saw a change (edges move far less than a pixel); use a larger FD Step")
 
 
 def summarize_error(deriv: dict, err: dict) -> dict:

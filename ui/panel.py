@@ -110,6 +110,7 @@ class VIEW3D_PT_path_warp(bpy.types.Panel):
         col.prop(s, "p0")
         col.prop(s, "fd_step")
         col.prop(s, "velocity_step")
+        col.prop(s, "velocity_side")
         col = layout.column()
         col.prop(s, "spp")
         col.prop(s, "max_bounces")

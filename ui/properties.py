@@ -3,8 +3,9 @@
 
 The names are an interface (scripts depend on them): ``parameter``, ``target``, ``data_path``,
 ``array_index``, ``p0``, ``fd_step``, ``spp``, ``max_bounces``, ``seed``, ``estimators``,
-``output_dir``.  ``velocity_step`` (0 = automatic) and ``threads`` (0 = the add-on preference,
-whose own 0 means all cores) are extras.
+``output_dir``.  ``velocity_step`` (0 = automatic), ``velocity_side`` (centred / left / right
+derivative, issue 10 §4) and ``threads`` (0 = the add-on preference, whose own 0 means all
+cores) are extras.
 
 The estimators, their labels and descriptions come from the core's table
 (``core.estimators.TABLE``: one source of truth).
@@ -77,6 +78,14 @@ class PathWarpSettings(bpy.types.PropertyGroup):
                            description="h of the fd estimator: renders at p0 ± h")
     velocity_step: FloatProperty(name="Velocity Step", default=0.0, min=0.0, precision=5,
                                  description="Step of the velocity differences (0 = automatic)")
+    velocity_side: EnumProperty(
+        name="Velocity Side", default="CENTRED",
+        description="Which derivative the velocities are; they differ where the derivative does "
+                    "not exist (a kink: a linear key, the first or last key), which is warned about",
+        items=(("CENTRED", "Centred", "Central differences, Richardson-extrapolated (at a kink: the "
+                                      "mean of both sides)"),
+               ("LEFT", "Left", "One-sided differences towards smaller p (p0 - h/2, p0 - h), Richardson"),
+               ("RIGHT", "Right", "One-sided differences towards larger p (p0 + h/2, p0 + h), Richardson")))
     spp: IntProperty(name="Samples", default=16, min=0, soft_min=1, description="Samples per pixel")
     max_bounces: IntProperty(name="Max Bounces", default=0, min=0,
                              description="As in Cycles: 0 = direct light only")
