@@ -118,7 +118,7 @@ def load_scene(path) -> Scene:
     except _DAMAGE as e:
         raise SceneError(f"{path}: not a readable .npz file (truncated or corrupt: "
                          f"{type(e).__name__}: {e})") from None
-    if not isinstance(data, np.lib.npyio.NpzFile):
+    if not hasattr(data, "files"):                      # np.load gives an array for a .npy
         raise SceneError(f"{path}: not a Path Warp Gradient scene file (a single .npy array, not an .npz)")
     with data:
         try:

@@ -12,7 +12,16 @@ estimate, discontinuity warning, topology change and NaN errors naming the culpr
   differences ``D(h)``, ``D(h/2)`` by Richardson, ``(4 D(h/2) − D(h)) / 3`` (error ``O(h⁴)``),
   with ``|D(h/2) − D(h)|`` as the error estimate.  ``h`` is a power of two (so ``p0 ± h`` are
   exact in float32 for frames) near ``ε^(1/5)`` frames (``ε^(1/5)·max(1, |p0|)`` for a property), the cancellation/truncation optimum
-  of a Richardson-extrapolated central difference of float32 data (ε ≈ 6e-8).
+  of a Richardson-extrapolated central difference of float32 data (ε ≈ 6e-8).  The same five
+  evaluations give the one-sided derivatives; where left and right disagree (a kink) the
+  exporter warns naming the f-curve and key, and ``velocity_side`` picks centred, left or right
+  (issue 10 §4).
+* What Blender can take (issue 10 §5, §9): :func:`check_steps` refuses ``p0 ± h`` outside the
+  frame / property range (Blender would clamp silently) and steps Blender does not resolve at
+  ``p0`` (it evaluates frames and stores properties as float32: :func:`blender_value`);
+  :func:`check_velocity_resolved` / :func:`check_fd_resolved` refuse steps the scene's float32
+  data do not resolve (nothing changes); a driven property, a string, an integer or a matrix as
+  ``p`` is refused by :class:`Parameter`, a driven one with the driver's inputs as suggestions.
 """
 from __future__ import annotations
 
