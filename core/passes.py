@@ -195,7 +195,11 @@ def accumulate(film: Film, tile_fn, channels: int, settings, on_tile=None) -> np
     """
     img = film.new_image(channels)
     total = len(film.tiles)
-    for k, (r0, r1, acc) in enumerate(ordered_map(tile_fn, film.tiles, settings.threads)):
+
+    def work(tile):
+        settings.check_cancel()          # in the worker too: a cancel skips the items not started
+        return tile_fn(tile)
+    for k, (r0, r1, acc) in enumerate(ordered_map(work, film.tiles, settings.threads)):
         settings.check_cancel()
         img[r0 * film.stride:r1 * film.stride] += acc
         if on_tile is not None:
