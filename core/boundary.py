@@ -22,8 +22,11 @@ relative to the material behind it is
   Edges are sampled by world length; skipped where ``e`` is itself in shadow or ``x`` is not
   seen by the camera.  A sun is the same with ``z`` at infinity along its direction.
 
-Not covered: visibility between bounces (``max_bounces > 0``) and lights with area; the pipeline
-says so in the report.  The estimates are integrals over edges: they are splatted with the tent
+Cycles' ray visibility and clipping: only meshes the camera sees have primary silhouettes, only
+shadow casters have shadow edges (and block the light), and "seen by the camera" means between
+the clipping planes with nothing the camera sees in front.  Not covered: visibility between
+bounces (``max_bounces > 0``), lights with area, the moving curve where a clipping plane cuts a
+moving surface, and the shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
 weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples over length ``Λ``.
 """
 from __future__ import annotations
@@ -71,30 +74,48 @@ def _stratified_on_lengths(lengths, n, rng):
     return k, np.clip(frac, 0.0, 1.0)
 
 
-def _seen_from(tracer, z, x, f0, f1):
+def _seen_from(tracer, z, x, f0, f1, which="shadow", tnear=None):
     """True where the segment from the point ``z`` to the surface points ``x`` (on the faces
-    ``f0``, and ``f1`` where ≥ 0: an edge's two faces, or a receiver) is clear.  A closest-hit
-    query towards ``x``: clear where it misses, or first meets one of ``x``'s own faces (even a
-    grazing one, which a shortened segment would not clear), or anything no nearer than ``x``
-    less the faces' local offset.  Nothing is shortened by a fraction of the segment's length."""
+    ``f0``, and ``f1`` where ≥ 0: an edge's two faces, or a receiver) is clear of what ``which``
+    rays see (shadow casters; ``"camera"``: what the camera sees, from ``tnear`` on).  A
+    closest-hit query towards ``x``: clear where it misses, or first meets one of ``x``'s own
+    faces (even a grazing one, which a shortened segment would not clear), or anything no nearer
+    than ``x`` less the faces' local offset.  Nothing is shortened by a fraction of the
+    segment's length."""
     to = x - z
     dist = np.linalg.norm(to, axis=1)
-    h = tracer.intersect(np.ascontiguousarray(np.broadcast_to(z, x.shape)), to / dist[:, None])
+    h = tracer.intersect(np.ascontiguousarray(np.broadcast_to(z, x.shape)), to / dist[:, None],
+                         tnear=tnear, which=which)
     tol = np.maximum(tracer.face_offset[f0], np.where(f1 >= 0, tracer.face_offset[np.maximum(f1, 0)], 0.0))
     return ~h.hit | (h.prim == f0) | (h.prim == f1) | (h.t >= dist - tol)
 
 
-def _first_hit_past(tracer, o, d, f0, f1):
+def _seen_from_camera(state, x, f0, f1):
+    """:func:`_seen_from` the camera centre, as camera rays see: only between the clipping
+    planes, through what the camera does not see, and past occluders nearer than ``clip_start``."""
+    cam = state.camera
+    to = x - cam.C
+    d = to / np.linalg.norm(to, axis=1, keepdims=True)
+    depth = to @ cam.forward
+    seen = (depth >= cam.cam.clip_start) & (depth <= cam.cam.clip_end)
+    tnear, _ = cam.clip_interval(d)
+    j = np.flatnonzero(seen)
+    seen[j] = _seen_from(state.tracer, cam.C, x[j], f0[j], f1[j], which="camera",
+                         tnear=None if tnear is None else tnear[j])
+    return seen
+
+
+def _first_hit_past(tracer, o, d, f0, f1, which="all"):
     """Closest hits from points ``o`` on an edge along ``d``, skipping the edge's own faces
     ``f0``/``f1`` (met at ``t ≈ 0`` whatever the angle): each such hit is passed by its face's
     local offset and the ray traced on (at most twice).  ``t`` is measured from ``o``."""
-    h = tracer.intersect(o, d)
+    h = tracer.intersect(o, d, which=which)
     for _ in range(2):
         own = np.flatnonzero(h.hit & ((h.prim == f0) | (h.prim == f1)))
         if not len(own):
             break
         t0 = h.t[own] + tracer.face_offset[h.prim[own]]
-        h2 = tracer.intersect(o[own] + t0[:, None] * d[own], d[own])
+        h2 = tracer.intersect(o[own] + t0[:, None] * d[own], d[own], which=which)
         h.prim[own] = h2.prim
         h.t[own] = h2.t + t0
     return h
@@ -119,18 +140,23 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     film = Film(cam.width, cam.height, 1)
     out = np.zeros((cam.height, cam.width, 3))
     edges = silhouettes(geom, state.edges, point=cam.C)
+    edges = edges.take(geom.visible_camera[edges.f0])       # meshes camera rays skip have none
     if len(edges) == 0:
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
     # near plane per edge, relative to its own depth: what is clipped lies within NEAR_REL of
-    # the pinhole at the edge's scale, and the clipped end projects to ≤ 1/NEAR_REL × its size
-    near = NEAR_REL * np.maximum(zA, zB)
-    keep = near > 0
-    # clip at the near plane in world space so the projection stays valid
-    fa = np.where(zA < near, (near - zA) / np.where(zB != zA, zB - zA, 1.0), 0.0)[:, None]
-    fb = np.where(zB < near, (near - zB) / np.where(zA != zB, zA - zB, 1.0), 0.0)[:, None]
-    A2, B2 = A + fa * (B - A), B + fb * (A - B)
+    # the pinhole at the edge's scale, and the clipped end projects to ≤ 1/NEAR_REL × its size;
+    # the camera's own clipping planes cut too
+    near = np.maximum(NEAR_REL * np.maximum(zA, zB), cam.cam.clip_start)
+    far = cam.cam.clip_end
+    keep = (near > 0) & ((zA > near) | (zB > near)) & ((zA < far) | (zB < far))
+    # clip at the near (and far) plane in world space so the projection stays valid
+    dz = np.where(zB != zA, zB - zA, 1.0)
+    za, zb = np.clip(zA, near, far), np.clip(zB, near, far)
+    fa = np.where(za != zA, (za - zA) / dz, 0.0)[:, None]          # fractions along A → B
+    fb = np.where(zb != zB, (zb - zA) / dz, 1.0)[:, None]
+    A2, B2 = A + fa * (B - A), A + fb * (B - A)
     sA, zA2 = cam.project(A2)
     sB, zB2 = cam.project(B2)
     t0, t1, ok = _clip_box(sA, sB, (-1.0, -1.0), (cam.width + 1.0, cam.height + 1.0))
@@ -161,7 +187,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     valid = (np.abs(side) > 1e-9) & (zq > 0)
     nB *= np.sign(side)[:, None]
     # the edge point must be seen by the camera
-    valid &= _seen_from(state.tracer, cam.C, Xe, edges.f0[e], edges.f1[e])
+    valid &= _seen_from_camera(state, Xe, edges.f0[e], edges.f1[e])
     idx = np.flatnonzero(valid)
     if stats is not None:
         stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(idx)),
@@ -227,6 +253,7 @@ def _shadow_of_light(state, fam, fk, light, spp, seed, li, stats):
         edges = silhouettes(geom, state.edges, point=light.position)
     else:
         edges = silhouettes(geom, state.edges, direction=light.direction)
+    edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
     if len(edges) == 0:
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
@@ -280,7 +307,7 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     else:
         dirs = np.broadcast_to(light.direction, e_pt.shape).copy()
-        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1).hit
+        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1, which="shadow").hit
     # the receiver: continue the ray past the edge (and past the edge's own faces)
     h = _first_hit_past(tracer, e_pt, dirs, f0, f1)
     ok = lit & h.hit
@@ -288,7 +315,7 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     s, depth = cam.project(x)
     ok &= (depth > 0) & (s[:, 0] > -1) & (s[:, 0] < cam.width + 1) & (s[:, 1] > -1) & (s[:, 1] < cam.height + 1)
     j = np.flatnonzero(ok)
-    ok[j] = _seen_from(tracer, cam.C, x[j], h.prim[j], np.full(len(j), -1))
+    ok[j] = _seen_from_camera(state, x[j], h.prim[j], np.full(len(j), -1))
     i = np.flatnonzero(ok)
     if not len(i):
         return None

@@ -82,15 +82,18 @@ class Closures:
             out |= np.any(W.v > 0, axis=1)
         return out
 
-    def eval_cos(self, wi: Dual) -> Dual:
+    def eval_cos(self, wi: Dual, geometric: bool = True) -> Dual:
         """``f(ω_o, ω_i) ⟨n_s, ω_i⟩⁺`` (M,3) on duals; 0 where ``ω_i`` is below the geometric
-        surface (reflection only)."""
+        surface (reflection only) unless ``geometric`` is False (next-event samples, whose
+        shadow rays decided that already: :meth:`core.lights.LightSet.sample`)."""
         total = None
         for lobe, W in self.lobes:
             c = W * lobe.eval_cos(self, wi).col()
             total = c if total is None else total + c
         if total is None:
             return Dual(np.zeros((len(self), 3)))
+        if not geometric:
+            return total
         above = vec.dot(self.ng.v, np.broadcast_to(wi.v if isinstance(wi, Dual) else wi, self.ng.v.shape)) > 0
         return where(above[:, None], total, 0.0)
 

@@ -75,6 +75,15 @@ class PinholeCamera:
         d = q @ self.R.T
         return d / vec.norm(d)[:, None]
 
+    def clip_interval(self, d: np.ndarray):
+        """``(tnear, tfar)`` (N,) along unit directions ``d`` of the clipping planes, which are
+        at depths ``clip_start`` and ``clip_end`` along the optical axis (as in Cycles:
+        ``t = depth / cos θ_c``); ``(None, None)`` when the camera does not clip."""
+        if not self.cam.clips:
+            return None, None
+        cos_c = np.maximum(d @ self.forward, 1e-300)
+        return self.cam.clip_start / cos_c, self.cam.clip_end / cos_c
+
     # ----------------------------------------------------------------- projection
     def to_camera(self, X: np.ndarray) -> np.ndarray:
         return (X - self.C) @ self.R

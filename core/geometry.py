@@ -10,6 +10,11 @@ Above that bound the float64 normal is good to ``ε₆₄/SLIVER ≈ 2e-6`` and 
 (computed by cross products, not by the normal equations whose error grows as ``1/SLIVER²``) as
 well, so everything downstream is finite and accurate.  Degenerate triangles have no normal and
 no measure: they are dropped here, counted, and reported by mesh name.
+
+Per triangle it also holds what shading and the tracer need: ``smooth`` (interpolates its corner
+normals), ``d_corner_normals`` (their ``∂n/∂p``; ``None`` when no mesh has them, zero on meshes
+without them, where ``has_dn`` is False), and the render flags ``visible_camera``,
+``casts_shadow`` and ``terminator_offset`` of its mesh.
 """
 from __future__ import annotations
 
@@ -27,6 +32,8 @@ class Geometry:
 
     def __init__(self, scene: Scene):
         verts, tris, owner, mat, vel, cn = [], [], [], [], [], []
+        smooth_all, dcn, has_dn = [], [], []
+        any_dn = any(m.d_corner_normals is not None for m in scene.meshes)
         self.names = [m.name for m in scene.meshes]
         self.warnings = []
         base = 0
@@ -54,9 +61,16 @@ class Geometry:
                 ln = np.linalg.norm(n, axis=2, keepdims=True)
                 bad = ln[..., 0] < 1e-12
                 n = np.where(bad[..., None], fn[:, None, :], n / np.maximum(ln, 1e-300))
+                good = ~bad.any(axis=1)          # a corner replaced by the face normal has no ∂n/∂p
             else:
                 n = np.repeat(fn[:, None, :], 3, axis=1)
+                smooth = good = np.zeros(len(t), bool)
             cn.append(n)
+            smooth_all.append(smooth)
+            if any_dn:
+                d = m.d_corner_normals
+                dcn.append(np.zeros((len(t), 3, 3)) if d is None else d[keep])
+                has_dn.append(good & (d is not None))
             base += len(m.vertices)
         self.vertices = np.concatenate(verts) if verts else np.zeros((0, 3))
         self.velocity = np.concatenate(vel) if vel else np.zeros((0, 3))
@@ -64,6 +78,15 @@ class Geometry:
         self.owner = np.concatenate(owner) if owner else np.zeros(0, np.int32)
         self.material = np.concatenate(mat) if mat else np.zeros(0, np.int32)
         self.corner_normals = np.concatenate(cn) if cn else np.zeros((0, 3, 3))
+        self.smooth = np.concatenate(smooth_all) if smooth_all else np.zeros(0, bool)
+        self.d_corner_normals = np.concatenate(dcn) if any_dn else None
+        self.has_dn = np.concatenate(has_dn) if any_dn else np.zeros(len(self.triangles), bool)
+
+        def per_face(attr, dtype):
+            return np.array([getattr(m, attr) for m in scene.meshes] + [0], dtype)[self.owner]
+        self.visible_camera = per_face("visible_camera", bool)
+        self.casts_shadow = per_face("visible_shadow", bool)
+        self.terminator_offset = per_face("terminator_offset", np.float64)
         a, b, c = self.corners()
         cr = np.cross(b - a, c - a)
         self.area = 0.5 * np.linalg.norm(cr, axis=1)

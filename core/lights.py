@@ -15,6 +15,10 @@ each kept sample,
 following the material (the light's own motion and power along the parameter tangents ``pk``),
 with the visibility and the pdf held at their ``p0`` values.  For a point light
 ``L̂_i = I / r²``; for a sun ``L̂_i = E c``: delta lights, one sample per light and point.
+
+Shadow rays see only meshes that cast shadows (``visible_shadow``).  On smooth triangles with
+Cycles' shadow terminator offset they start from the smooth surface (:mod:`core.terminator`),
+and a light below the flat triangle (but above the shading normal) is left to the shadow ray.
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import vec
+from . import terminator, vec
 from .dual import Dual, dot, param, sqrt
 from .scene import Scene
 
@@ -109,21 +113,27 @@ class LightSet:
     def sample(self, x: np.ndarray, ng: np.ndarray, ns: np.ndarray, prim: np.ndarray, u=None) -> list:
         """``[(family, LightSamples), …]`` for shading points ``x`` on triangles ``prim`` with
         normals ``ng``, ``ns`` oriented towards the viewer, from uniforms ``u`` (M, random_width):
-        one sample per delta light and point, kept where the light is above both surfaces,
-        farther than the triangle's spawn offset (nearer, it cannot be resolved from the
-        surface), and unshadowed at ``p0``.  Shadow rays start at the local offset of
+        one sample per delta light and point, kept where the light is above both surfaces
+        (above the shading one only, on smooth triangles with a terminator offset), farther
+        than the triangle's spawn offset (nearer, it cannot be resolved from the surface), and
+        unshadowed at ``p0``.  Shadow rays start at the local offset of
         :meth:`core.tracer.Tracer.spawn` and stop :meth:`core.tracer.Tracer.end_margin` short of
         a point light."""
         tr = self.tracer
         off = tr.face_offset[prim]
+        lift = terminator.lift_at(tr.geom, prim, x, ng) if len(prim) else None
         out = []
         for fam in self.families:
             verts, lights = [], []
             for k in range(len(fam)):
                 w, r = fam.direction(k, x)
-                ok = (vec.dot(ns, w) > 0) & (vec.dot(ng, w) > 0) & (r > off)
+                cos, ngl = vec.dot(ns, w), vec.dot(ng, w)
+                amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, lift[1])
+                ok = (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (r > off)
                 if ok.any():
                     origin = tr.spawn(x[ok], ng[ok], prim[ok])
+                    if amount is not None:      # from the smooth surface (Cycles' terminator offset)
+                        origin = origin + amount[ok, None] * lift[0][ok]
                     if fam.kind == "point":
                         z = fam.position[k]
                         w_o, r_o = fam.direction(k, origin)
@@ -147,7 +157,9 @@ class LightSet:
             if not len(s.vertex):
                 continue
             wi, Li = fam.incident(s.light, x[s.vertex], pk)
-            c = closures.take(s.vertex).eval_cos(wi) * Li * (1.0 / s.pdf)[:, None]
+            # the kept samples are above the geometric surface, but where the terminator offset
+            # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
+            c = closures.take(s.vertex).eval_cos(wi, geometric=False) * Li * (1.0 / s.pdf)[:, None]
             c = c.scatter(s.vertex, M)
             total = c if total is None else total + c
         return Dual(np.zeros((M, 3))) if total is None else total

@@ -63,10 +63,19 @@ class Vertex:
     pdf_w: np.ndarray = None  # (M,) density at p0 of the bounce direction that reached it
 
 
+def camera_hits(state, o, d):
+    """The camera rays' closest hits: only meshes the camera sees (``visible_camera``), only
+    between the clipping planes (:meth:`core.camera.PinholeCamera.clip_interval`).  Every
+    camera ray of every pass goes through here."""
+    tnear, tfar = state.camera.clip_interval(d)
+    return state.tracer.intersect(o, d, tnear, tfar, which="camera")
+
+
 def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
-    """Camera hits and their bounces: ``(hits, [Vertex, ...])`` (vertex 1 first).  ``rand`` is
-    the batch's :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch)."""
-    hits = state.tracer.intersect(o, d)
+    """Camera hits (``o``, ``d`` are camera rays: :func:`camera_hits`) and their bounces:
+    ``(hits, [Vertex, ...])`` (vertex 1 first).  ``rand`` is the batch's
+    :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch)."""
+    hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
     lights = state.lights
     verts = [Vertex(sp, sp.idx, None, d[sp.idx],

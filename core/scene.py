@@ -9,7 +9,12 @@ Conventions (DESIGN §2):
 
 * Meshes are triangle soups per object, exactly what Blender renders (evaluated, world space).
   Faces are flat: every geometric quantity uses the face's geometric normal, whose orientation is
-  the counter-clockwise winding of ``triangles``.  ``corner_normals`` are for shading only.
+  the counter-clockwise winding of ``triangles``.  ``corner_normals`` are for shading only, and
+  ``d_corner_normals`` (optional) is their material derivative ``∂n/∂p`` (each corner rides with
+  its vertex).  Render flags as in Cycles: ``visible_camera`` (camera rays see the mesh),
+  ``visible_shadow`` (it casts shadows), ``terminator_offset`` (Cycles' per-object shadow
+  terminator geometry offset, 0 = off).
+* The camera sees depths ``clip_start ≤ z ≤ clip_end`` along its axis (Cycles' clipping planes).
 * Point light of power ``P`` W has radiant intensity ``P/(4π)`` W/sr; a sun's ``strength`` is
   irradiance in W/m² on a surface facing it; ``direction`` is the direction the light travels
   (Blender's sun local −Z).
@@ -84,10 +89,17 @@ class Camera:
     d_matrix_world: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
     d_lens: float = 0.0
     name: str = "Camera"
+    clip_start: float = 0.0       # depth (along the view axis) of the near clipping plane
+    clip_end: float = np.inf      # depth of the far clipping plane
 
     def __post_init__(self):
         self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64)
         self.d_matrix_world = np.asarray(self.d_matrix_world, dtype=np.float64)
+        self.clip_start, self.clip_end = float(self.clip_start), float(self.clip_end)
+
+    @property
+    def clips(self) -> bool:
+        return self.clip_start > 0 or np.isfinite(self.clip_end)
 
     @property
     def moves(self) -> bool:
@@ -101,7 +113,11 @@ class Mesh:
     ``vertices`` (V,3) float64, ``triangles`` (T,3) int, ``material`` (T,) index into
     ``Scene.materials``, ``velocity`` (V,3) = ∂H/∂p per vertex.  ``corner_normals`` (T,3,3) and
     ``smooth`` (T,) are optional shading normals: a smooth triangle interpolates its corner
-    normals barycentrically, a flat one uses its face normal.
+    normals barycentrically, a flat one uses its face normal.  ``d_corner_normals`` (T,3,3),
+    optional, is ``∂n/∂p`` of the corner normals following the material (without it, a smooth
+    triangle's normals turn with its face: :func:`core.surface.surface_vertex`).
+    ``visible_camera``, ``visible_shadow`` and ``terminator_offset`` are Cycles' render flags
+    (module docstring).
     """
 
     name: str
@@ -111,6 +127,10 @@ class Mesh:
     velocity: Optional[np.ndarray] = None
     corner_normals: Optional[np.ndarray] = None
     smooth: Optional[np.ndarray] = None
+    d_corner_normals: Optional[np.ndarray] = None
+    visible_camera: bool = True
+    visible_shadow: bool = True
+    terminator_offset: float = 0.0
 
     def __post_init__(self):
         self.vertices = np.asarray(self.vertices, dtype=np.float64)
@@ -125,6 +145,10 @@ class Mesh:
             self.corner_normals = np.asarray(self.corner_normals, dtype=np.float64)
         if self.smooth is not None:
             self.smooth = np.asarray(self.smooth, dtype=bool)
+        if self.d_corner_normals is not None:
+            self.d_corner_normals = np.asarray(self.d_corner_normals, dtype=np.float64)
+        self.visible_camera, self.visible_shadow = bool(self.visible_camera), bool(self.visible_shadow)
+        self.terminator_offset = float(self.terminator_offset)
 
     @property
     def moves(self) -> bool:
@@ -248,6 +272,9 @@ class Scene:
                 raise SceneError(f"camera '{cam.name}': {k} must be 4x4, got shape {m.shape}")
             if not np.all(np.isfinite(m)):
                 raise SceneError(f"camera '{cam.name}': {k} is not finite (NaN or Inf)")
+        if not (cam.clip_start >= 0 and np.isfinite(cam.clip_start) and cam.clip_end > cam.clip_start):
+            raise SceneError(f"camera '{cam.name}': clipping needs 0 <= clip_start < clip_end, got "
+                             f"{cam.clip_start} and {cam.clip_end}")
         if abs(np.linalg.det(cam.matrix_world[:3, :3])) < 1e-300:
             raise SceneError(f"camera '{cam.name}': matrix_world is singular")
         _check_range(f"camera '{cam.name}'", "location", cam.matrix_world[:3, 3])
@@ -365,3 +392,13 @@ def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
             raise SceneError(f"{who}: corner_normals are not finite")
     if mesh.smooth is not None and mesh.smooth.shape != (len(t),):
         raise SceneError(f"{who}: smooth must have shape ({len(t)},), got {mesh.smooth.shape}")
+    if mesh.d_corner_normals is not None:
+        if mesh.corner_normals is None:
+            raise SceneError(f"{who}: d_corner_normals needs corner_normals")
+        if mesh.d_corner_normals.shape != (len(t), 3, 3):
+            raise SceneError(f"{who}: d_corner_normals must have shape ({len(t)}, 3, 3),"
+                             f" got {mesh.d_corner_normals.shape}")
+        if not np.all(np.isfinite(mesh.d_corner_normals)):
+            raise SceneError(f"{who}: d_corner_normals are not finite")
+    if not (np.isfinite(mesh.terminator_offset) and 0 <= mesh.terminator_offset <= 1):
+        raise SceneError(f"{who}: terminator_offset must be in [0, 1], got {mesh.terminator_offset}")

@@ -8,6 +8,12 @@ array per field, keyed ``<prefix>mesh/<i>/<field>``, ``<prefix>material/<i>/<fie
 Version 2 adds ``Scene.fd_extra`` (more fd states at other steps, for the two-step fd reference
 of the error report) under the prefixes ``fd_extra/<k>/minus/`` and ``fd_extra/<k>/plus/``.  A
 scene without them is still written as version 1, so older cores read it; this core reads both.
+
+Version 3 adds the render fields of issue 9: ``Camera.clip_start/clip_end``, ``Mesh.
+d_corner_normals`` (an array like the others), ``Mesh.visible_camera/visible_shadow/
+terminator_offset`` (header scalars).  A file is written with the lowest version that holds
+what it uses (a scene without them stays version 1 or 2); files of every version load, missing
+fields taking their defaults (no clipping, no normal derivatives, visible, no terminator offset).
 """
 from __future__ import annotations
 
@@ -23,8 +29,8 @@ from .report import json_default
 from .scene import (Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight)
 
 FORMAT = "path-warp-gradient scene"
-VERSION = 2
-READS = (1, 2)
+VERSION = 3
+READS = (1, 2, 3)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
           ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight))
@@ -75,9 +81,26 @@ def save_scene(path, scene: Scene) -> None:
                                "plus": _pack(fd.plus, f"fd_extra/{k}/plus/", out)}
                               for k, fd in enumerate(scene.fd_extra)]
     out["format"] = np.array(FORMAT)
-    out["version"] = np.array(VERSION if scene.fd_extra else 1)
+    out["version"] = np.array(file_version(scene))
     out["header"] = np.array(json.dumps(header, default=json_default))
     np.savez_compressed(path, **out)
+
+
+def _uses_v3(scene: Scene) -> bool:
+    cam = scene.camera
+    if cam is not None and cam.clips:
+        return True
+    return any(m.d_corner_normals is not None or not m.visible_camera or not m.visible_shadow
+               or m.terminator_offset != 0 for m in scene.meshes)
+
+
+def file_version(scene: Scene) -> int:
+    """The lowest version that holds everything ``scene`` (with its fd states) uses."""
+    states = [scene] + ([scene.fd_states.minus, scene.fd_states.plus] if scene.fd_states else [])
+    states += [s for fd in scene.fd_extra for s in (fd.minus, fd.plus)]
+    if any(_uses_v3(s) for s in states):
+        return 3
+    return 2 if scene.fd_extra else 1
 
 
 def _unpack(header: dict, data, prefix: str) -> Scene:

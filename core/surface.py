@@ -11,8 +11,17 @@ Each tangent direction of the duals is one of
 * ``"none"`` — a direction that does not move this vertex (another path vertex's ``t1``/``t2``).
 
 The first two are *parameter* directions (lights, camera and materials move along them too);
-the last two are spatial.  Shading normals turn with their face's plane (see
-:func:`surface_vertex`).
+the last two are spatial.
+
+Shading normals are fields carried by the material: ``n(x) = normalize(Σ_v b_v n_v)``, the
+corner normals ``n_v`` interpolated with the labels.  Where the scene gives their material
+derivative ``ṅ_v = ∂n_v/∂p`` (:attr:`core.scene.Mesh.d_corner_normals`, exported from Blender
+by central differences like the positions), the ``"material"`` tangent is ``Σ_v b_v ṅ_v``
+through the normalisation, and the ``"eulerian"`` one interpolates the same ``ṅ_v`` with the
+*sliding* labels: ``Σ_v (−⟨∇φ_v, v⟩) n_v + Σ_v b_v ṅ_v = D n/Dp − v·∇n``, the Eulerian
+derivative of a material-carried field, so the seed's route still equals the interior term
+(``D/Dp = ∂/∂p + v·∇``).  Without ``ṅ_v`` (core scenes that do not give it, flat faces), a
+corner normal turns with its face's plane (see :func:`surface_vertex`).
 """
 from __future__ import annotations
 
@@ -21,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .divergence import face_frame, grad_phi
-from .dual import Dual, cross, normalize
+from .dual import Dual, cross, normalize, where
 from .geometry import Geometry
 
 @dataclass
@@ -81,14 +90,23 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     if kinds is None:
         ns = Dual(geom.shading_normal(prim, bary))
     else:
-        # Corner normals are carried by the material (interpolated with the labels ``bl``) and
-        # turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
+        # Fallback: corner normals carried by the material (interpolated with the labels ``bl``)
+        # and turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
         # u ↦ u + (n_f0 × n_f) × u: that depends on the face's plane only, which moves alike
         # under V and under its normal part, so D/Dp = ∂/∂p + v·∇ holds and the seed's route
-        # agrees with the material one.  Exact for flat faces; for smooth faces the twist about
-        # the face normal (an O(face size) change of the shading normal) is left out.
+        # agrees with the material one.  Exact for flat faces; for smooth faces it leaves out the
+        # twist about the face normal and the bending of a deforming surface.
         cn = geom.corner_normals[prim]                        # (M,3,3)
         n_lin = Dual(cn[:, 0]) * bl[:, 0:1] + Dual(cn[:, 1]) * bl[:, 1:2] + Dual(cn[:, 2]) * bl[:, 2:3]
         ns = normalize(n_lin + cross(cross(nf0, nf), n_lin))
+        has = geom.has_dn[prim] & geom.smooth[prim]
+        if has.any():
+            # exported ∂n/∂p (module docstring): along "material" and "eulerian", zero along the
+            # spatial directions (the geometry is fixed there; the labels move)
+            dcn = np.where(has[:, None, None], geom.d_corner_normals[prim], 0.0)
+            tn = np.stack([dcn if k in ("material", "eulerian") else zc for k in kinds])   # (K,M,3,3)
+            n_mat = normalize(Dual(cn[:, 0], tn[:, :, 0]) * bl[:, 0:1] + Dual(cn[:, 1], tn[:, :, 1]) * bl[:, 1:2]
+                              + Dual(cn[:, 2], tn[:, :, 2]) * bl[:, 2:3])
+            ns = where(has[:, None], n_mat, ns)
     V = (Dual(Vc[:, 0]) * bl[:, 0:1] + Dual(Vc[:, 1]) * bl[:, 1:2] + Dual(Vc[:, 2]) * bl[:, 2:3])
     return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip, bl)

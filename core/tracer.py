@@ -18,6 +18,11 @@ another object anywhere else changes nothing, and a scene scaled by any factor w
 range gets offsets scaled alike.  A ray that ends at a point ``z`` (a light) stops
 :meth:`Tracer.end_margin` short of it, the float32 rounding of ``z`` and of the ray's length.
 
+Cycles' ray visibility: meshes with ``visible_shadow`` off are left out of the BVH that shadow
+rays query, meshes with ``visible_camera`` off out of the one camera rays query (a second and
+third BVH over the same vertices, built only when a flag is off); every other ray sees all.
+Camera rays may carry an interval ``tnear ≤ t ≤ tfar`` (the clipping planes).
+
 embreex releases the GIL while it traces, so calls from several threads run in parallel
 (:mod:`core.parallel`).
 """
@@ -66,12 +71,24 @@ class Tracer:
     def __init__(self, geom: Geometry):
         self.geom = geom
         self.face_offset = face_offsets(geom)
-        self._scene = None
-        if len(geom):
-            from embreex import mesh_construction, rtcore_scene
-            self._scene = rtcore_scene.EmbreeScene()
-            mesh_construction.TriangleMesh(self._scene, geom.vertices.astype(np.float32),
-                                           geom.triangles.astype(np.int32))
+        self._scene = self._build(np.arange(len(geom)))
+        self._subsets = {"all": (self._scene, None)}
+        for which, keep in (("shadow", geom.casts_shadow), ("camera", geom.visible_camera)):
+            if keep.all():
+                self._subsets[which] = (self._scene, None)
+            else:
+                prims = np.flatnonzero(keep)
+                self._subsets[which] = (self._build(prims), prims)
+
+    def _build(self, prims):
+        """An Embree scene of the triangles ``prims`` (None when there are none)."""
+        if not len(prims):
+            return None
+        from embreex import mesh_construction, rtcore_scene
+        scene = rtcore_scene.EmbreeScene()
+        mesh_construction.TriangleMesh(scene, self.geom.vertices.astype(np.float32),
+                                       self.geom.triangles[prims].astype(np.int32))
+        return scene
 
     @staticmethod
     def _f32(a):
@@ -88,12 +105,22 @@ class Tracer:
         rounding of ``z`` and of the ray's own length, in :data:`OFFSET_ULPS`."""
         return OFFSET_ULPS * EPS32 * (np.max(np.abs(z), axis=-1) + length)
 
-    def intersect(self, o: np.ndarray, d: np.ndarray) -> Hits:
-        """Closest hit along unit directions ``d`` from origins ``o`` (both (N,3))."""
+    def intersect(self, o: np.ndarray, d: np.ndarray, tnear=None, tfar=None, which: str = "all") -> Hits:
+        """Closest hit along unit directions ``d`` from origins ``o`` (both (N,3)), among the
+        triangles ``which`` rays see (``"all"``, ``"camera"``, ``"shadow"``), at distances
+        ``tnear ≤ t ≤ tfar`` when given ((N,) arrays; the BVH query starts at ``tnear``)."""
         n = len(o)
-        if self._scene is None or n == 0:
+        scene, prims = self._subsets[which]
+        if scene is None or n == 0:
             return Hits(np.full(n, -1, np.int64), np.full(n, np.inf))
-        prim = self._scene.run(self._f32(o), self._f32(d)).astype(np.int64)
+        oq, dist = o, None
+        if tnear is not None:
+            oq = o + np.asarray(tnear, np.float64)[:, None] * d
+        if tfar is not None:
+            dist = self._f32(np.minimum(np.asarray(tfar, np.float64) - (0 if tnear is None else tnear), 3.0e38))
+        prim = np.asarray(scene.run(self._f32(oq), self._f32(d), dists=dist)).astype(np.int64)
+        if prims is not None:
+            prim = np.where(prim >= 0, prims[np.maximum(prim, 0)], -1)
         t = np.full(n, np.inf)
         h = prim >= 0
         if h.any():
@@ -104,11 +131,13 @@ class Tracer:
             t[h] = np.maximum(t_h, 0.0)
         return Hits(prim, t)
 
-    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray) -> np.ndarray:
-        """True where something lies along ``o + t d`` for ``0 < t < tmax``."""
+    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, which: str = "shadow") -> np.ndarray:
+        """True where something ``which`` rays see (shadow casters by default) lies along
+        ``o + t d`` for ``0 < t < tmax``."""
         n = len(o)
-        if self._scene is None or n == 0:
+        scene = self._subsets[which][0]
+        if scene is None or n == 0:
             return np.zeros(n, bool)
         dist = np.minimum(np.asarray(tmax, np.float64), 3.0e38)
-        r = self._scene.run(self._f32(o), self._f32(d), dists=self._f32(dist), query="OCCLUDED")
+        r = scene.run(self._f32(o), self._f32(d), dists=self._f32(dist), query="OCCLUDED")
         return np.asarray(r) >= 0

@@ -111,3 +111,36 @@ def corner(kind: str, p: float, n=4, width=32, height=24) -> Scene:
     cam = Camera(resolution_x=width, resolution_y=height, matrix_world=m, lens=28)
     return Scene(cam, meshes, [Material("floor", albedo=[0.8, 0.8, 0.8]), Material("wall", albedo=[0.9, 0.4, 0.2])],
                  [PointLight("L", lp, 400, d_position=dlp)], p0=p)
+
+
+def vertex_normals(V, T):
+    """Area-weighted vertex normals as corner normals (T,3,3), unit length, like a smooth mesh's."""
+    a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+    fn = np.cross(b - a, c - a)
+    n = np.zeros_like(V)
+    for i in range(3):
+        np.add.at(n, T[:, i], fn)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n[T]
+
+
+def smooth_wave(p: float, h: float = 1e-6, with_dn: bool = True, width=32, height=24) -> Scene:
+    """A smooth-shaded grid bent by a travelling wave (a Wave modifier's kind of motion) under a
+    point light, seen from above with no silhouette in view: the interior term is all of dI/dp,
+    and the shading normals bend with the surface.  ``d_corner_normals`` by a float64 central
+    difference of the vertex normals at step ``h`` (exact to ~1e-10)."""
+    V0, T = grid(n=12, size=8.0)
+
+    def at(q):
+        z = 0.35 * np.sin(1.3 * V0[:, 0] - 0.8 * q) * np.cos(0.7 * V0[:, 1])
+        return V0 + np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
+    X = at(p)
+    vel = (at(p + h) - at(p - h)) / (2 * h)
+    n = vertex_normals(X, T)
+    dn = (vertex_normals(at(p + h), T) - vertex_normals(at(p - h), T)) / (2 * h) if with_dn else None
+    m = np.eye(4); m[:3, 3] = [0.2, -0.1, 6.0]
+    cam = Camera(resolution_x=width, resolution_y=height, matrix_world=m, lens=45)
+    mesh = Mesh("Wave", X, T, velocity=vel, corner_normals=n, smooth=np.ones(len(T), bool),
+                d_corner_normals=dn)
+    return Scene(cam, [mesh], [Material("m", albedo=[0.7, 0.6, 0.5])],
+                 [PointLight("L", [1.5, 0.8, 3.0], 400)], p0=p)
