@@ -40,7 +40,7 @@ from ..core.report import dumps as report_dumps
 from ..core import scene as cs
 from ..core.errors import Cancelled
 from ..ui import display, images, preferences, results
-from . import export, output, parameter, state
+from . import export, output, parameter, render_depsgraph, state
 from .worker import Job
 
 CANCEL = threading.Event()
@@ -82,7 +82,8 @@ def check_settings(s) -> list[str]:
 
 
 def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
-    """Blender → core Scene at ``p0`` with velocities and (for FD) the states at ``p0 ± fd_step``.
+    """Blender → core Scene at ``p0`` with velocities and (for FD) the states at ``p0 ± fd_step``,
+    every evaluation from the render depsgraph (what Cycles renders: :mod:`.render_depsgraph`).
 
     Steps Blender cannot take (outside its frame / value range, or below what it resolves at
     ``p0``) are refused first, naming the setting; a step the scene's data do not resolve
@@ -93,10 +94,22 @@ def export_all(context, s, param, cancel, log: export.ExportLog, seconds: dict):
     p0 = float(s.p0)
     auto = parameter.auto_step(p0, param.kind)
     h = float(s.velocity_step) or auto
-    side = getattr(s, "velocity_side", "CENTRED")
     fd_on = "FD" in s.estimators
     parameter.check_steps(param, p0, ([("FD Step", float(s.fd_step), float(s.fd_step))] if fd_on else [])
                           + [("Velocity Step" if s.velocity_step else "the automatic velocity step", h, h / 2)])
+    export.camera_values(context.scene, export.ExportLog())   # camera errors before the pipeline's
+
+    def work(evaluation):
+        param.evaluation = evaluation
+        try:
+            return _export_states(context, s, param, cancel, log, seconds, p0, auto, h, fd_on)
+        finally:
+            param.evaluation = None
+    return render_depsgraph.evaluate(context, work)
+
+
+def _export_states(context, s, param, cancel, log: export.ExportLog, seconds: dict, p0, auto, h, fd_on):
+    side = getattr(s, "velocity_side", "CENTRED")
     t = time.perf_counter()
     raw0 = parameter.evaluate(context, param, p0, log)
     seconds["export_p0"] = time.perf_counter() - t

@@ -8,10 +8,22 @@ references kept), :func:`build_scene` turns a raw state (plus optional derivativ
 approximation adds a warning (once per material / light / object, see :class:`ExportLog`) and
 every object left out is recorded with the reason, for the report.
 
-* Geometry: what the viewport depsgraph evaluates (modifiers, shape keys, armatures, geometry
+* Geometry: what the *render* depsgraph evaluates (:mod:`.render_depsgraph`: render visibility,
+  render subdivision levels, render-only modifiers; modifiers, shape keys, armatures, geometry
   nodes, instances), triangulated through ``loop_triangles``, world space, with corner normals
-  and smooth flags for shading.  Objects hidden in the viewport or disabled for rendering are
-  left out (§8).
+  and smooth flags for shading.  Every evaluated object is exported exactly once, by Cycles'
+  rule: an object instance is geometry when its data is a ``Mesh`` (curve, text, surface and
+  metaball objects are listed once as themselves, which is skipped, and once as the mesh
+  instance of their evaluated geometry, which is exported); instances of other objects
+  (collections, geometry nodes, particles) are exported each with its own key.  Objects the
+  render does not see (``hide_render``, collections disabled or excluded) are listed as left
+  out (§8); curves (hair), point clouds, volumes and grease pencil are left out with a warning.
+* Corner normals follow the world matrix by its cofactor ``det(A) A⁻ᵀ``, so a mirrored
+  (negative-scale) object's normals follow its mirrored winding, as the face normals do.
+* Render flags: ``visible_camera`` and ``visible_shadow`` (an instance's ANDed with its
+  parent's, as Cycles does; an indirect-only collection hides from the camera) and
+  ``shadow_terminator_geometry_offset`` go to the core Mesh; holdout, shadow catcher,
+  ``visible_diffuse`` off and a shading terminator offset are warned about by object name.
 * Rigid objects (a plain mesh without modifiers, shape keys, deforming parent or animated mesh
   data) keep their object-space vertices; their per-vertex motion then comes from
   ``d(matrix_world)/dp`` alone (§8: no mesh evaluation per step).
@@ -20,7 +32,8 @@ every object left out is recorded with the reason, for the report.
   node); no material → grey 0.8.
 * Lights: point (radius > 0 rendered as a point, warned) and sun (angle > 0 rendered hard,
   warned); spot and area lights are left out with a warning.  Power includes ``exposure``.
-* Camera: the scene camera, perspective only (anything else is an :class:`ExportError`).
+* Camera: the scene camera, perspective only (anything else is an :class:`ExportError`), with
+  its ``clip_start``/``clip_end``.
 * World: a plain Background node gives ``Scene.background`` = colour × strength.
 """
 from __future__ import annotations
@@ -80,9 +93,24 @@ class RawMesh:
     corner_normals: np.ndarray  # (T,3,3) object space
     smooth: np.ndarray       # (T,) bool
     rigid: bool
+    flags: dict = field(default_factory=dict)   # core Mesh render fields (visibility, terminator)
 
     def world(self) -> np.ndarray:
         return self.local @ self.matrix[:3, :3].T + self.matrix[:3, 3]
+
+    def world_normals(self) -> np.ndarray:
+        """Unit world corner normals (T,3,3): ``cof(A) n`` normalised, ``cof(A) = det(A) A⁻ᵀ``
+        (no inverse needed; a mirror flips them with the winding)."""
+        return _unit_rows(self.corner_normals @ _cofactor(self.matrix[:3, :3]).T)
+
+    def d_world_normals(self, dM: np.ndarray) -> np.ndarray:
+        """``d/dp`` of :meth:`world_normals` when only the matrix moves (rigid: DESIGN §8)."""
+        A, dA = self.matrix[:3, :3], dM[:3, :3]
+        m = self.corner_normals @ _cofactor(A).T
+        dm = self.corner_normals @ _d_cofactor(A, dA).T
+        ln = np.linalg.norm(m, axis=-1, keepdims=True)
+        n = m / np.where(ln > 0, ln, 1.0)
+        return np.where(ln > 0, (dm - n * np.sum(n * dm, axis=-1, keepdims=True)) / np.where(ln > 0, ln, 1.0), 0.0)
 
 
 @dataclass
@@ -105,6 +133,8 @@ class RawState:
             q[f"mesh/{k}/matrix"] = m.matrix
             if with_vertices and not m.rigid:
                 q[f"mesh/{k}/world"] = m.world()
+                if m.smooth.any():     # ∂n/∂p of the shading normals (issue 9)
+                    q[f"mesh/{k}/normals"] = m.world_normals()
         for n, d in self.materials.items():
             q[f"material/{n}/albedo"] = d["albedo"]
             q[f"material/{n}/emission"] = d["emission"]
@@ -136,6 +166,25 @@ def _normalized_rotation(M: np.ndarray) -> np.ndarray:
 
 def _matrix(m) -> np.ndarray:
     return np.array(m, dtype=np.float64).reshape(4, 4)
+
+
+def _cofactor(A: np.ndarray) -> np.ndarray:
+    """``det(A) A⁻ᵀ`` as the columns ``(a2×a3, a3×a1, a1×a2)``: maps normals the way ``A`` maps
+    oriented surfaces (defined for singular ``A`` too)."""
+    a1, a2, a3 = A[:, 0], A[:, 1], A[:, 2]
+    return np.column_stack([np.cross(a2, a3), np.cross(a3, a1), np.cross(a1, a2)])
+
+
+def _d_cofactor(A: np.ndarray, dA: np.ndarray) -> np.ndarray:
+    a1, a2, a3 = A[:, 0], A[:, 1], A[:, 2]
+    d1, d2, d3 = dA[:, 0], dA[:, 1], dA[:, 2]
+    return np.column_stack([np.cross(d2, a3) + np.cross(a2, d3), np.cross(d3, a1) + np.cross(a3, d1),
+                            np.cross(d1, a2) + np.cross(a1, d2)])
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    ln = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(ln > 0, v / np.where(ln > 0, ln, 1.0), 0.0)
 
 
 def is_rigid(obj) -> bool:
@@ -270,21 +319,81 @@ def _mesh_arrays(me):
 
 
 def _instance_key(inst) -> tuple[str, str]:
+    """``(key, name)``: the key is stable across evaluations (persistent id); the name is what
+    messages show — an object's own evaluated geometry (a curve's mesh) is named as the object."""
     obj = inst.object.original
     if not inst.is_instance:
         return obj.name, obj.name
     parent = inst.parent.original.name if inst.parent is not None else "?"
     pid = ",".join(str(i) for i in inst.persistent_id if i != 0x7FFFFFFF)
+    if parent == obj.name:
+        return f"{parent}/{pid}", obj.name
     return f"{parent}/{obj.name}/{pid}", f"{obj.name} (instance {pid} of {parent})"
 
 
+#: object types Cycles renders that the core does not (no mesh instance is made of them)
+UNSUPPORTED = {"CURVES": "hair curves", "POINTCLOUD": "point cloud", "VOLUME": "volume",
+               "GREASEPENCIL": "grease pencil"}
+
+
+def render_flags(obj, parent, view_layer, log: ExportLog, name: str) -> dict:
+    """The core Mesh's render fields of one instance (Cycles: an instance's ray visibility is its
+    own ANDed with its instancer's), warning by name about the flags the core ignores."""
+    who = [o for o in (obj, parent) if o is not None]
+    flag = {k: all(bool(getattr(o, k, True)) for o in who)
+            for k in ("visible_camera", "visible_shadow", "visible_diffuse", "is_holdout", "is_shadow_catcher")}
+    base = (parent if parent is not None else obj).original
+    try:
+        indirect = base.indirect_only_get(view_layer=view_layer)
+        holdout = base.holdout_get(view_layer=view_layer)
+    except (RuntimeError, TypeError):
+        indirect = holdout = False
+    flag["is_holdout"] = any(bool(getattr(o, "is_holdout", False)) for o in who) or holdout
+    flag["is_shadow_catcher"] = any(bool(getattr(o, "is_shadow_catcher", False)) for o in who)
+    if flag["is_holdout"]:
+        log.warn(f"object '{name}': holdout is not modelled; it is rendered as an ordinary object",
+                 key=("holdout", name))
+    if flag["is_shadow_catcher"]:
+        log.warn(f"object '{name}': shadow catcher is not modelled; it is rendered as an ordinary "
+                 f"object", key=("catcher", name))
+    if not flag["visible_diffuse"]:
+        log.warn(f"object '{name}': Ray Visibility > Diffuse is off in Cycles, but diffuse bounce "
+                 f"rays see it here", key=("visdiff", name))
+    if float(getattr(obj, "shadow_terminator_shading_offset", 0.0)) > 0:
+        log.warn(f"object '{name}': Shadow Terminator > Shading Offset "
+                 f"{obj.shadow_terminator_shading_offset:g} is not modelled (0 is used)",
+                 key=("termshade", name))
+    return {"visible_camera": flag["visible_camera"] and not indirect,
+            "visible_shadow": flag["visible_shadow"],
+            "terminator_offset": float(getattr(obj, "shadow_terminator_geometry_offset", 0.1))}
+
+
+def _left_out_by_render(bscene, depsgraph, log: ExportLog):
+    """Scene objects the render depsgraph does not hold, with the reason (DESIGN §8)."""
+    present = {o.original.name for o in depsgraph.objects}
+    for ob in bscene.objects:
+        if ob.type not in MESHLIKE and ob.type != "LIGHT" or ob.name in present:
+            continue
+        if ob.hide_render:
+            reason = "disabled in renders (hide_render)"
+        else:
+            cols = ", ".join(f"'{c.name}'" for c in ob.users_collection)
+            reason = (f"not in the render: its collection ({cols}) is disabled in renders or "
+                      f"excluded from the view layer")
+        log.leave_out(ob.name, ob.type.lower(), reason)
+
+
 # ---------------------------------------------------------------------------------- gather
-def camera_values(bscene, log: ExportLog) -> dict:
+def camera_values(bscene, log: ExportLog, depsgraph=None) -> dict:
+    """The scene camera's settings, evaluated in ``depsgraph`` when given (animated lens,
+    matrix)."""
     cam_obj = bscene.camera
     if cam_obj is None:
         raise ExportError("the scene has no camera: set Scene > Camera")
     if cam_obj.type != "CAMERA":
         raise ExportError(f"scene camera '{cam_obj.name}' is not a camera object")
+    if depsgraph is not None:
+        cam_obj = cam_obj.evaluated_get(depsgraph)
     cam = cam_obj.data
     if cam.type != "PERSP":
         raise ExportError(f"camera '{cam_obj.name}' is of type {cam.type}; only perspective "
@@ -301,15 +410,21 @@ def camera_values(bscene, log: ExportLog) -> dict:
             "resolution_x": max(1, int(r.resolution_x * pct)),
             "resolution_y": max(1, int(r.resolution_y * pct)),
             "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
+            "clip_start": float(cam.clip_start), "clip_end": float(cam.clip_end),
             "matrix": _normalized_rotation(_matrix(cam_obj.matrix_world))}
 
 
-def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None) -> RawState:
-    """Read the evaluated scene now.  ``rigid_cache`` (key → RawMesh from ``p0``) skips the mesh
-    evaluation of rigid objects: only their matrix is read (DESIGN §8)."""
-    depsgraph = context.evaluated_depsgraph_get()
-    bscene = context.scene
-    state = RawState(p=p, camera=camera_values(bscene, log))
+def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
+           depsgraph=None) -> RawState:
+    """Read the evaluated scene now, from ``depsgraph`` (the render depsgraph of
+    :mod:`.render_depsgraph`; the viewport's when ``None``).  ``rigid_cache`` (key → RawMesh
+    from ``p0``) skips the mesh evaluation of rigid objects: only their matrix is read (§8)."""
+    import bpy
+    if depsgraph is None:
+        depsgraph = context.evaluated_depsgraph_get()
+    bscene = depsgraph.scene
+    view_layer = depsgraph.view_layer
+    state = RawState(p=p, camera=camera_values(bscene, log, depsgraph))
     # world
     world = bscene.world
     if world is not None:
@@ -334,6 +449,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None) -
         if bg is None:
             bg = _rgb(world.color)
         state.background = bg   # the core warns that it lights nothing
+
     def material_name(m):
         if m is None:
             if DEFAULT_MATERIAL not in state.materials:
@@ -345,55 +461,48 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None) -
             state.materials[n] = material_values(me, log)
         return n
 
-    vl = context.view_layer
-    for ob in bscene.objects:
-        if (ob.type in MESHLIKE or ob.type == "LIGHT") and not ob.visible_get(view_layer=vl):
-            log.leave_out(ob.name, ob.type.lower(), "hidden in the viewport / view layer")
+    override = getattr(view_layer, "material_override", None)
+    _left_out_by_render(bscene, depsgraph, log)
     for inst in depsgraph.object_instances:
         obj = inst.object
         orig = obj.original
-        if obj.type not in MESHLIKE and obj.type != "LIGHT":
+        if obj.type == "LIGHT":
+            key, name = _instance_key(inst)
+            _gather_light(state, obj, orig, name, _matrix(inst.matrix_world), log)
             continue
-        if orig.hide_render or (inst.parent is not None and inst.parent.original.hide_render):
-            log.leave_out(orig.name, obj.type.lower(), "disabled in renders (hide_render)")
+        if not isinstance(obj.data, bpy.types.Mesh):
+            # curve, text, surface, metaball: their geometry comes again as a mesh instance
+            if obj.type in UNSUPPORTED:
+                log.warn(f"object '{orig.name}': {UNSUPPORTED[obj.type]} is rendered by Cycles but "
+                         f"not by the core; left out", key=("unsupported_type", orig.name))
+                log.leave_out(orig.name, obj.type.lower(), f"{UNSUPPORTED[obj.type]} not supported by the core")
+            continue
+        if inst.show_particles and any(ps.settings.type == "HAIR" and ps.settings.render_type == "PATH"
+                                       for ps in getattr(obj, "particle_systems", ())):
+            log.warn(f"object '{orig.name}': particle hair is rendered by Cycles but not by the core; "
+                     f"left out", key=("hair", orig.name))
+        if not inst.show_self:
             continue
         key, name = _instance_key(inst)
         M = _matrix(inst.matrix_world)
-        if obj.type == "LIGHT":
-            _gather_light(state, obj, orig, name, M, log)
-            continue
-        if not getattr(obj, "visible_camera", True):
-            log.warn(f"object '{orig.name}': hidden from camera rays in Cycles but rendered here",
-                     key=("viscam", orig.name))
+        flags = render_flags(obj, inst.parent if inst.is_instance else None, view_layer, log, name)
         rigid = is_rigid(orig)
         cached = rigid_cache.get(key) if rigid_cache is not None else None
-        names = [material_name(s.material) for s in obj.material_slots] or [material_name(None)]
+        if override is not None:
+            names = [material_name(override)]
+        else:
+            names = [material_name(s.material) for s in obj.material_slots] or [material_name(None)]
         if cached is not None:
             state.meshes[key] = RawMesh(key, name, M, cached.local, cached.triangles, names,
-                                        cached.slot_index, cached.corner_normals, cached.smooth, True)
+                                        cached.slot_index, cached.corner_normals, cached.smooth, True,
+                                        flags)
             continue
-        for md in orig.modifiers:
-            if md.show_viewport != md.show_render:
-                log.warn(f"object '{orig.name}': modifier '{md.name}' differs between viewport and "
-                         f"render; the viewport evaluation is exported", key=("modvis", orig.name, md.name))
-            lv = getattr(md, "levels", None)
-            if lv is not None and hasattr(md, "render_levels") and md.render_levels != lv:
-                log.warn(f"object '{orig.name}': modifier '{md.name}' uses viewport levels {lv}, "
-                         f"render levels {md.render_levels}; viewport levels are exported",
-                         key=("modlev", orig.name, md.name))
-        if obj.type == "MESH":
-            me, clear = obj.data, False
-        else:
-            me, clear = obj.to_mesh(), True
-        try:
-            if me is None or len(me.vertices) == 0:
-                continue
-            co, tri, slot, smooth, cn = _mesh_arrays(me)
-        finally:
-            if clear:
-                obj.to_mesh_clear()
+        me = obj.data
+        if len(me.vertices) == 0 or len(me.polygons) == 0:
+            continue
+        co, tri, slot, smooth, cn = _mesh_arrays(me)
         slot = np.clip(slot, 0, len(names) - 1)
-        state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid)
+        state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags)
     if not state.materials:
         material_name(None)
     return state
@@ -440,6 +549,7 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
                     sensor_fit=c["sensor_fit"], shift_x=c["shift_x"], shift_y=c["shift_y"],
                     resolution_x=c["resolution_x"], resolution_y=c["resolution_y"],
                     pixel_aspect_x=c["pixel_aspect_x"], pixel_aspect_y=c["pixel_aspect_y"],
+                    clip_start=c.get("clip_start", 0.0), clip_end=c.get("clip_end", np.inf),
                     matrix_world=c["matrix"], d_matrix_world=d("camera/matrix", c["matrix"]),
                     d_lens=float(d("camera/lens", [0.0])[0]), name=c["name"])
     mat_names = list(raw.materials)
@@ -451,23 +561,24 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
     meshes = []
     for k, m in raw.meshes.items():
         world = m.world()
+        dM = deriv.get(f"mesh/{k}/matrix")
         if m.rigid:
-            dM = deriv.get(f"mesh/{k}/matrix")
             vel = (np.zeros_like(world) if dM is None else m.local @ dM[:3, :3].T + dM[:3, 3])
         else:
             vel = d(f"mesh/{k}/world", world)
-        A = m.matrix[:3, :3]
-        try:
-            N = np.linalg.inv(A).T
-        except np.linalg.LinAlgError:
-            N = A
-        cn = m.corner_normals @ N.T
-        ln = np.linalg.norm(cn, axis=2, keepdims=True)
-        cn = np.where(ln > 0, cn / np.where(ln > 0, ln, 1.0), 0.0)
+        cn = m.world_normals()
+        # ∂n/∂p of the shading normals: rigid from d(matrix_world)/dp, otherwise the Richardson
+        # derivative of the evaluated normals; none for flat meshes or without derivatives (FD states)
+        dcn = None
+        if deriv and m.smooth.any():
+            if m.rigid:
+                dcn = np.zeros_like(cn) if dM is None else m.d_world_normals(dM)
+            else:
+                dcn = d(f"mesh/{k}/normals", cn)
         lut = np.array([mat_index[n] for n in m.materials], dtype=np.int32)
         meshes.append(cs.Mesh(name=m.name, vertices=world, triangles=m.triangles,
                               material=lut[m.slot_index], velocity=vel, corner_normals=cn,
-                              smooth=m.smooth))
+                              smooth=m.smooth, d_corner_normals=dcn, **m.flags))
     points = [cs.PointLight(name=n, position=v["position"], power=v["power"], color=v["color"],
                             d_position=d(f"point/{n}/position", v["position"]),
                             d_power=float(d(f"point/{n}/power", [0.0])[0]),

@@ -7,7 +7,9 @@ estimate, discontinuity warning, topology change and NaN errors naming the culpr
 * :class:`Parameter` resolves the settings into something that can ``get()`` and ``set(p)``:
   ``FRAME`` → ``scene.frame_set(floor p, subframe=frac p)``; ``PROPERTY`` → writes
   ``owner.<data_path>[array_index]`` (owner = target object, or the scene) and updates the
-  depsgraph so drivers follow.
+  depsgraph so drivers follow.  While :attr:`Parameter.evaluation` holds the render depsgraph
+  (:mod:`.render_depsgraph`), both act on it instead of the viewport's: ``RenderEngine.frame_set``
+  and ``Depsgraph.update``.
 * :func:`velocities` evaluates Blender at ``p0 ± h`` and ``p0 ± h/2`` and combines the central
   differences ``D(h)``, ``D(h/2)`` by Richardson, ``(4 D(h/2) − D(h)) / 3`` (error ``O(h⁴)``),
   with ``|D(h/2) − D(h)|`` as the error estimate.  ``h`` is a power of two (so ``p0 ± h`` are
@@ -60,6 +62,7 @@ class Parameter:
     def __init__(self, context, settings):
         self.context = context
         self.scene = context.scene
+        self.evaluation = None      # a render_depsgraph.Evaluation while the export runs
         self.kind = settings.parameter
         self.index = int(settings.array_index)
         if self.kind == "FRAME":
@@ -195,9 +198,18 @@ class Parameter:
         """Put Blender at ``p`` and update the depsgraph (drivers follow)."""
         if self.kind == "FRAME":
             f = math.floor(p)
-            self.scene.frame_set(int(f), subframe=float(p - f))
+            if self.evaluation is not None:
+                self.evaluation.frame_set(int(f), float(p - f))
+            else:
+                self.scene.frame_set(int(f), subframe=float(p - f))
             return
         self._write(p)
+
+    def depsgraph(self):
+        """The depsgraph evaluations are read from (the render one while exporting)."""
+        if self.evaluation is not None:
+            return self.evaluation.depsgraph
+        return self.context.evaluated_depsgraph_get()
 
     def _write(self, v):
         if self.key is not None:
@@ -215,7 +227,10 @@ class Parameter:
         idd.update_tag()
         if idd != self.owner:
             self.owner.update_tag()
-        self.context.view_layer.update()
+        if self.evaluation is not None:
+            self.evaluation.update()
+        else:
+            self.context.view_layer.update()
 
     def restore(self, raw):
         if self.kind == "FRAME":
@@ -337,7 +352,7 @@ def check_finite(context, raw: RawState, param: Parameter):
         bad.append("world/background")
     if not bad:
         return
-    culprit = _bad_driver(context)
+    culprit = _bad_driver(context, param.depsgraph())
     at = f"at p = {raw.p:g}"
     if culprit:
         raise ExportError(f"driver on {culprit} evaluates to a non-finite value {at} "
@@ -362,16 +377,20 @@ _MATH = {k: getattr(math, k) for k in dir(math) if not k.startswith("_")}
 _MATH.update(min=min, max=max, abs=abs, round=round, int=int, float=float, bool=bool, pow=pow)
 
 
-def _driver_value(drv):
-    """Re-evaluate a driver whose variables are plain properties (SINGLE_PROP); ``None`` when that
-    is not possible.  Only simple expressions (Blender's own safe subset) are evaluated, without
-    builtins.  A math error counts as NaN (Blender replaces such results by 0 silently)."""
+def _driver_value(drv, depsgraph=None):
+    """Re-evaluate a driver whose variables are plain properties (SINGLE_PROP, read from
+    ``depsgraph``'s evaluated copies when given); ``None`` when that is not possible.  Only
+    simple expressions (Blender's own safe subset) are evaluated, without builtins.  A math
+    error counts as NaN (Blender replaces such results by 0 silently)."""
     vals = {}
     for var in drv.variables:
         if var.type != "SINGLE_PROP" or var.targets[0].id is None:
             return None
         try:
-            v = var.targets[0].id.path_resolve(var.targets[0].data_path)
+            tid = var.targets[0].id
+            if depsgraph is not None and hasattr(tid, "evaluated_get"):
+                tid = tid.evaluated_get(depsgraph)
+            v = tid.path_resolve(var.targets[0].data_path)
             vals[var.name] = float(v)
         except (ValueError, TypeError, AttributeError):
             return None
@@ -396,22 +415,22 @@ def _driver_value(drv):
     return None
 
 
-def check_drivers(context, p: float):
+def check_drivers(context, p: float, depsgraph=None):
     """Blender replaces a driver's NaN/Inf by 0 (printing an error only): find such drivers and
     raise :class:`ExportError` naming the driven property (DESIGN §7)."""
     for idb in _animated_ids(context):
         for fc in idb.animation_data.drivers:
             if fc.mute or not len(fc.driver.variables):
                 continue
-            v = _driver_value(fc.driver)
+            v = _driver_value(fc.driver, depsgraph)
             if v is not None and not math.isfinite(v):
                 raise ExportError(f"driver on {type(idb).__name__} '{idb.name}' {fc.data_path}"
                                   f"[{fc.array_index}] ('{fc.driver.expression}') evaluates to a "
                                   f"non-finite value ({v}) at p = {p:g}")
 
 
-def _bad_driver(context):
-    depsgraph = context.evaluated_depsgraph_get()
+def _bad_driver(context, depsgraph=None):
+    depsgraph = depsgraph if depsgraph is not None else context.evaluated_depsgraph_get()
     for idb in _animated_ids(context):
         for fc in idb.animation_data.drivers:
             try:
@@ -472,10 +491,10 @@ def evaluate(context, param: Parameter, p: float, log: ExportLog, rigid_cache=No
     """The scene at ``p``; ``raw.p`` is where Blender really is (the frame or the stored value,
     see :func:`blender_value`), so differences divide by the step Blender took."""
     param.set(p)
-    raw = gather(context, log, p, rigid_cache)
+    raw = gather(context, log, p, rigid_cache, param.depsgraph())
     raw.p = param.get()
     check_finite(context, raw, param)
-    check_drivers(context, p)
+    check_drivers(context, p, param.depsgraph())
     return raw
 
 

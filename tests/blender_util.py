@@ -276,3 +276,33 @@ def blender_velocity(ob, p0, d=0.05):
     v = (at(p0 + d) - at(p0 - d)) / (2 * d)
     sc.frame_set(f0[0], subframe=f0[1])
     return v
+
+
+def cycles_central_difference(set_p, p0, h, path, spp=1024, seed=3, bounces=0):
+    """Cycles' own central difference ``(I(p0+h) − I(p0−h)) / 2h`` with ``set_p(p)`` putting the
+    scene at ``p`` (common seed); the scene is put back at ``p0``."""
+    set_p(p0 + h)
+    plus = render_cycles(f"{path}_plus.exr", spp=spp, seed=seed, bounces=bounces)
+    set_p(p0 - h)
+    minus = render_cycles(f"{path}_minus.exr", spp=spp, seed=seed, bounces=bounces)
+    set_p(p0)
+    return (plus - minus) / (2 * h)
+
+
+def block_rel(ours, ref, b=8):
+    """Relative L2 difference of b×b block sums (channel mean): the gradient comparison."""
+    bo = block_sums(np.asarray(ours, float).mean(2, keepdims=True), b)
+    br = block_sums(np.asarray(ref, float).mean(2, keepdims=True), b)
+    return float(np.linalg.norm(bo - br) / np.linalg.norm(br))
+
+
+def set_frame(p):
+    import bpy
+    import math
+    f = math.floor(p)
+    bpy.context.scene.frame_set(int(f), subframe=float(p - f))
+
+
+def mesh_names(scene):
+    """Names of the meshes of an exported core Scene (sorted)."""
+    return sorted(m.name for m in scene.meshes)

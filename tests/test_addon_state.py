@@ -169,3 +169,71 @@ def test_operator_names_and_no_undo():
               "max_bounces", "seed", "estimators", "output_dir"):
         assert hasattr(s, k), k
     assert bpy.types.VIEW3D_PT_path_warp.bl_category == "Path Warp"
+
+
+def _render_result_mean(path):
+    img = bpy.data.images.get("Render Result")
+    if img is None:
+        return None
+    try:
+        img.save_render(str(path))
+    except RuntimeError:          # the active slot holds no render
+        return None
+    from path_warp_gradient.core import imageio
+    return float(imageio.read_exr(path)[..., :3].mean())
+
+
+def _pipeline_state(sc):
+    r = sc.render
+    return {"engine": r.engine, "compositing": r.use_compositing, "sequencer": r.use_sequencer,
+            "persistent": r.use_persistent_data, "layers": [(vl.name, vl.use) for vl in sc.view_layers],
+            "results": sorted(im.name for im in bpy.data.images if im.type == "RENDER_RESULT"),
+            "slot": (bpy.data.images["Render Result"].render_slots.active_index
+                     if "Render Result" in bpy.data.images else None),
+            "engine_registered": hasattr(bpy.types, "PATHWARP_RE_export")}
+
+
+def test_the_render_depsgraph_leaves_no_trace(tmp_path):
+    """The export runs inside a render call (operators/render_depsgraph.py): afterwards the
+    engine, compositing/sequencer/persistent-data switches, view layers' render flags, render
+    handlers and the user's last render are as they were — after success and after an error."""
+    sc, ob = build()
+    sc.render.engine = "CYCLES"
+    sc.cycles.samples, sc.cycles.device = 1, "CPU"
+    sc.render.use_persistent_data = True
+    sc.view_layers.new("Other").use = False
+    assert not bpy.data.images.get("Render Result")
+    res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=2, output_dir="")
+    assert res == {"FINISHED"}, err
+    assert not bpy.data.images.get("Render Result")          # created by the call, removed again
+    bpy.ops.render.render()                                   # the user's own render
+    mean = _render_result_mean(tmp_path / "before.exr")
+    assert mean is not None and mean > 0
+    calls = []
+    handler = lambda *a: calls.append(1)                      # noqa: E731
+    for name in ("render_pre", "render_post", "render_init", "render_complete"):
+        getattr(bpy.app.handlers, name).append(handler)
+    try:
+        before, snap = _pipeline_state(sc), state_of(sc, ob)
+        res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=2, output_dir="")
+        assert res == {"FINISHED"}, err
+        after = _pipeline_state(sc)
+        assert after == before and state_of(sc, ob) == snap
+        assert _render_result_mean(tmp_path / "after.exr") == pytest.approx(mean, rel=1e-6)
+        crumb = bu.add_plane("Crumbling", 1.0, bu.diffuse_material("c"), (0, 1, 0.01), subdiv=20)
+        dec = crumb.modifiers.new("Dec", "DECIMATE")
+        dec.ratio = 1.0
+        dec.keyframe_insert("ratio", frame=1)
+        dec.ratio = 0.2
+        dec.keyframe_insert("ratio", frame=21)                # topology changes with p: an error
+        crumb.select_set(False)
+        snap = state_of(sc, ob)
+        res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=2, output_dir="")
+        assert res == {"CANCELLED"} and "topology" in err
+        assert _pipeline_state(sc) == before and state_of(sc, ob) == snap
+        assert _render_result_mean(tmp_path / "after2.exr") == pytest.approx(mean, rel=1e-6)
+    finally:
+        for name in ("render_pre", "render_post", "render_init", "render_complete"):
+            getattr(bpy.app.handlers, name).remove(handler)
+    assert calls == []                                        # other add-ons saw no render
+
