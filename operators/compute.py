@@ -136,7 +136,7 @@ def _export_states(context, s, param, cancel, log: export.ExportLog, seconds: di
             "velocity_error_max": max((v["max_error"] for v in err_summary.values()), default=0.0),
             "velocity_error": err_summary,
             "rigid_objects": rigid, "deforming_objects": deforming}
-    scene = export.build_scene(raw0, deriv, info)
+    scene = export.build_scene(raw0, deriv, info, log)
     if fd_on:
         t = time.perf_counter()
         fd = float(s.fd_step)

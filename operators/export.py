@@ -535,9 +535,12 @@ def _gather_light(state: RawState, obj, orig, name: str, M: np.ndarray, log: Exp
 
 
 # ---------------------------------------------------------------------------------- build
-def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = None) -> cs.Scene:
+def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = None,
+                log: ExportLog | None = None) -> cs.Scene:
     """Core :class:`Scene` of a raw state; ``deriv`` maps quantity names (see
-    :meth:`RawState.quantities`) to their derivatives w.r.t. ``p`` (missing → 0)."""
+    :meth:`RawState.quantities`) to their derivatives w.r.t. ``p`` (missing → 0).  With ``log``,
+    warns where a clipping plane cuts a mesh while something moves (that moving cut is a
+    visibility boundary no estimator but fd covers)."""
     deriv = deriv or {}
 
     def d(name, like):
@@ -579,6 +582,8 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
         meshes.append(cs.Mesh(name=m.name, vertices=world, triangles=m.triangles,
                               material=lut[m.slot_index], velocity=vel, corner_normals=cn,
                               smooth=m.smooth, d_corner_normals=dcn, **m.flags))
+    if log is not None:
+        _clip_warnings(cam, meshes, log)
     points = [cs.PointLight(name=n, position=v["position"], power=v["power"], color=v["color"],
                             d_position=d(f"point/{n}/position", v["position"]),
                             d_power=float(d(f"point/{n}/power", [0.0])[0]),
@@ -591,3 +596,19 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
             for n, v in raw.suns.items()]
     return cs.Scene(camera=cam, meshes=meshes, materials=materials, point_lights=points,
                     sun_lights=suns, background=raw.background, p0=raw.p, info=dict(info or {}))
+
+
+def _clip_warnings(cam: cs.Camera, meshes, log: ExportLog):
+    if not cam.clips:
+        return
+    R = _normalized_rotation(cam.matrix_world)
+    fwd, C = -R[:3, 2], R[:3, 3]
+    for m in meshes:
+        if not m.visible_camera or not len(m.vertices) or not (m.moves or cam.moves):
+            continue
+        z = (m.vertices - C) @ fwd
+        for plane, at in (("clip_start", cam.clip_start), ("clip_end", cam.clip_end)):
+            if z.min() < at < z.max():
+                log.warn(f"camera '{cam.name}': {plane} {at:g} cuts mesh '{m.name}'; where a clipping "
+                         f"plane cuts a moving surface, the moving cut is a visibility boundary that no "
+                         f"estimator but fd covers", key=("clip", plane, m.name))
