@@ -5,9 +5,11 @@ Issue 3 §5, issue 6 §1, DESIGN §1, §5, §8.  Three steps, each usable on its
 1. :func:`prepare` (main thread): check the settings (``scene.path_warp``) — bad ones cancel with
    an error naming the setting, before anything is touched; snapshot the user's scene
    (:mod:`.state`), then in ``try/finally`` (restored after success, error or cancel): Blender
-   at ``p0`` (full export), at ``p0 ± h``, ``p0 ± h/2`` (velocities, rigid objects by their
-   matrix only) and, if ``FD`` is asked, at ``p0 ± fd_step`` (full exports: the true ``H``, not
-   linearised → ``FDStates``).  The scene is restored *here*, before any core work.
+   at ``p0`` (full export), at ``p0 ± h``, ``p0 ± h/2`` (velocities and normals' derivatives,
+   rigid objects by their matrix only) and, if ``FD`` is asked, at ``p0 ± fd_step`` (full
+   exports: the true ``H``, not linearised → ``FDStates``), every evaluation from Blender's
+   render depsgraph (:mod:`.render_depsgraph`: what Cycles renders).  The scene is restored
+   *here*, before any core work.
 2. :func:`core_compute` (any thread, no bpy): ``core.pipeline.compute`` on the exported Scene,
    with ``progress(fraction, message)`` and ``cancel()``.
 3. :func:`finish` (main thread): images ``PathWarp <pass>`` (data) and ``PathWarp <pass> (view)``
@@ -133,7 +135,10 @@ def _export_states(context, s, param, cancel, log: export.ExportLog, seconds: di
                        "error estimate |R(h/2)-R(h)|"}[side]
     info = {"parameter": dict(param.describe(), p0=p0), "velocity_step": h,
             "velocity_side": side, "velocity_method": method, "velocity_kinks": vel["kinks"],
-            "velocity_error_max": max((v["max_error"] for v in err_summary.values()), default=0.0),
+            "velocity_error_max": max((v["max_error"] for k, v in err_summary.items()
+                                       if not k.endswith("/normals")), default=0.0),
+            "normal_derivative_error_max": max((v["max_error"] for k, v in err_summary.items()
+                                                if k.endswith("/normals")), default=0.0),
             "velocity_error": err_summary,
             "rigid_objects": rigid, "deforming_objects": deforming}
     scene = export.build_scene(raw0, deriv, info, log)
