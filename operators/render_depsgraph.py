@@ -9,9 +9,15 @@ render mode only inside its render pipeline, so :func:`evaluate` runs the whole 
 the ``render`` callback of a tiny :class:`bpy.types.RenderEngine` (it draws nothing), called
 once through ``bpy.ops.render.render()``: one depsgraph build for the whole run, then
 ``RenderEngine.frame_set`` (a frame as p) or ``Depsgraph.update`` (a property as p) per
-evaluation, the way Cycles evaluates its motion-blur steps.  Measured (``tests/
-test_addon_render_depsgraph.py``): the pipeline itself costs under 5 ms a run; each evaluation
-costs what evaluating the scene at render settings costs.
+evaluation, the way Cycles evaluates its motion-blur steps.
+
+Cost (``bench/bench_render_depsgraph.py``, 6 subdivided cubes with a Wave modifier, render
+levels, 7 evaluations; this machine, others running): the render call itself 1–6 ms a run
+(``tests/test_addon_render_depsgraph.py``), the depsgraph build ~30 ms (one evaluation), then
+~10 ms per evaluation — about 1.7× the ~6 ms of re-evaluating the viewport depsgraph with its
+settings switched to the render ones (which still misses render-only modifiers, ``Is
+Viewport`` nodes, particle and curve render resolutions, and writes to many user settings).
+Exactness wins; tens of milliseconds are small next to the core's render.
 
 Side effects of a render call, and what is done about each (all restored in ``finally``, after
 success, error or cancel):

@@ -77,9 +77,10 @@ def test_smooth_wave_gradient_matches_cycles_finite_difference(tmp_path):
     scene, _ = bu.export(parameter="FRAME", p0=p0, fd_step=h)
     assert scene.mesh("Sheet").d_corner_normals is not None
     from path_warp_gradient.core.passes import render_passes
-    from path_warp_gradient.core.render import SceneState
+    from path_warp_gradient.core.settings import Settings
+    from path_warp_gradient.core.state import SceneState
     scene.mesh("Sheet").d_corner_normals = None           # main's rule: normals turn with faces
-    fallback = render_passes(SceneState(scene), 256, 0, ["grad_interior"])["grad_interior"]
+    fallback = render_passes(SceneState(scene), Settings(spp=256, seed=0), ["grad_interior"])["grad_interior"]
     rel = {"interior": bu.block_rel(gi, ref), "total": bu.block_rel(gt, ref),
            "face_rotation": bu.block_rel(fallback, ref)}
     print(f"\n[normals] smooth wave vs Cycles fd (8x8 blocks): interior {rel['interior']:.4f}, "

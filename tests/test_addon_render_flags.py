@@ -43,10 +43,10 @@ def test_shadow_terminator_offset_on_a_low_poly_smooth_sphere_matches_cycles(tmp
     ours, ref, mean_rel, worst = _radiance_case(tmp_path, "terminator_low_poly")
     scene, _ = bu.export(parameter="FRAME", p0=1.0, fd_step=0.5)
     assert scene.mesh("Sphere").terminator_offset == pytest.approx(0.1)
-    from path_warp_gradient.core.render import render_radiance
+    from path_warp_gradient.core.passes import render_radiance
     for m in scene.meshes:
         m.terminator_offset = 0.0                                            # main: not modelled
-    plain_mean, plain_worst = bu.compare(render_radiance(scene, 256), ref)
+    plain_mean, plain_worst = bu.compare(render_radiance(scene, spp=256), ref)
     print(f"[cycles] terminator not modelled: mean rel diff {plain_mean:.4f}, worst block {plain_worst:.4f}")
     bu.record("cycles_radiance", "terminator_not_modelled", {"mean_rel": plain_mean, "worst_block_rel": plain_worst})
     assert mean_rel < 0.002 and worst < 0.04
@@ -72,9 +72,9 @@ def test_clip_start_and_clip_end_match_cycles(tmp_path):
     scene, log = bu.export(parameter="FRAME", p0=1.0, fd_step=0.5)
     assert (scene.camera.clip_start, scene.camera.clip_end) == pytest.approx((3.2, 12.0))
     # the cut shows: against the same scene unclipped, the image differs a lot
-    from path_warp_gradient.core.render import render_radiance
+    from path_warp_gradient.core.passes import render_radiance
     scene.camera.clip_start, scene.camera.clip_end = 0.0, np.inf
-    unclipped_mean, unclipped_worst = bu.compare(render_radiance(scene, 256), ref)
+    unclipped_mean, unclipped_worst = bu.compare(render_radiance(scene, spp=256), ref)
     print(f"[cycles] clipping ignored: mean rel diff {unclipped_mean:.4f}, worst block {unclipped_worst:.4f}")
     bu.record("cycles_radiance", "clipping_ignored", {"mean_rel": unclipped_mean, "worst_block_rel": unclipped_worst})
     assert unclipped_worst > 0.2
@@ -105,10 +105,10 @@ def test_shadow_and_camera_ray_visibility_match_cycles(tmp_path):
     scene, log = bu.export(parameter="FRAME", p0=1.0, fd_step=0.5)
     assert not scene.mesh("NoShadow").visible_shadow and scene.mesh("NoShadow").visible_camera
     assert not scene.mesh("NotSeen").visible_camera and scene.mesh("NotSeen").visible_shadow
-    from path_warp_gradient.core.render import render_radiance
+    from path_warp_gradient.core.passes import render_radiance
     for m in scene.meshes:
         m.visible_shadow = m.visible_camera = True                         # main: flags ignored
-    ignored_mean, ignored_worst = bu.compare(render_radiance(scene, 256), ref)
+    ignored_mean, ignored_worst = bu.compare(render_radiance(scene, spp=256), ref)
     print(f"[cycles] ray visibility ignored: mean rel diff {ignored_mean:.4f}, worst block {ignored_worst:.4f}")
     assert ignored_worst > 0.2
 
