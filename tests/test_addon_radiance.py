@@ -31,7 +31,8 @@ def base_scene(res=(64, 48), smooth=False, sun=False, point=True, emission=False
         s = bpy.context.active_object
         s.data.materials.append(bu.diffuse_material("blue", (0.1, 0.3, 0.8)))
         s.data.shade_smooth()
-        s.cycles.shadow_terminator_geometry_offset = 0.0  # plain shading-normal shadows
+        # Cycles reads Object.shadow_terminator_geometry_offset (0.1 here), which the core models
+        # (core/terminator.py); the former ob.cycles setting of the same name is dead
     if emission:
         m = bu.diffuse_material("emit", emission=((1.0, 0.6, 0.2), 2.0))
         m.cycles.emission_sampling = "NONE"
