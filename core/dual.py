@@ -230,3 +230,54 @@ def matvec_rows(X, M) -> Dual:
         dm = np.einsum("nj,kji->kni", X.v, M.d)
         d = dm if d is None else d + dm
     return Dual(v, d)
+
+
+# ---------------------------------------------------------------- elementwise functions
+def chain(a, value, slope) -> Dual:
+    """The dual of ``f(a)`` from its value ``f(a.v)`` and slope ``f'(a.v)`` (chain rule)."""
+    a = lift(a)
+    value = np.asarray(value, dtype=np.float64)
+    return Dual(value, None if a.d is None else a.d * slope)
+
+
+def exp(a) -> Dual:
+    a = lift(a)
+    e = np.exp(a.v)
+    return chain(a, e, e)
+
+
+def log(a) -> Dual:
+    """``ln a`` for ``a > 0``."""
+    a = lift(a)
+    return chain(a, np.log(a.v), 1.0 / a.v)
+
+
+def arccos(a) -> Dual:
+    """``acos a`` on [-1, 1] (clipped); the slope is taken as 0 at the ends."""
+    a = lift(a)
+    c = np.clip(a.v, -1.0, 1.0)
+    s = np.sqrt(np.maximum(1.0 - c * c, 0.0))
+    return chain(a, np.arccos(c), np.where(s > 0, -1.0 / np.where(s > 0, s, 1.0), 0.0))
+
+
+def power(a, p: float) -> Dual:
+    """``a**p`` for a constant exponent ``p`` and ``a ≥ 0`` (slope 0 where ``a = 0``)."""
+    a = lift(a)
+    v = np.power(a.v, p)
+    return chain(a, v, np.where(a.v > 0, p * v / np.where(a.v > 0, a.v, 1.0), 0.0))
+
+
+def maximum(a, b) -> Dual:
+    """``max(a, b)``, the derivative of the larger (``a`` on ties)."""
+    a, b = lift(a), lift(b)
+    return where(a.v >= b.v, a, b)
+
+
+def minimum(a, b) -> Dual:
+    a, b = lift(a), lift(b)
+    return where(a.v <= b.v, a, b)
+
+
+def clip(a, lo, hi) -> Dual:
+    """``a`` clamped to ``[lo, hi]`` (constants); zero slope where clamped."""
+    return minimum(maximum(a, lo), hi)
