@@ -367,7 +367,7 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     ns = geom.shading_normal(prim, bary) * flip
     wi, Li = fam.incident(np.full(len(prim), fk), Dual(x))                  # x is lit
     wo = (cam.C - x) / np.linalg.norm(cam.C - x, axis=1, keepdims=True)
-    clo = state.shading.closures(prim, Dual(ns), Dual(ng), Dual(wo))
+    clo = state.shading.closures(prim, Dual(ns), Dual(ng), Dual(wo), labels=Dual(bary))
     L_lit = (clo.eval_cos(wi) * Li).v
     dpi = cam.dpi_dA(x, ng)
     w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side) > 0)

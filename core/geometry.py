@@ -31,7 +31,7 @@ class Geometry:
     """Concatenated world-space triangles of ``scene`` (float64)."""
 
     def __init__(self, scene: Scene):
-        verts, tris, owner, mat, vel, cn = [], [], [], [], [], []
+        verts, tris, owner, mat, vel, cn, uv = [], [], [], [], [], [], []
         smooth_all, dcn, has_dn = [], [], []
         any_dn = any(m.d_corner_normals is not None for m in scene.meshes)
         self.names = [m.name for m in scene.meshes]
@@ -71,6 +71,7 @@ class Geometry:
                 d = m.d_corner_normals
                 dcn.append(np.zeros((len(t), 3, 3)) if d is None else d[keep])
                 has_dn.append(good & (d is not None))
+            uv.append(m.uv[keep] if m.uv is not None else np.zeros((len(t), 3, 2)))
             base += len(m.vertices)
         self.vertices = np.concatenate(verts) if verts else np.zeros((0, 3))
         self.velocity = np.concatenate(vel) if vel else np.zeros((0, 3))
@@ -87,6 +88,9 @@ class Geometry:
         self.visible_camera = per_face("visible_camera", bool)
         self.casts_shadow = per_face("visible_shadow", bool)
         self.terminator_offset = per_face("terminator_offset", np.float64)
+        self.uv = np.concatenate(uv) if uv else np.zeros((0, 3, 2))   # per-corner UVs (0 without)
+        self.has_uv = np.concatenate([np.full(len(t), m.uv is not None) for t, m in zip(tris, scene.meshes)]) \
+            if tris else np.zeros(0, bool)
         a, b, c = self.corners()
         cr = np.cross(b - a, c - a)
         self.area = 0.5 * np.linalg.norm(cr, axis=1)

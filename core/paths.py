@@ -85,7 +85,7 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
         if not len(v.sample):
             break
         u = rand.bounce(depth)[v.sample]
-        clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in))
+        clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in), labels=Dual(v.sp.bary))
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective)
         o2 = state.tracer.spawn(v.sp.x[keep], v.sp.ng[keep], v.sp.prim[keep])
@@ -123,7 +123,7 @@ def contributions(state, verts, svs, pk):
     out, P, prev = [], None, None
     for k, (v, sv) in enumerate(zip(verts, svs)):
         wo = outgoing(state, verts, svs, k, pk) if shading.uses_wo else None
-        clo = shading.closures(v.sp.prim, sv.ns, sv.ng, wo, pk)
+        clo = shading.closures(v.sp.prim, sv.ns, sv.ng, wo, pk, labels=sv.labels)
         R = lights.reflected(v.lights, sv.x, clo, pk)
         if k == 0:
             C = shading.emitted(v.sp.prim, pk) + R
@@ -142,10 +142,11 @@ def contributions(state, verts, svs, pk):
     return out
 
 
-def shade(state, prim, x: Dual, ng: Dual, ns: Dual, pk=None, u=None) -> Dual:
+def shade(state, prim, x: Dual, ng: Dual, ns: Dual, pk=None, u=None, wo=None, labels=None) -> Dual:
     """``L_e + R`` (M,3) at surface points seen directly (lights sampled at ``x``'s value with
-    the uniforms ``u``)."""
-    clo = state.shading.closures(prim, ns, ng, None, pk)
+    the uniforms ``u``), towards ``wo`` (dual; needed by glossy materials), at barycentric
+    ``labels`` (dual; needed by textured ones)."""
+    clo = state.shading.closures(prim, ns, ng, wo, pk, labels=labels)
     samples = state.lights.sample(x.v, ng.v, ns.v, prim, u)
     return state.shading.emitted(prim, pk) + state.lights.reflected(samples, x, clo, pk)
 

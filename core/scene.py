@@ -18,7 +18,11 @@ Conventions (DESIGN §2):
 * Point light of power ``P`` W has radiant intensity ``P/(4π)`` W/sr; a sun's ``strength`` is
   irradiance in W/m² on a surface facing it; ``direction`` is the direction the light travels
   (Blender's sun local −Z).
-* Materials are diffuse ``albedo/π`` plus emitted radiance ``emission`` (colour × strength).
+* Materials: emitted radiance ``emission`` (colour × strength) plus the BSDF of their flattened
+  node tree, ``bsdfs`` (:class:`Bsdf`: Principled, Diffuse, Glossy or Metallic nodes, each with
+  the product of the Mix Shader factors above it as ``weight``); without ``bsdfs`` a material is
+  diffuse ``albedo/π`` (older scene files).  Image textures (:class:`Texture`) are read at the
+  surface point's UV (``Mesh.uv``, per corner) through a :class:`TextureMap` on a BSDF input.
 * ``background`` is the radiance seen by rays that miss everything (it lights nothing).
 
 :func:`Scene.validate` checks shapes, dtypes and finiteness and names the offending object.
@@ -117,7 +121,8 @@ class Mesh:
     optional, is ``∂n/∂p`` of the corner normals following the material (without it, a smooth
     triangle's normals turn with its face: :func:`core.surface.surface_vertex`).
     ``visible_camera``, ``visible_shadow`` and ``terminator_offset`` are Cycles' render flags
-    (module docstring).
+    (module docstring).  ``uv`` (T,3,2): the UV of each corner (textured meshes; interpolated
+    with the barycentric labels like the normals).
     """
 
     name: str
@@ -131,9 +136,12 @@ class Mesh:
     visible_camera: bool = True
     visible_shadow: bool = True
     terminator_offset: float = 0.0
+    uv: Optional[np.ndarray] = None           # (T,3,2) per-corner UVs (render-active UV map)
 
     def __post_init__(self):
         self.vertices = np.asarray(self.vertices, dtype=np.float64)
+        if self.uv is not None:
+            self.uv = np.asarray(self.uv, dtype=np.float64)
         self.triangles = np.asarray(self.triangles)
         if self.material is None:
             self.material = np.zeros(len(self.triangles), dtype=np.int32)
@@ -155,19 +163,129 @@ class Mesh:
         return bool(np.any(self.velocity != 0))
 
 
+INTERPOLATIONS = ("Closest", "Linear", "Cubic")
+EXTENSIONS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
+TEXTURE_INPUTS = ("color", "roughness", "metallic")
+BSDF_KINDS = ("principled", "diffuse", "glossy", "metallic")
+DISTRIBUTIONS = ("GGX", "MULTI_GGX", "BECKMANN", "ASHIKHMIN_SHIRLEY")
+
+
+@dataclass
+class Texture:
+    """An image, as Cycles samples it: ``pixels`` (H,W,C) float32 with row 0 at ``v = 0`` (the
+    order of Blender's ``Image.pixels``), C = 3 or 4.  ``srgb``: a byte image in the sRGB colour
+    space, whose values are decoded to linear *after* interpolation (Cycles' byte textures);
+    otherwise the values are used as stored (float images are scene-linear, Non-Color data raw)."""
+
+    name: str = "Image"
+    pixels: np.ndarray = field(default_factory=lambda: np.ones((1, 1, 3), np.float32))
+    srgb: bool = False
+
+    def __post_init__(self):
+        self.pixels = np.asarray(self.pixels, dtype=np.float32)
+        if self.pixels.ndim == 2:
+            self.pixels = self.pixels[..., None]
+        self.srgb = bool(self.srgb)
+
+
+@dataclass
+class TextureMap:
+    """An Image Texture node on a BSDF input (``input`` one of :data:`TEXTURE_INPUTS`):
+    ``texture`` indexes ``Scene.textures``; the UV of the surface point goes through the affine
+    ``uv_matrix`` (2,3) (a Mapping node: ``uv' = A [u, v]ᵀ + b``, ``[A | b]``; identity without
+    one) and is read with ``interpolation`` and ``extension``.  A colour input takes the RGB, a
+    float input the luminance (Cycles' colour → float conversion).  ``d_uv_matrix``: its
+    derivative w.r.t. ``p`` (a Mapping node's location / rotation / scale as ``p``)."""
+
+    texture: int = 0
+    input: str = "color"
+    interpolation: str = "Linear"
+    extension: str = "REPEAT"
+    uv_matrix: np.ndarray = field(default_factory=lambda: np.array([[1.0, 0, 0], [0, 1.0, 0]]))
+    d_uv_matrix: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+
+    def __post_init__(self):
+        self.uv_matrix = np.asarray(self.uv_matrix, dtype=np.float64).reshape(2, 3)
+        self.d_uv_matrix = np.asarray(self.d_uv_matrix, dtype=np.float64).reshape(2, 3)
+        self.texture = int(self.texture)
+
+
+@dataclass
+class Bsdf:
+    """One BSDF node of a material's flattened node tree, with the product of the Mix Shader
+    factors on its way to the output (``weight``).  ``kind``:
+
+    * ``principled`` — Principled BSDF v2: ``color`` = Base Color, ``metallic``, ``roughness``,
+      ``ior``, ``specular_ior_level``, ``specular_tint``, ``diffuse_roughness``,
+      ``distribution`` GGX / MULTI_GGX;
+    * ``diffuse`` — Diffuse BSDF: ``color``, ``roughness`` (Oren–Nayar σ);
+    * ``glossy`` — Glossy BSDF: ``color``, ``roughness``, ``distribution`` (any of
+      :data:`DISTRIBUTIONS`);
+    * ``metallic`` — Metallic BSDF (F82 tint): ``color`` = Base Color, ``specular_tint`` = Edge
+      Tint, ``roughness``, ``distribution`` GGX / MULTI_GGX / BECKMANN.
+
+    ``d_<field>``: derivatives w.r.t. ``p``; ``maps``: image textures on its inputs."""
+
+    kind: str = "diffuse"
+    weight: float = 1.0
+    color: np.ndarray = field(default_factory=lambda: np.full(3, 0.8))
+    roughness: float = 0.5
+    metallic: float = 0.0
+    ior: float = 1.5
+    specular_ior_level: float = 0.5
+    specular_tint: np.ndarray = field(default_factory=lambda: np.ones(3))
+    diffuse_roughness: float = 0.0
+    distribution: str = "MULTI_GGX"
+    d_weight: float = 0.0
+    d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_roughness: float = 0.0
+    d_metallic: float = 0.0
+    d_ior: float = 0.0
+    d_specular_ior_level: float = 0.0
+    d_specular_tint: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_diffuse_roughness: float = 0.0
+    maps: list = field(default_factory=list)
+
+    VECTORS = ("color", "specular_tint", "d_color", "d_specular_tint")
+    SCALARS = ("weight", "roughness", "metallic", "ior", "specular_ior_level", "diffuse_roughness")
+
+    def __post_init__(self):
+        for k in self.VECTORS:
+            setattr(self, k, _vec(getattr(self, k)))
+        for k in self.SCALARS:
+            setattr(self, k, float(getattr(self, k)))
+            setattr(self, "d_" + k, float(getattr(self, "d_" + k)))
+        self.maps = [m if isinstance(m, TextureMap) else TextureMap(**m) for m in self.maps]
+
+    @property
+    def moves(self) -> bool:
+        return any(getattr(self, "d_" + k) != 0 for k in self.SCALARS) or \
+            bool(np.any(self.d_color != 0) or np.any(self.d_specular_tint != 0)) or \
+            any(np.any(m.d_uv_matrix != 0) for m in self.maps)
+
+
 @dataclass
 class Material:
-    """Diffuse reflectance ``albedo`` (BSDF ``albedo/π``) and emitted radiance ``emission``."""
+    """Emitted radiance ``emission`` plus the BSDF ``bsdfs`` (:class:`Bsdf`); without ``bsdfs``
+    the BSDF is diffuse ``albedo/π``.  ``albedo`` is also the diffuse colour reported for a
+    material whatever its BSDF."""
 
     name: str = "Material"
     albedo: np.ndarray = field(default_factory=lambda: np.full(3, 0.8))
     emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
     d_albedo: np.ndarray = field(default_factory=lambda: np.zeros(3))
     d_emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    bsdfs: list = field(default_factory=list)
 
     def __post_init__(self):
         for k in ("albedo", "emission", "d_albedo", "d_emission"):
             setattr(self, k, _vec(getattr(self, k)))
+        self.bsdfs = [b if isinstance(b, Bsdf) else Bsdf(**b) for b in self.bsdfs]
+
+    @property
+    def moves(self) -> bool:
+        return bool(np.any(self.d_albedo != 0) or np.any(self.d_emission != 0)) or \
+            any(b.moves for b in self.bsdfs)
 
 
 @dataclass
@@ -230,6 +348,7 @@ class Scene:
     materials: list = field(default_factory=lambda: [Material()])
     point_lights: list = field(default_factory=list)
     sun_lights: list = field(default_factory=list)
+    textures: list = field(default_factory=list)     # Texture, indexed by TextureMap.texture
     background: np.ndarray = field(default_factory=lambda: np.zeros(3))
     p0: float = 0.0
     info: dict = field(default_factory=dict)
@@ -284,6 +403,13 @@ class Scene:
             for k in ("albedo", "emission", "d_albedo", "d_emission"):
                 if not np.all(np.isfinite(getattr(m, k))):
                     raise SceneError(f"material '{m.name}': {k} is not finite")
+            for b in m.bsdfs:
+                _validate_bsdf(m.name, b, len(self.textures))
+        for t in self.textures:
+            if t.pixels.ndim != 3 or t.pixels.shape[2] not in (1, 3, 4) or t.pixels.shape[0] < 1 or t.pixels.shape[1] < 1:
+                raise SceneError(f"image '{t.name}': pixels must have shape (H, W, 1|3|4), got {t.pixels.shape}")
+            if not np.all(np.isfinite(t.pixels)):
+                raise SceneError(f"image '{t.name}': pixels are not finite (NaN or Inf)")
         for i, mesh in enumerate(self.meshes):
             _validate_mesh(mesh, len(self.materials))
         for l in self.point_lights:
@@ -352,6 +478,28 @@ def _check_range(who: str, what: str, x) -> None:
                          " an axis, where the float32 ray tracer (Embree) cannot intersect; move it closer")
 
 
+def _validate_bsdf(name: str, b: Bsdf, n_textures: int) -> None:
+    who = f"material '{name}': {b.kind} BSDF"
+    if b.kind not in BSDF_KINDS:
+        raise SceneError(f"material '{name}': BSDF kind {b.kind!r} is not one of {BSDF_KINDS}")
+    if b.distribution not in DISTRIBUTIONS:
+        raise SceneError(f"{who}: distribution {b.distribution!r} is not one of {DISTRIBUTIONS}")
+    for k in b.VECTORS + b.SCALARS + tuple("d_" + k for k in b.SCALARS):
+        if not np.all(np.isfinite(getattr(b, k))):
+            raise SceneError(f"{who}: {k} is not finite")
+    for m in b.maps:
+        if not 0 <= m.texture < n_textures:
+            raise SceneError(f"{who}: texture index {m.texture} out of range [0, {n_textures})")
+        if m.input not in TEXTURE_INPUTS:
+            raise SceneError(f"{who}: texture input {m.input!r} is not one of {TEXTURE_INPUTS}")
+        if m.interpolation not in INTERPOLATIONS:
+            raise SceneError(f"{who}: interpolation {m.interpolation!r} is not one of {INTERPOLATIONS}")
+        if m.extension not in EXTENSIONS:
+            raise SceneError(f"{who}: extension {m.extension!r} is not one of {EXTENSIONS}")
+        if not (np.all(np.isfinite(m.uv_matrix)) and np.all(np.isfinite(m.d_uv_matrix))):
+            raise SceneError(f"{who}: texture mapping is not finite")
+
+
 def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
     who = f"mesh '{mesh.name}'"
     v, t = mesh.vertices, mesh.triangles
@@ -402,3 +550,8 @@ def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
             raise SceneError(f"{who}: d_corner_normals are not finite")
     if not (np.isfinite(mesh.terminator_offset) and 0 <= mesh.terminator_offset <= 1):
         raise SceneError(f"{who}: terminator_offset must be in [0, 1], got {mesh.terminator_offset}")
+    if mesh.uv is not None:
+        if mesh.uv.shape != (len(t), 3, 2):
+            raise SceneError(f"{who}: uv must have shape ({len(t)}, 3, 2), got {mesh.uv.shape}")
+        if not np.all(np.isfinite(mesh.uv)):
+            raise SceneError(f"{who}: uv is not finite")

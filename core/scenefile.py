@@ -6,14 +6,16 @@ array per field, keyed ``<prefix>mesh/<i>/<field>``, ``<prefix>material/<i>/<fie
 ``fd_plus/``.  Loading validates everything (:meth:`core.scene.Scene.validate`).
 
 Version 2 adds ``Scene.fd_extra`` (more fd states at other steps, for the two-step fd reference
-of the error report) under the prefixes ``fd_extra/<k>/minus/`` and ``fd_extra/<k>/plus/``.  A
-scene without them is still written as version 1, so older cores read it; this core reads both.
+of the error report) under the prefixes ``fd_extra/<k>/minus/`` and ``fd_extra/<k>/plus/``.
 
 Version 3 adds the render fields of issue 9: ``Camera.clip_start/clip_end``, ``Mesh.
 d_corner_normals`` (an array like the others), ``Mesh.visible_camera/visible_shadow/
-terminator_offset`` (header scalars).  A file is written with the lowest version that holds
-what it uses (a scene without them stays version 1 or 2); files of every version load, missing
-fields taking their defaults (no clipping, no normal derivatives, visible, no terminator offset).
+terminator_offset`` (header scalars); and the materials' node-tree BSDFs
+(``material/<i>/bsdfs/<k>/…``, their texture maps ``…/maps/<j>/…``), the images
+``texture/<i>/pixels`` and per-corner mesh UVs (``mesh/<i>/uv``).  A file is written with the
+lowest version that holds what it uses (a scene without them stays version 1 or 2), so older
+cores read what they can; files of every version load, missing fields taking their defaults (no
+clipping, no normal derivatives, visible, no terminator offset, diffuse materials, no UVs).
 """
 from __future__ import annotations
 
@@ -26,14 +28,18 @@ from dataclasses import fields
 import numpy as np
 
 from .report import json_default
-from .scene import (Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight)
+from .scene import (Bsdf, Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight,
+                    Texture, TextureMap)
 
 FORMAT = "path-warp-gradient scene"
 VERSION = 3
 READS = (1, 2, 3)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
-          ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight))
+          ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight),
+          ("texture", "textures", Texture))
+#: dataclass fields holding lists of dataclasses, stored nested under ``<prefix><field>/<k>/``
+_NESTED = {(Material, "bsdfs"): Bsdf, (Bsdf, "maps"): TextureMap}
 
 
 def _split(obj):
@@ -43,9 +49,35 @@ def _split(obj):
         v = getattr(obj, f.name)
         if isinstance(v, np.ndarray):
             arr[f.name] = v
-        elif v is not None:
+        elif v is not None and (type(obj), f.name) not in _NESTED:
             scal[f.name] = v
     return scal, arr
+
+
+def _dump(obj, prefix: str, out: dict) -> dict:
+    """Arrays of ``obj`` into ``out`` under ``prefix``; returns its JSON header (nested lists
+    of dataclasses recursively, under ``<prefix><field>/<k>/``)."""
+    scal, arr = _split(obj)
+    for k, v in arr.items():
+        out[prefix + k] = v
+    for (cls, name) in _NESTED:
+        if isinstance(obj, cls):
+            scal[name] = [_dump(x, f"{prefix}{name}/{k}/", out) for k, x in enumerate(getattr(obj, name))]
+    return scal
+
+
+def _load(cls, header: dict, data, prefix: str):
+    arrays = {k[len(prefix):]: data[k] for k in data.files if k.startswith(prefix) and "/" not in k[len(prefix):]}
+    kw = dict(header)
+    for (owner, name), item in _NESTED.items():
+        if owner is cls and name in kw:
+            kw[name] = [_load(item, h, data, f"{prefix}{name}/{k}/") for k, h in enumerate(kw[name])]
+    return cls(**kw, **arrays)
+
+
+def _needs_v3(scene: Scene) -> bool:
+    return bool(scene.textures) or any(m.bsdfs for m in scene.materials) or \
+        any(m.uv is not None for m in scene.meshes)
 
 
 def _pack(scene: Scene, prefix: str, out: dict) -> dict:
@@ -57,13 +89,7 @@ def _pack(scene: Scene, prefix: str, out: dict) -> dict:
         for k, v in a.items():
             out[f"{prefix}camera/{k}"] = v
     for tag, attr, _ in _LISTS:
-        items = []
-        for i, obj in enumerate(getattr(scene, attr)):
-            s, a = _split(obj)
-            items.append(s)
-            for k, v in a.items():
-                out[f"{prefix}{tag}/{i}/{k}"] = v
-        header[attr] = items
+        header[attr] = [_dump(obj, f"{prefix}{tag}/{i}/", out) for i, obj in enumerate(getattr(scene, attr))]
     return header
 
 
@@ -90,8 +116,8 @@ def _uses_v3(scene: Scene) -> bool:
     cam = scene.camera
     if cam is not None and cam.clips:
         return True
-    return any(m.d_corner_normals is not None or not m.visible_camera or not m.visible_shadow
-               or m.terminator_offset != 0 for m in scene.meshes)
+    return _needs_v3(scene) or any(m.d_corner_normals is not None or not m.visible_camera
+                                   or not m.visible_shadow or m.terminator_offset != 0 for m in scene.meshes)
 
 
 def file_version(scene: Scene) -> int:
@@ -113,7 +139,7 @@ def _unpack(header: dict, data, prefix: str) -> Scene:
         cam = Camera(**header["camera"], **arrays("camera"))
     lists = {}
     for tag, attr, cls in _LISTS:
-        lists[attr] = [cls(**s, **arrays(f"{tag}/{i}")) for i, s in enumerate(header.get(attr, []))]
+        lists[attr] = [_load(cls, s, data, f"{prefix}{tag}/{i}/") for i, s in enumerate(header.get(attr, []))]
     return Scene(camera=cam, background=data[prefix + "background"], p0=header["p0"],
                  info=header.get("info", {}), **lists)
 

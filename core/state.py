@@ -59,4 +59,4 @@ class SceneState:
 
     @property
     def warnings(self):
-        return self.geom.warnings
+        return self.geom.warnings + self.shading.warnings

@@ -144,3 +144,39 @@ def smooth_wave(p: float, h: float = 1e-6, with_dn: bool = True, width=32, heigh
                 d_corner_normals=dn)
     return Scene(cam, [mesh], [Material("m", albedo=[0.7, 0.6, 0.5])],
                  [PointLight("L", [1.5, 0.8, 3.0], 400)], p0=p)
+
+
+def checker(n=8, m=6, seed=5):
+    """A small random RGB image (rows bottom-up), values in [0.1, 0.9]."""
+    return np.random.default_rng(seed).uniform(0.1, 0.9, (m, n, 3)).astype(np.float32)
+
+
+def textured_glossy(kind: str, p: float, size=16.0, width=32, height=24) -> Scene:
+    """``lit_grid``'s tilted grid with UVs and a textured Principled BSDF (Linear base colour in
+    sRGB, Linear roughness, metallic 0.4) under a point light and a sun; ``kind`` says what p
+    moves: ``deform``, ``rotate``, ``camera`` (as in lit_grid), ``mapping`` (the base-colour
+    texture slides: a Mapping node's location), ``roughness`` / ``metallic`` (the node's values)."""
+    from core.scene import Bsdf, Texture, TextureMap
+    base = lit_grid(kind if kind in ("deform", "rotate", "camera") else "static", p, size, width, height)
+    grid = base.meshes[0]
+    V0, T = globals()["grid"](size=size)
+    uv = (V0[:, :2] / size + 0.5)[T]                   # (T,3,2): the grid's own plane coordinates
+    A = np.array([[2.0, 0.3, 0.0], [-0.2, 1.5, 0.0]])
+    dA = np.zeros((2, 3))
+    rough, metal, d_rough, d_metal = 0.35, 0.4, 0.0, 0.0
+    if kind == "mapping":
+        dA[:, 2] = [0.15, -0.1]
+        A = A + p * dA
+    elif kind == "roughness":
+        d_rough = 0.3
+        rough += p * d_rough
+    elif kind == "metallic":
+        d_metal = 0.5
+        metal += p * d_metal
+    maps = [TextureMap(0, "color", "Linear", "REPEAT", A, dA), TextureMap(1, "roughness", "Linear", "EXTEND")]
+    bsdf = Bsdf("principled", color=[0.5, 0.5, 0.5], roughness=rough, metallic=metal, d_roughness=d_rough,
+                d_metallic=d_metal, maps=maps if kind != "roughness" else maps[:1])
+    rtex = np.random.default_rng(9).uniform(0.2, 0.7, (4, 5, 1)).astype(np.float32)
+    mesh = Mesh("Grid", grid.vertices, grid.triangles, velocity=grid.velocity, uv=uv)
+    return Scene(base.camera, [mesh], [Material("textured", bsdfs=[bsdf])], base.point_lights, base.sun_lights,
+                 textures=[Texture("base", checker(), srgb=True), Texture("rough", rtex)], p0=p)

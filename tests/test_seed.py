@@ -133,6 +133,21 @@ def test_pathwarp_equals_interior_per_pixel(kind):
     np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-12 * np.abs(gi).max())
 
 
+@pytest.mark.parametrize("kind", ["deform", "rotate", "camera", "mapping"])
+@pytest.mark.parametrize("bounces", [0, 1])
+def test_pathwarp_equals_interior_on_a_textured_glossy_surface(kind, bounces):
+    """Textured Principled BSDF (metal + specular + diffuse, textured base colour and
+    roughness): the seed's route slides the labels (Eulerian and directional derivatives reach
+    the texels through the lookup), and still equals the material-form interior term."""
+    from scenes import textured_glossy
+    st = SceneState(textured_glossy(kind, 0.0, size=6.0))
+    assert st.shading.uses_wo
+    P = render_passes(st, Settings(spp=9, seed=2, max_bounces=bounces), ["grad_interior", "grad_pathwarp", "divergence_gv"])
+    gi, gp = P["grad_interior"], P["grad_pathwarp"]
+    assert np.abs(gi).max() > 1e-3
+    np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
+
+
 def test_pathwarp_equals_interior_with_shadows_and_smooth_normals():
     v, f = icosphere(2)
     V = np.cross([0.2, 0.5, 0.1], v) + 0.3 * v + [0.1, 0, 0]   # rotating, growing, drifting
@@ -292,6 +307,23 @@ def test_interior_with_a_bounce_matches_fd(kind):
             for spp in (16, 64, 256)]
     assert errs[2] < errs[0] / 2.5, errs
     assert errs[2] < 0.3 * bounce_part, (errs, bounce_part)
+
+
+@pytest.mark.parametrize("kind,spp,tol", [("roughness", 16, 1e-4), ("metallic", 16, 1e-9), ("mapping", 16, 0.01),
+                                          ("deform", 64, 0.02)])
+def test_interior_matches_fd_on_a_textured_glossy_surface(kind, spp, tol):
+    """Material parameters as p (roughness, metallic, a Mapping node's location) and a deforming
+    textured surface: no visibility change, so grad_interior is all of dI/dp.  With common
+    random numbers and nothing moving but a material parameter, fd differentiates the same
+    per-sample estimate: agreement to O(h²) (and the kinks of the tables / of Linear texel
+    interpolation: 0.4 % for the sliding texture); the deforming surface needs samples."""
+    from scenes import textured_glossy
+    scene = with_fd(textured_glossy, kind, 1e-3)
+    fd = fd_gradient(scene.fd_states, spp=spp, seed=3)
+    gi = render_passes(SceneState(scene), Settings(spp=spp, seed=3), ["grad_interior"])["grad_interior"]
+    scale = np.sqrt(np.mean(fd ** 2))
+    assert scale > 0.1
+    assert np.sqrt(np.mean((gi - fd) ** 2)) < tol * scale, (np.sqrt(np.mean((gi - fd) ** 2)), scale)
 
 
 def test_radiance_with_bounces_is_brighter_and_deterministic():
