@@ -69,7 +69,7 @@ def what_moves(scene: Scene) -> dict:
                    if np.any(l.d_position != 0) or l.d_power != 0 or np.any(l.d_color != 0)]
                   + [l.name for l in scene.sun_lights
                      if np.any(l.d_direction != 0) or l.d_strength != 0 or np.any(l.d_color != 0)],
-        "materials": [m.name for m in scene.materials if np.any(m.d_albedo != 0) or np.any(m.d_emission != 0)],
+        "materials": [m.name for m in scene.materials if m.moves],
     }
 
 

@@ -63,6 +63,13 @@ def _slot_key(b: Bsdf):
     return (b.kind,)
 
 
+def _reflects(b: Bsdf) -> bool:
+    """Whether a node can scatter light: a positive weight, and a colour (or a specular layer)."""
+    if b.weight <= 0 and b.d_weight == 0:
+        return False
+    return b.kind == "principled" or bool(b.maps) or bool(np.any(b.color > 0) or np.any(b.d_color != 0))
+
+
 def _bsdfs(m: Material):
     """A material's BSDF nodes; a material without (older files) is Lambert ``albedo``."""
     if m.bsdfs:
@@ -168,7 +175,7 @@ class Shading:
                 if b.maps and not np.all(geom.has_uv[geom.material == mi]):
                     self.warnings.append(f"material '{m.name}' has an image texture but a mesh using it has no "
                                          f"UV map: the texture is read at UV (0, 0) there")
-        self._reflects = np.array([any(b.weight > 0 for b in _bsdfs(m)) for m in mats])
+        self._reflects = np.array([any(_reflects(b) for b in _bsdfs(m)) for m in mats], bool)
         #: the closures depend on the outgoing direction: the integrator builds ω_o (on duals)
         self.uses_wo = any(self._slot_needs_wo(s) for s in self.slots)
 

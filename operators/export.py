@@ -27,9 +27,8 @@ every object left out is recorded with the reason, for the report.
 * Rigid objects (a plain mesh without modifiers, shape keys, deforming parent or animated mesh
   data) keep their object-space vertices; their per-vertex motion then comes from
   ``d(matrix_world)/dp`` alone (§8: no mesh evaluation per step).
-* Materials: diffuse albedo from Principled BSDF *Base Color* or Diffuse BSDF *Color*, emitted
-  radiance = colour × strength (Principled *Emission Color* × *Emission Strength*, or an Emission
-  node); no material → grey 0.8.
+* Materials: the node tree's BSDF nodes, image textures and emission (:mod:`.materials`);
+  textured meshes also export their per-corner UVs; no material → diffuse grey 0.8.
 * Lights: point (radius > 0 rendered as a point, warned) and sun (angle > 0 rendered hard,
   warned); spot and area lights are left out with a warning.  Power includes ``exposure``.
 * Camera: the scene camera, perspective only (anything else is an :class:`ExportError`), with
@@ -44,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import scene as cs
+from . import materials as mx
 
 DEFAULT_MATERIAL = "PathWarp default grey"
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
@@ -94,6 +94,7 @@ class RawMesh:
     smooth: np.ndarray       # (T,) bool
     rigid: bool
     flags: dict = field(default_factory=dict)   # core Mesh render fields (visibility, terminator)
+    uv: np.ndarray = None    # (T,3,2) render-active UV map per corner (textured meshes only)
 
     def world(self) -> np.ndarray:
         return self.local @ self.matrix[:3, :3].T + self.matrix[:3, 3]
@@ -120,7 +121,8 @@ class RawState:
     p: float
     camera: dict
     meshes: dict = field(default_factory=dict)       # key -> RawMesh
-    materials: dict = field(default_factory=dict)    # name -> {"albedo", "emission"}
+    materials: dict = field(default_factory=dict)    # name -> {"albedo", "emission", "bsdfs"} (.materials)
+    images: dict = field(default_factory=dict)       # image name -> {"pixels", "srgb"} (.materials)
     points: dict = field(default_factory=dict)       # name -> {"position", "power", "color"}
     suns: dict = field(default_factory=dict)         # name -> {"direction", "strength", "color"}
     background: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -136,8 +138,7 @@ class RawState:
                 if m.smooth.any():     # ∂n/∂p of the shading normals (issue 9)
                     q[f"mesh/{k}/normals"] = m.world_normals()
         for n, d in self.materials.items():
-            q[f"material/{n}/albedo"] = d["albedo"]
-            q[f"material/{n}/emission"] = d["emission"]
+            q.update(mx.material_quantities(n, d))
         for n, d in self.points.items():
             q[f"point/{n}/position"] = d["position"]
             q[f"point/{n}/power"] = np.array([d["power"]])
@@ -237,62 +238,6 @@ def _output_node(tree, kind):
         if getattr(n, "is_active_output", False) and getattr(n, "target", "ALL") in ("ALL", "CYCLES"):
             return n
     return outs[0]
-
-
-def material_values(mat, log: ExportLog) -> dict:
-    """``{"albedo", "emission"}`` of a (possibly evaluated) material, warning about what is ignored."""
-    name = mat.original.name if mat.original is not None else mat.name
-    albedo, emission = np.array(DEFAULT_ALBEDO), np.zeros(3)
-    tree = mat.node_tree
-    if tree is None:
-        return {"albedo": _rgb(mat.diffuse_color), "emission": emission}
-    out = _output_node(tree, "ShaderNodeOutputMaterial")
-    if out is None or not out.inputs["Surface"].is_linked:
-        log.warn(f"material '{name}': no connected Material Output; rendered black", key=("noout", name))
-        return {"albedo": np.zeros(3), "emission": emission}
-    if out.inputs.get("Volume") is not None and out.inputs["Volume"].is_linked:
-        log.warn(f"material '{name}': volume shader ignored", key=("vol", name))
-    if out.inputs.get("Displacement") is not None and out.inputs["Displacement"].is_linked:
-        log.warn(f"material '{name}': displacement ignored", key=("disp", name))
-    node = out.inputs["Surface"].links[0].from_node
-    kind = node.bl_idname
-    if kind == "ShaderNodeBsdfPrincipled":
-        albedo = _input_value(node, ("Base Color",), log, name, "Base Color", albedo)
-        ec = _input_value(node, ("Emission Color", "Emission"), log, name, "Emission Color", np.zeros(3))
-        es = _input_value(node, ("Emission Strength",), log, name, "Emission Strength", 1.0)
-        emission = np.asarray(ec) * float(es)
-        ignored = []
-        s = node.inputs.get("Specular IOR Level")
-        if s is None or s.is_linked or float(s.default_value) > 0:
-            ignored.append("specular")
-        for sock, label in (("Metallic", "metallic"), ("Transmission Weight", "transmission"),
-                            ("Coat Weight", "coat"), ("Sheen Weight", "sheen"),
-                            ("Subsurface Weight", "subsurface")):
-            s = node.inputs.get(sock)
-            if s is not None and (s.is_linked or float(s.default_value) > 0):
-                ignored.append(label)
-        s = node.inputs.get("Alpha")
-        if s is not None and (s.is_linked or float(s.default_value) < 1):
-            ignored.append("alpha")
-        if any(node.inputs.get(n) is not None and node.inputs[n].is_linked for n in ("Normal",)):
-            ignored.append("normal map")
-        if ignored:
-            log.warn(f"material '{name}': Principled BSDF rendered as diffuse Base Color + emission; "
-                     f"ignored: {', '.join(ignored)}", key=("principled", name))
-    elif kind == "ShaderNodeBsdfDiffuse":
-        albedo = _input_value(node, ("Color",), log, name, "Color", albedo)
-        r = node.inputs.get("Roughness")
-        if r is not None and (r.is_linked or float(r.default_value) > 0):
-            log.warn(f"material '{name}': Diffuse BSDF roughness > 0 (Oren-Nayar) rendered as "
-                     f"Lambertian", key=("rough", name))
-    elif kind == "ShaderNodeEmission":
-        c = _input_value(node, ("Color",), log, name, "Color", np.ones(3))
-        s = _input_value(node, ("Strength",), log, name, "Strength", 1.0)
-        albedo, emission = np.zeros(3), np.asarray(c) * float(s)
-    else:
-        log.warn(f"material '{name}': surface shader '{node.name}' ({kind}) is not supported; "
-                 f"rendered as diffuse grey 0.8", key=("unsupported", name))
-    return {"albedo": np.asarray(albedo, dtype=np.float64), "emission": np.asarray(emission, dtype=np.float64)}
 
 
 # ---------------------------------------------------------------------------------- meshes
@@ -453,12 +398,12 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
     def material_name(m):
         if m is None:
             if DEFAULT_MATERIAL not in state.materials:
-                state.materials[DEFAULT_MATERIAL] = {"albedo": np.array(DEFAULT_ALBEDO), "emission": np.zeros(3)}
+                state.materials[DEFAULT_MATERIAL] = mx.default_material()
             return DEFAULT_MATERIAL
         n = m.original.name
         if n not in state.materials:
             me = m.evaluated_get(depsgraph) if not m.is_evaluated else m
-            state.materials[n] = material_values(me, log)
+            state.materials[n] = mx.material_values(me, log, state.images)
         return n
 
     override = getattr(view_layer, "material_override", None)
@@ -495,14 +440,15 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
         if cached is not None:
             state.meshes[key] = RawMesh(key, name, M, cached.local, cached.triangles, names,
                                         cached.slot_index, cached.corner_normals, cached.smooth, True,
-                                        flags)
+                                        flags, cached.uv)
             continue
         me = obj.data
         if len(me.vertices) == 0 or len(me.polygons) == 0:
             continue
         co, tri, slot, smooth, cn = _mesh_arrays(me)
+        uv = mx.corner_uvs(me) if any(mx.textured(state.materials[n]) for n in names) else None
         slot = np.clip(slot, 0, len(names) - 1)
-        state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags)
+        state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags, uv)
     if not state.materials:
         material_name(None)
     return state
@@ -557,10 +503,8 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
                     d_lens=float(d("camera/lens", [0.0])[0]), name=c["name"])
     mat_names = list(raw.materials)
     mat_index = {n: i for i, n in enumerate(mat_names)}
-    materials = [cs.Material(name=n, albedo=v["albedo"], emission=v["emission"],
-                             d_albedo=d(f"material/{n}/albedo", v["albedo"]),
-                             d_emission=d(f"material/{n}/emission", v["emission"]))
-                 for n, v in raw.materials.items()]
+    textures, texture_index = mx.core_textures(raw.images)
+    materials = [mx.core_material(n, v, d, texture_index) for n, v in raw.materials.items()]
     meshes = []
     for k, m in raw.meshes.items():
         world = m.world()
@@ -581,7 +525,7 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
         lut = np.array([mat_index[n] for n in m.materials], dtype=np.int32)
         meshes.append(cs.Mesh(name=m.name, vertices=world, triangles=m.triangles,
                               material=lut[m.slot_index], velocity=vel, corner_normals=cn,
-                              smooth=m.smooth, d_corner_normals=dcn, **m.flags))
+                              smooth=m.smooth, d_corner_normals=dcn, uv=m.uv, **m.flags))
     if log is not None:
         _clip_warnings(cam, meshes, log)
     points = [cs.PointLight(name=n, position=v["position"], power=v["power"], color=v["color"],
@@ -595,7 +539,8 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
                         d_color=d(f"sun/{n}/color", v["color"]))
             for n, v in raw.suns.items()]
     return cs.Scene(camera=cam, meshes=meshes, materials=materials, point_lights=points,
-                    sun_lights=suns, background=raw.background, p0=raw.p, info=dict(info or {}))
+                    sun_lights=suns, textures=textures, background=raw.background, p0=raw.p,
+                    info=dict(info or {}))
 
 
 def _clip_warnings(cam: cs.Camera, meshes, log: ExportLog):

@@ -139,9 +139,10 @@ def add_sun(rotation=(0.5, 0.3, 0.0), strength=3.0, name="Sun"):
     return ob
 
 
-def render_cycles(path, spp=256, seed=0, bounces=0):
-    """Raw float Cycles render (``bounces`` diffuse bounces, 0 = direct light only; BOX filter
-    1 px) → (H, W, 3), top row first."""
+def render_cycles(path, spp=256, seed=0, bounces=0, glossy_bounces=0):
+    """Raw float Cycles render (``bounces`` diffuse bounces, 0 = direct light only, and
+    ``glossy_bounces`` glossy ones — Filter Glossy off, so a glossy lobe is never blurred; BOX
+    filter 1 px) → (H, W, 3), top row first."""
     import bpy
     import OpenImageIO as oiio
     sc = bpy.context.scene
@@ -156,6 +157,8 @@ def render_cycles(path, spp=256, seed=0, bounces=0):
     for k in ("glossy_bounces", "transmission_bounces", "volume_bounces", "transparent_max_bounces"):
         setattr(c, k, 0)
     c.diffuse_bounces = bounces
+    c.glossy_bounces = glossy_bounces
+    c.blur_glossy = 0.0
     c.sample_clamp_direct = 0.0
     c.sample_clamp_indirect = 0.0
     c.pixel_filter_type = "BOX"
@@ -306,3 +309,43 @@ def set_frame(p):
 def mesh_names(scene):
     """Names of the meshes of an exported core Scene (sorted)."""
     return sorted(m.name for m in scene.meshes)
+
+
+def render_cycles_tent(path, spp=256, seed=0, bounces=0, glossy_bounces=0, k=4):
+    """Cycles' image as the core filters it (tent of radius 1 px, DESIGN §2) → (H, W, 3): Cycles
+    renders the frame extended by 1 px on every side (the sensor grown with it, so the pixel
+    grid is unchanged) at ``k``× resolution with ``spp / k²`` samples (the same sample count),
+    and each pixel is the tent-weighted sum of its sub-pixels (exact for a piecewise-linear
+    tent on an even ``k``).  The scene's render settings and camera are restored."""
+    import bpy
+    sc = bpy.context.scene
+    cam = sc.camera.data
+    r = sc.render
+    W, H = r.resolution_x * r.resolution_percentage // 100, r.resolution_y * r.resolution_percentage // 100
+    saved = (r.resolution_x, r.resolution_y, r.resolution_percentage, cam.sensor_width, cam.sensor_height,
+             cam.shift_x, cam.shift_y)
+    fit = cam.sensor_fit
+    dim = max(W, H) if fit == "AUTO" else (W if fit == "HORIZONTAL" else H)
+    grow = (dim + 2) / dim
+    try:
+        if fit == "VERTICAL":
+            cam.sensor_height *= grow
+        else:
+            cam.sensor_width *= grow
+        cam.shift_x /= grow
+        cam.shift_y /= grow
+        r.resolution_percentage = 100
+        r.resolution_x, r.resolution_y = k * (W + 2), k * (H + 2)
+        big = render_cycles(path, spp=max(1, round(spp / (k * k))), seed=seed, bounces=bounces,
+                            glossy_bounces=glossy_bounces)
+    finally:
+        (r.resolution_x, r.resolution_y, r.resolution_percentage, cam.sensor_width, cam.sensor_height,
+         cam.shift_x, cam.shift_y) = saved
+
+    def weights(n):
+        sub = (np.arange(k * (n + 2)) + 0.5) / k - 1.0          # sub-pixel centres, pixel units
+        d = sub[None, :] - (np.arange(n) + 0.5)[:, None]
+        w = np.maximum(0.0, 1.0 - np.abs(d))
+        return w / w.sum(axis=1, keepdims=True)
+    wy, wx = weights(H), weights(W)
+    return np.einsum("ij,jkc,lk->ilc", wy, big, wx)
