@@ -4,7 +4,8 @@ A textured BSDF input is ``T(M(uv(b)))``: the barycentric labels ``b`` of the su
 the UV map interpolated at them (``uv = Σ_v b_v uv_v``, per-corner UVs), an affine Mapping node
 ``M`` and the image lookup ``T`` (Closest / Linear / Cubic, extension REPEAT / EXTEND / CLIP /
 MIRROR, Cycles' conventions: texel ``k`` covers ``[k, k+1)/W``; Linear and Cubic interpolate
-between texel centres; CLIP reads zero outside the image; byte images in sRGB are decoded to
+between texel centres, Cubic with uniform B-spline weights; CLIP reads texels outside the image
+as zero, so Linear and Cubic fade out beyond the border; byte images in sRGB are decoded to
 linear after interpolation).
 
 Material form (DESIGN §3): a path vertex is a material point — a triangle and its labels — and
@@ -77,10 +78,6 @@ def sample(texture, u: Dual, v: Dual, interpolation: str = "Linear", extension: 
     H, W = px.shape[:2]
     rgb = px[..., :3] if px.shape[2] >= 3 else np.repeat(px[..., :1], 3, axis=2)
     u, v = lift(u), lift(v)
-    if extension == "CLIP":
-        inside = (u.v >= 0) & (u.v <= 1) & (v.v >= 0) & (v.v <= 1)
-    else:
-        inside = None
 
     def texel(ix, iy):
         x, okx = _wrap(ix, W, extension)
@@ -110,8 +107,6 @@ def sample(texture, u: Dual, v: Dual, interpolation: str = "Linear", extension: 
                 out = term if out is None else out + term
         else:
             raise ValueError(f"unknown texture interpolation {interpolation!r}")
-    if inside is not None:
-        out = out * inside[:, None].astype(np.float64)
     return srgb_to_linear(out) if texture.srgb else out
 
 

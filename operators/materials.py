@@ -322,8 +322,12 @@ def image_entry(img, images: dict, warn):
     if not img.is_float and not is_data and cs_name not in ("sRGB", "Linear Rec.709", "Linear", "Linear CIE-XYZ D65"):
         warn(f"image '{img.name}': colour space '{cs_name}' read as sRGB", ("colorspace", img.name))
         srgb = True
-    if ch == 4 and np.any(px[..., 3] < 1.0):
-        warn(f"image '{img.name}': alpha ignored (colours used as stored)", ("alpha", img.name))
+    if ch == 4 and not img.is_float and np.any(px[..., 3] < 1.0):
+        # Cycles stores byte colour textures with associated alpha, premultiplied in 8 bits
+        # (integer division), and un-associates only for a linked Alpha output (not modelled):
+        # the Color output is the premultiplied colour (measured: 0.2 % on a Closest texture)
+        c8, a8 = np.round(px[..., :3] * 255.0), np.round(px[..., 3:] * 255.0)
+        px = np.concatenate([np.floor(c8 * a8 / 255.0) / 255.0, px[..., 3:]], axis=-1).astype(np.float32)
     images[key] = {"pixels": px[..., :3] if ch >= 3 else px[..., :1], "srgb": srgb}
     return key
 

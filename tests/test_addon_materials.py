@@ -20,8 +20,8 @@ import blender_util as bu  # noqa: E402
 MEAN_TOL = 0.01
 BLOCK_TOL = 0.03
 RES = (32, 24)
-CYCLES_SPP = 256
-OUR_SPP = 256
+CYCLES_SPP = 128
+OUR_SPP = 128
 LIGHT = (0.0, 2.0, 1.5)
 
 
@@ -106,31 +106,36 @@ def mix(fac=0.3):
 TEX = np.random.default_rng(3).uniform(0.1, 0.9, (3, 4, 3))          # rows bottom-up
 
 
-def image(name, px, colorspace):
+def image(name, px, colorspace, alpha=None):
     img = bpy.data.images.new(name, px.shape[1], px.shape[0], alpha=True, float_buffer=False)
     img.colorspace_settings.name = colorspace
     rgba = np.ones(px.shape[:2] + (4,), np.float32)
     rgba[..., :3] = px
+    if alpha is not None:
+        rgba[..., 3] = alpha
     img.pixels.foreach_set(rgba.ravel())
     img.pack()
     return img
 
 
-def textured(interp="Linear", on="base", mapping_location=None):
+GREY = np.repeat(np.array([[0.2, 0.6, 0.4, 0.8], [0.7, 0.3, 0.5, 0.25], [0.45, 0.9, 0.15, 0.55]])[..., None], 3, axis=2)
+
+
+def textured(interp="Linear", on="base", mapping_location=None, extension="REPEAT", alpha=None):
     """Principled BSDF with an sRGB byte texture on Base Color (``on="base"``) or a Non-Color
-    one on Roughness (``on="roughness"``); UVs span the quad, optionally through a Mapping node."""
-    m = principled(base=(0.5, 0.5, 0.5), r=0.35)
+    one on Roughness / Metallic; UVs span the quad, optionally through a Mapping node."""
+    m = principled(base=(0.5, 0.5, 0.5), r=0.35, metallic=0.0 if on != "metallic" else 0.5)
     nt = m.node_tree
     p = nt.nodes["Principled BSDF"]
     t = nt.nodes.new("ShaderNodeTexImage")
     t.interpolation = interp
+    t.extension = extension
     if on == "base":
-        t.image = image("base", TEX, "sRGB")
+        t.image = image("base", TEX, "sRGB", alpha)
         nt.links.new(t.outputs["Color"], p.inputs["Base Color"])
     else:
-        t.image = image("rough", np.repeat(np.array([[0.2, 0.6, 0.4, 0.8], [0.7, 0.3, 0.5, 0.25],
-                                                     [0.45, 0.9, 0.15, 0.55]])[..., None], 3, axis=2), "Non-Color")
-        nt.links.new(t.outputs["Color"], p.inputs["Roughness"])
+        t.image = image(on, GREY, "Non-Color")
+        nt.links.new(t.outputs["Color"], p.inputs["Roughness" if on == "roughness" else "Metallic"])
     if mapping_location is not None:
         mp = nt.nodes.new("ShaderNodeMapping")
         mp.inputs["Location"].default_value = mapping_location
@@ -187,6 +192,10 @@ CASES = {
     "texture_base_srgb_linear": (lambda: textured("Linear", "base", (0.1, 0.05, 0.0)), "point", 0),
     "texture_roughness_noncolor_closest": (lambda: textured("Closest", "roughness"), "point", 0),
     "texture_roughness_noncolor_linear": (lambda: textured("Linear", "roughness"), "point", 0),
+    "texture_metallic_noncolor_linear": (lambda: textured("Linear", "metallic"), "point", 0),
+    "texture_base_cubic_clip_mapping": (lambda: textured("Cubic", "base", (0.3, -0.2, 0.0), "CLIP"), "point", 0),
+    "texture_base_srgb_alpha_closest": (lambda: textured("Closest", "base", alpha=np.linspace(0.2, 1, 12).reshape(3, 4)),
+                                        "point", 0),
     "bounce_principled_floor": (lambda: principled(base=(0.6, 0.6, 0.6), r=0.3, metallic=0.5), "bounce", 1),
 }
 
@@ -205,8 +214,8 @@ def test_lobe_radiance_matches_cycles(case, tmp_path):
         bounce_scene(make)
     else:
         plane_scene(make, light)
-    mine = ours(bounces=bounces, spp=OUR_SPP * (2 if bounces else 1))
-    ref = bu.render_cycles_tent(str(tmp_path / "c.exr"), spp=CYCLES_SPP * (4 if bounces else 1), bounces=bounces,
+    mine = ours(bounces=bounces, spp=OUR_SPP * (4 if bounces else 1))
+    ref = bu.render_cycles_tent(str(tmp_path / "c.exr"), spp=CYCLES_SPP * (8 if bounces else 1), bounces=bounces,
                                 glossy_bounces=bounces)
     assert mine.shape == ref.shape and np.all(np.isfinite(mine))
     assert ref.mean() > 0.01
@@ -335,3 +344,19 @@ def test_approximations_are_warned_once_per_material_and_node_and_uvs_are_export
     assert res == {"FINISHED"}, err
     from path_warp_gradient.ui import results
     assert any("Toon BSDF" in x for x in results.warnings(bpy.context.scene.path_warp))
+
+
+@pytest.mark.parametrize("case,least", [("principled_default", 0.008), ("metallic_0.5_f82_tint", 0.05)])
+def test_energy_compensation_is_what_cycles_renders(case, least, tmp_path):
+    """What Multiscatter GGX changes: the same material with single-scattering GGX in the core
+    is ``least`` or more off Cycles' (default Multiscatter) render, where the compensated one
+    is within MEAN_TOL (the radiance test above)."""
+    make, light, _ = CASES[case]
+    plane_scene(make, light)
+    ref = bu.render_cycles_tent(str(tmp_path / "c.exr"), spp=CYCLES_SPP)
+    multi = bu.compare(ours(), ref)[0]
+    bpy.data.materials["principled"].node_tree.nodes["Principled BSDF"].distribution = "GGX"
+    single = bu.compare(ours(), ref)[0]
+    print(f"\n[cycles] {case}: Multiscatter GGX {multi:.4f}, single-scattering GGX {single:.4f} (mean rel diff)")
+    bu.record("cycles_energy_compensation", case, {"multiscatter_mean_rel": multi, "single_scatter_mean_rel": single})
+    assert multi < MEAN_TOL and single > least, (multi, single)

@@ -32,6 +32,7 @@ def test_cycles_sampling_conventions_by_hand():
     np.testing.assert_allclose(at(0.0, 0.25, ext="EXTEND"), PX[0, 0], atol=1e-12)
     np.testing.assert_allclose(at(0.0, 0.25, ext="CLIP"), 0.5 * PX[0, 0], atol=1e-12)      # zero outside
     np.testing.assert_allclose(at(1.2, 0.25, ext="CLIP"), 0.0, atol=1e-12)
+    np.testing.assert_allclose(at(1 + 1 / 12, 0.25, ext="CLIP"), 0.25 * PX[0, 2], atol=1e-12)   # fades out beyond
     np.testing.assert_allclose(at(1.2, 0.25, "Closest"), PX[0, 0], atol=1e-12)             # 1.2 → texel 0
     np.testing.assert_allclose(at(-0.1, 0.25, "Closest", "MIRROR"), PX[0, 0], atol=1e-12)
     # Cubic: uniform B-spline, at a centre (t_{-1} + 4 t_0 + t_1)/6 per axis (separable)
