@@ -6,7 +6,7 @@ with its diffuse cube, under the point light (issue 9's speed goal, materials pa
 Builds examples/default_scene.py (160×120, p = frame, p0 = 10), exports it through the add-on
 (bpy), sets the cube's Principled BSDF to (a) the default scene's diffuse red and (b) a rough
 metal (Metallic 1, Roughness 0.5, Multiscatter GGX), and times in the core, best of
-``--repeat``: the radiance pass, and the gradient job ``pipeline.compute`` with INTERIOR and
+``--repeat`` (interleaved): the radiance pass, and the gradient job ``pipeline.compute`` with INTERIOR and
 TOTAL (boundary included), both at ``--spp``.  Prints the seconds and the ratio metal / diffuse.
 """
 import argparse
@@ -44,21 +44,20 @@ def main(argv=None):
     from core.passes import render_radiance
     from core.pipeline import compute
     from core.state import SceneState
-    rows = {}
-    for metal in (False, True):
-        scene = export_default(metal)
-        st = SceneState(scene)
-        t_rad, t_job = [], []
-        for _ in range(args.repeat):
+    states = {metal: SceneState(export_default(metal)) for metal in (False, True)}
+    times = {metal: ([], []) for metal in states}
+    for _ in range(args.repeat):            # interleaved: both see the same machine load
+        for metal, st in states.items():
             t = time.perf_counter()
             render_radiance(st, spp=args.spp, seed=1, threads=args.threads)
-            t_rad.append(time.perf_counter() - t)
+            times[metal][0].append(time.perf_counter() - t)
             t = time.perf_counter()
-            compute(scene, estimators=("INTERIOR", "TOTAL"), spp=args.spp, seed=1, threads=args.threads)
-            t_job.append(time.perf_counter() - t)
-        rows["metal" if metal else "diffuse"] = (min(t_rad), min(t_job))
-        print(f"{'rough metal' if metal else 'diffuse'} cube: radiance {min(t_rad):.2f} s, "
-              f"INTERIOR+TOTAL job {min(t_job):.2f} s  (spp {args.spp}, {args.threads} threads)", flush=True)
+            compute(st.scene, estimators=("INTERIOR", "TOTAL"), spp=args.spp, seed=1, threads=args.threads)
+            times[metal][1].append(time.perf_counter() - t)
+    rows = {("metal" if metal else "diffuse"): (min(a), min(b)) for metal, (a, b) in times.items()}
+    for k, (a, b) in rows.items():
+        print(f"{'rough metal' if k == 'metal' else 'diffuse'} cube: radiance {a:.2f} s, "
+              f"INTERIOR+TOTAL job {b:.2f} s  (spp {args.spp}, {args.threads} threads, best of {args.repeat})", flush=True)
     d, m = rows["diffuse"], rows["metal"]
     print(f"ratio metal / diffuse: radiance {m[0] / d[0]:.2f}x, gradient job {m[1] / d[1]:.2f}x")
 

@@ -119,6 +119,9 @@ class _Context:
     def __init__(self, shading, prim, labels, pk):
         self.shading, self.prim, self.labels, self.pk = shading, prim, labels, pk
 
+    def take(self, rows) -> "_Context":
+        return _Context(self.shading, self.prim[rows], None if self.labels is None else self.labels[rows], self.pk)
+
     def texture(self, tmap, sub) -> Dual:
         if self.labels is None:
             raise ValueError("textured materials need the surface points' labels (barycentrics)")
@@ -208,13 +211,22 @@ class Shading:
             rows = np.flatnonzero(s.present[mat])
             if not len(rows):
                 continue
-            idx = None if len(rows) == M else rows
             ctx = _Context(self, prim[rows], None if labels is None else lift(labels)[rows], pk)
-            sns = ns if idx is None else ns[rows]
-            swo = None if wo is None else (wo if idx is None else wo[rows])
-            for lobe, W in _LOBES[s.kind](s, mat[rows], ctx, sns, swo):
-                if not _is_zero(W):
-                    lobes.append((lobe.at(idx), W))
+            whole = len(rows) == M
+            sns = ns if whole else ns[rows]
+            swo = None if wo is None else (wo if whole else wo[rows])
+            for lobe, W, *sub in _LOBES[s.kind](s, mat[rows], ctx, sns, swo):
+                at = rows if not sub else rows[sub[0]]         # the lobe's points in the batch
+                # only the points where the lobe has a weight (or its derivative) evaluate it
+                nz = np.any(W.v != 0, axis=1)
+                if W.d is not None:
+                    nz |= np.any(W.d != 0, axis=(0, 2))
+                if not nz.any():
+                    continue
+                if not nz.all():
+                    keep = np.flatnonzero(nz)
+                    lobe, W, at = lobe.take(keep), W[keep], at[keep]
+                lobes.append((lobe.at(None if len(at) == M else at), W))
         return Closures(ns, ng, wo, lobes)
 
     def reflects(self, prim: np.ndarray) -> np.ndarray:
@@ -250,13 +262,13 @@ def _f82_B(f0, tint):
 
 
 def _principled(s, mat, ctx, ns, wo):
+    """The Principled BSDF's lobes; the metal and specular layers are built on the points that
+    have them only (``(lobe, W, rows)``, rows within the slot's points)."""
     w = s.value("weight", mat, ctx)
     base = maximum(s.value("color", mat, ctx), 0.0)
-    cbase = minimum(base, 1.0)
     metallic = clip(s.value("metallic", mat, ctx), 0.0, 1.0)
     multi = s.multi[mat]
     out = []
-    has_metal = metallic.v > CUTOFF
     tint = maximum(s.value("specular_tint", mat, ctx), 0.0)
     level = maximum(s.value("specular_ior_level", mat, ctx), 0.0)
     ior = maximum(s.value("ior", mat, ctx), 1e-5)
@@ -264,31 +276,38 @@ def _principled(s, mat, ctx, ns, wo):
     f0 = where(level.v != 0.5, f0 * 2.0 * level, f0)
     eta = where(level.v != 0.5, mf.ior_from_F0(f0), ior)
     eta = where(ior.v < 1.0, 1.0 / eta, eta)
-    has_spec = eta.v != 1.0
-    glossy = np.any(has_metal) or np.any(has_spec)
-    r = _roughness(s, mat, ctx) if glossy else None
-    mu = _mu(ns, wo) if glossy else None
-    if np.any(has_metal):
-        B = _f82_B(cbase, minimum(tint, 1.0))
-        Fss = mf.f82_Fss(cbase, B)
-        scale, _ = _energy(multi, r, mu, Fss)
-        W = where(has_metal[:, None], (w * metallic).col() * scale, 0.0)
-        out.append((Microfacet("GGX", r * r, "f82", f0=cbase, B=B,
-                               sample_albedo=np.clip(Fss.v.mean(axis=1), 1e-3, 1)), W))
-        w = where(has_metal, w * (1.0 - metallic), w)
-    if np.any(has_spec):
-        f0t = clip(f0.col() * tint, 0.0, 1.0)
-        F0r = mf.F0_from_ior(eta)
-        s_avg = clip((mf.dielectric_Fss(eta) - F0r) / (1.0 - F0r), 0.0, 1.0)
+    m_rows = np.flatnonzero(metallic.v > CUTOFF)
+    if len(m_rows):
+        sub, c = ctx.take(m_rows), minimum(base[m_rows], 1.0)
+        r = _roughness(s, mat[m_rows], sub)
+        B = _f82_B(c, minimum(tint[m_rows], 1.0))
+        Fss = mf.f82_Fss(c, B)
+        scale, _ = _energy(multi[m_rows], r, _mu(ns[m_rows], _rows(wo, m_rows)), Fss)
+        wm, mm = w[m_rows], metallic[m_rows]
+        out.append((Microfacet("GGX", r * r, "f82", f0=c, B=B, sample_albedo=np.clip(Fss.v.mean(axis=1), 1e-3, 1)),
+                    (wm * mm).col() * scale, m_rows))
+        w = _set_rows(w, m_rows, wm * (1.0 - mm))
+    s_rows = np.flatnonzero((eta.v != 1.0) & ((w.v != 0) | (np.any(w.d != 0, axis=0) if w.d is not None else False)))
+    if len(s_rows):
+        sub, e = ctx.take(s_rows), eta[s_rows]
+        r = _roughness(s, mat[s_rows], sub)
+        mu = _mu(ns[s_rows], _rows(wo, s_rows))
+        f0t = clip(f0[s_rows].col() * tint[s_rows], 0.0, 1.0)
+        F0r = mf.F0_from_ior(e)
+        s_avg = clip((mf.dielectric_Fss(e) - F0r) / (1.0 - F0r), 0.0, 1.0)
         Fss = f0t + (1.0 - f0t) * s_avg.col()
-        scale, dark = _energy(multi, r, mu, Fss)
-        A = dark * (f0t + (1.0 - f0t) * mf.lookup_S(r, mu, eta).col())
-        W = where(has_spec[:, None], w.col() * scale, 0.0)
-        out.append((Microfacet("GGX", r * r, "dielectric", f0=f0t, eta=eta,
-                               sample_albedo=np.clip(lift(A).v.mean(axis=1), 1e-3, 1)), W))
-        w = where(has_spec, w * clip(1.0 - _max_channel(A), 0.0, 1.0), w)
+        scale, dark = _energy(multi[s_rows], r, mu, Fss)
+        A = dark * (f0t + (1.0 - f0t) * mf.lookup_S(r, mu, e).col())
+        ws = w[s_rows]
+        out.append((Microfacet("GGX", r * r, "dielectric", f0=f0t, eta=e,
+                               sample_albedo=np.clip(lift(A).v.mean(axis=1), 1e-3, 1)), ws.col() * scale, s_rows))
+        w = _set_rows(w, s_rows, ws * clip(1.0 - _max_channel(A), 0.0, 1.0))
     out.append(_diffuse_lobe(s.value("diffuse_roughness", mat, ctx), base, w.col() * base))
     return out
+
+
+def _rows(x, rows):
+    return None if x is None else x[rows]
 
 
 def _diffuse_lobe(sigma: Dual, color: Dual, W: Dual):
