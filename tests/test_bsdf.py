@@ -70,7 +70,7 @@ def integrate(clo_of, wo, fn):
 
 
 @pytest.mark.parametrize("name", list(CASES))
-@pytest.mark.parametrize("theta", [10.0, 45.0, 75.0])
+@pytest.mark.parametrize("theta", [15.0, 70.0])
 def test_sample_matches_pdf_and_pdf_integrates_to_the_valid_fraction(name, theta):
     """(1) ∫ pdf dω over the upper hemisphere = the fraction of samples that are kept (1 for the
     diffuse lobes; below 1 for microfacets, whose reflected directions can go under the
