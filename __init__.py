@@ -1,21 +1,30 @@
 """Path Warp Gradient: Blender extension entry point (DESIGN §9).
 
-Only ``register``/``unregister`` live here; the bpy-side modules are imported inside them so the
-package (and its ``core``) can be imported without Blender.
+Only ``register``/``unregister`` live here.  The bpy side is three layers — ``blender/`` (the
+bottom: result store, job runner, handlers), ``operators/`` and ``ui/`` on top of it — and each
+module registers what it adds (its classes through ``bpy.utils.register_classes_factory``, plus
+its RNA pointers, handlers or draw handler).  The modules are imported inside the functions so
+the package (and its ``core``) can be imported without Blender.
 """
 
 
-def register():
-    from . import ui
+def _modules():
+    from .blender import handlers, job, preferences
     from .operators import compute, error_report
-    ui.register()
-    compute.register()
-    error_report.register()
+    from .ui import overlay, panel, pick_property, properties
+    # dependencies first: the job state and the settings before the operators and panels
+    return (preferences, job, properties, compute, error_report, pick_property, panel, overlay,
+            handlers)
+
+
+def register():
+    for m in _modules():
+        m.register()
 
 
 def unregister():
-    from . import ui
-    from .operators import compute, error_report
-    error_report.unregister()
-    compute.unregister()
-    ui.unregister()
+    from .blender import display, report
+    for m in reversed(_modules()):
+        m.unregister()
+    display.clear()
+    report.clear()

@@ -1,6 +1,6 @@
 """Cancel latency of an interactive run (issue 10, README "Reliability"): the time from the cancel
-request (what Esc / the cancel button do: ``compute.request_cancel()``) to the worker thread of
-:mod:`operators.worker` having stopped, on a real run through the bpy module.
+request (what Esc / the cancel button do: ``job.request_cancel()``) to the worker thread of
+:mod:`blender.worker` having stopped, on a real run through the bpy module.
 
     python bench/bench_cancel.py [--size 160 120] [--spp 64] [--threads 1 2] [--at 0.1 0.3 0.5 0.7 0.9]
 
@@ -33,6 +33,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=2)
     a = ap.parse_args()
     sc = build_default_scene(tuple(a.size))
+    from path_warp_gradient.blender import job
     from path_warp_gradient.operators import compute
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, a.spp
@@ -62,7 +63,7 @@ def main():
                     continue
                 where = r.job.message
                 t = time.perf_counter()
-                compute.request_cancel()
+                job.request_cancel()
                 r.job.join()
                 dt = time.perf_counter() - t
                 while (st := r.step(bpy.context)) == "RUNNING":

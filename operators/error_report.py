@@ -6,45 +6,41 @@ seconds, RMSE, relative RMSE and bias against a high-spp ``fd`` reference at two
 has the smaller estimated error) — :mod:`core.errorreport`.
 A Blender scene has no analytic reference; the report says which reference it used.
 
-Three steps, as in :mod:`.compute`:
+The same job as the compute (:class:`..blender.job.JobSpec`, :data:`SPEC`), with its own steps:
 
-1. :func:`prepare` (main thread): check the settings (bad ones, and an empty output folder, cancel
-   with an error naming the setting before anything is touched); snapshot the scene; export at
-   ``p0`` (with velocities), ``p0 ± h`` and ``p0 ± h/2`` (full exports); restore the scene
-   exactly, in ``finally``, before any core work.
+1. :func:`prepare` (main thread): check the settings (bad ones, and an empty output folder, raise
+   with the setting's name before anything is touched); :func:`.prepare.export_run` with the fd
+   steps the reference needs — ``fd_step`` (the FD estimator, and the reference's coarse step)
+   and ``fd_step/2`` — whatever the user's estimators are.
 2. :func:`core_report` (any thread, no bpy): the reference, then :func:`core.errorreport.run`.
 3. :func:`finish` (main thread): ``error_report.csv/.json/.png`` into the output folder (all or
-   nothing), the plot as the image datablock ``PathWarp error_report``, the rows in
-   ``scene.path_warp.report_json["error_report"]`` for the panel's Error Report table.
+   nothing), the plot as the image datablock ``PathWarp error_report``, the rows and notes in
+   ``scene.path_warp.report_json["error_report"]`` for the panel's Error Report section.
 
-In background mode and from ``execute`` everything runs synchronously.  Interactively the core
-runs in a worker thread (:class:`.worker.Job`), registered as ``compute.ACTIVE["runner"]`` so the
-panel shows its progress and its cancel button, one run at a time; progress in the status bar,
-Esc cancels, and nothing is written before the report is complete.
-
-Operator properties: ``spp_series`` ("" = doubling up to the scene's spp from an eighth of it,
-e.g. 2,4,8,16; or "4,8,16" or "4..64"), ``reference_spp`` (0 = 16 × the largest spp),
-``reference_method`` (AUTO, FINER or RICHARDSON).
+Invoked from the UI, the operator first shows its settings in a dialog (``invoke_props_dialog``):
+``spp_series`` ("" = doubling up to the scene's spp from an eighth of it, e.g. 2,4,8,16; or
+"4,8,16" or "4..64"), ``reference_spp`` (0 = 16 × the largest spp), ``reference_method`` (AUTO,
+FINER or RICHARDSON); *OK* starts the run in the worker thread.
 """
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass, field
 
 import bpy
-from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 
+from ..blender import images, job, preferences
 from ..core import errorreport as er
 from ..core import estimators as core_estimators
-from ..core.report import dumps as report_dumps
 from ..core import scene as cs
-from ..core.errors import Cancelled
+from ..core.report import dumps as report_dumps
 from ..core.streams import REFERENCE_SEED_OFFSET
-from ..ui import images, preferences
-from . import compute, export, output, parameter, state
+from . import output
+from .prepare import FD_STEP, check_settings, export_run, settings_dict
 
 IMAGE_NAME = images.PREFIX + "error_report"      # "PathWarp error_report"
+REFERENCE_STEP = "FD Step (the reference's step)"
 
 
 def default_series(spp: int) -> list:
@@ -64,16 +60,15 @@ def default_series(spp: int) -> list:
     return sorted(out)
 
 
-class _WithFD:
-    """The settings as :func:`compute.export_all` reads them, with FD always on (the reference
-    needs the states at ``p0 ± fd_step`` whatever the user's estimators are)."""
-
-    def __init__(self, s):
-        self._s = s
-        self.estimators = set(s.estimators) | {"FD"}
-
-    def __getattr__(self, name):
-        return getattr(self._s, name)
+def reference_fd_steps(s, reference_step=0.0) -> list:
+    """``fd_step`` first (``fd_states``: the FD estimator), then the reference's steps ``k`` and
+    ``k/2`` (``k = reference_step``, 0 = ``fd_step``, which is then not repeated)."""
+    fd = float(s.fd_step)
+    k = float(reference_step) or fd
+    steps = [(FD_STEP, fd)]
+    if k != fd:
+        steps.append((REFERENCE_STEP, k))
+    return steps + [(REFERENCE_STEP, k / 2.0)]
 
 
 @dataclass
@@ -93,7 +88,7 @@ class Prepared:
 
 def check(context, s, spp_series="", reference_spp=0) -> tuple:
     """``(errors, spps, out_dir)``: errors name the setting (empty list = fine)."""
-    errs = compute.check_settings(s)
+    errs = check_settings(s)
     try:
         out = output.folder(context, s)
     except output.OutputFolderError as e:
@@ -113,42 +108,11 @@ def check(context, s, spp_series="", reference_spp=0) -> tuple:
     return errs, spps, out
 
 
-def export_for_report(context, s, cancel=None, log=None, reference_step=0.0) -> cs.Scene:
-    """Export at ``p0`` (velocities), ``p0 ± fd_step`` (``fd_states``, the FD estimator) and, for
-    the fd reference, ``p0 ± k`` and ``p0 ± k/2`` (``fd_extra``), ``k = reference_step`` (0 =
-    fd_step); the scene is restored exactly before returning or raising."""
-    cancel = cancel or compute.CANCEL.is_set
-    param = parameter.Parameter(context, s)
-    log = log or export.ExportLog()
-    seconds = {}
-    snap = state.Snapshot(context, param)
-    t0 = time.perf_counter()
-    k = float(reference_step) or float(s.fd_step)
-    p0 = float(s.p0)
-    steps = [k, k / 2.0] if k != float(s.fd_step) else [k / 2.0]
-    parameter.check_steps(param, p0, [("FD Step (the reference's step)", h, h) for h in steps])
-    try:
-        scene = compute.export_all(context, _WithFD(s), param, cancel, log, seconds)
-        if cancel():
-            raise Cancelled()
-        scene.fd_extra = []
-        for h in steps:
-            raw_m = parameter.evaluate(context, param, p0 - h, log)
-            minus = export.build_scene(raw_m, None, {"p": raw_m.p})
-            if cancel():
-                raise Cancelled()
-            raw_p = parameter.evaluate(context, param, p0 + h, log)
-            plus = export.build_scene(raw_p, None, {"p": raw_p.p})
-            scene.fd_extra.append(cs.FDStates((raw_p.p - raw_m.p) / 2.0, minus, plus))
-    finally:
-        t = time.perf_counter()
-        snap.restore()
-        seconds["restore"] = time.perf_counter() - t
-    seconds["export"] = time.perf_counter() - t0
-    scene.info["warnings"] = list(log.warnings)
-    scene.info["left_out"] = list(log.left_out)
+def export_for_report(context, s, cancel=None, reference_step=0.0) -> cs.Scene:
+    """The scene the report needs (:func:`reference_fd_steps`), the user's scene restored."""
+    scene, seconds = export_run(context, s, reference_fd_steps(s, reference_step), cancel)
     scene.info["blender_seconds"] = seconds
-    return scene.validate()
+    return scene
 
 
 def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
@@ -160,12 +124,11 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
         raise ValueError("; ".join(errs))
     scene = export_for_report(context, s, cancel)
     asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
-    notes = []
     ref_spp = int(reference_spp) or 16 * max(spps)
     extra = {"file": bpy.data.filepath, "scene": context.scene.name, "version": bpy.app.version_string,
-             "settings": dict(compute.settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
+             "settings": dict(settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
     return Prepared(scene, asked, spps, ref_spp, reference_method.lower(), int(s.seed), int(s.max_bounces),
-                    preferences.threads(s, context), out, notes, extra)
+                    preferences.threads(s, context), out, [], extra)
 
 
 def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
@@ -200,11 +163,10 @@ def load_plot(path: str):
     return img
 
 
-def finish(context, s, prep: Prepared, rep: er.Report) -> tuple:
-    """Main thread: files, plot image, panel rows.  Returns ``(notes, summary)``."""
+def finish(context, s, prep: Prepared, rep: er.Report) -> job.Published:
+    """Main thread: files, plot image, panel rows and notes."""
     paths = er.write(rep, prep.out_dir, title=f"{context.scene.name}: error against time "
                                               f"(reference {rep.reference.kind})")
-    warnings = list(rep.notes)
     if paths["png"]:
         load_plot(paths["png"])
     try:
@@ -221,49 +183,28 @@ def finish(context, s, prep: Prepared, rep: er.Report) -> tuple:
     base = next(iter(rep.summary.values()))["baseline"] if rep.summary else ""
     summary = (f"Path Warp error report: {len(rep.rows)} rows, reference {rep.reference.kind}, "
                f"written to {prep.out_dir}" + (f"; equal-error speed-up over {base}: {sp}" if sp else ""))
-    return warnings, summary
+    return job.Published(summary, list(rep.notes))
 
 
-def run(context, s, spp_series="", reference_spp=0, reference_method="AUTO", progress=None,
-        cancel=None):
-    """Synchronously: prepare, core, finish.  Returns ``(report, warnings, summary)``."""
-    cancel = cancel or compute.CANCEL.is_set
-    prep = prepare(context, s, spp_series, reference_spp, reference_method, cancel)
-    rep = core_report(prep, progress, cancel)
-    warnings, summary = finish(context, s, prep, rep)
-    return rep, warnings, summary
+SPEC = job.JobSpec(
+    kind="ERROR_REPORT", label="Path Warp error report", prepare=prepare, work=core_report,
+    publish=finish, cancelled="Path Warp error report: cancelled; nothing written",
+    cannot_write="Path Warp: cannot write the error report",
+    details="listed in the Error Report panel and error_report.json")
 
 
-class Runner(compute.Runner):
-    """An interactive error report: a :class:`compute.Runner` whose worker runs the report, so
-    the panel's progress bar and ``pathwarp.cancel_compute`` treat it like a compute run."""
-
-    label = "Path Warp error report"
-    cancelled = "Path Warp error report: cancelled; nothing written"
-    cannot_write = "Path Warp: cannot write the error report"
-    warning_level = "INFO"
-
-    def work(self, prep, progress, cancel):
-        return core_report(prep, progress, cancel)
-
-    def bring_back(self, context, s, result) -> tuple:
-        return finish(context, s, self.prep, result)
+def start_job(context, s, spp_series="", reference_spp=0, reference_method="AUTO") -> job.Runner:
+    return job.start(SPEC, context, s, spp_series=spp_series, reference_spp=reference_spp,
+                     reference_method=reference_method)
 
 
-def start_job(context, s, spp_series="", reference_spp=0, reference_method="AUTO") -> Runner:
-    if compute.ACTIVE["runner"] is not None:
-        raise RuntimeError("Path Warp: a computation is already running")
-    compute.CANCEL.clear()
-    return Runner(context, prepare(context, s, spp_series, reference_spp, reference_method)).start()
-
-
-class PATHWARP_OT_error_report(compute.ModalRun, bpy.types.Operator):
+class PATHWARP_OT_error_report(job.JobOperator, bpy.types.Operator):
     """Error against run time of the chosen estimators (RMSE, relative RMSE, bias) against a
     high-sample fd reference; CSV, JSON and a log-log plot into the output folder"""
 
     bl_idname = "pathwarp.error_report"
     bl_label = "Path Warp Error Report"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER"}   # one undo step is pushed after a run that brought results back
 
     spp_series: StringProperty(
         name="SPP Series", default="",
@@ -277,57 +218,44 @@ class PATHWARP_OT_error_report(compute.ModalRun, bpy.types.Operator):
                ("FINER", "Finer Step", "fd at fd_step/2 (fd at fd_step gives its error estimate)"),
                ("RICHARDSON", "Richardson", "fd at fd_step and fd_step/2, Richardson-extrapolated "
                                             "(removes O(h²), amplifies noise)")))
+    # set by invoke when the dialog is shown: its OK runs the job in the worker (not remembered)
+    from_dialog: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})
 
+    spec = SPEC
     poll_seconds = 0.2
 
-    @classmethod
-    def poll(cls, context):
-        return (context.scene is not None and hasattr(context.scene, "path_warp")
-                and compute.ACTIVE["runner"] is None)
+    def job_args(self) -> dict:
+        return {"spp_series": self.spp_series, "reference_spp": int(self.reference_spp),
+                "reference_method": self.reference_method}
 
-    def _args(self):
-        return self.spp_series, int(self.reference_spp), self.reference_method
+    def invoke(self, context, event):
+        if not job.has_event_loop(context):
+            return self.execute(context)
+        self.from_dialog = True
+        return context.window_manager.invoke_props_dialog(self, width=420, title="Path Warp Error Report",
+                                                          confirm_text="Run")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        s = context.scene.path_warp
+        col = layout.column()
+        col.prop(self, "spp_series")
+        series = self.spp_series.strip() or ", ".join(str(x) for x in default_series(s.spp))
+        col.label(text=f"Series: {series}")
+        col.prop(self, "reference_spp")
+        col.prop(self, "reference_method")
+        col.label(text=f"Estimators: {', '.join(e for e in core_estimators.NAMES if e in s.estimators) or '—'}")
+        raw, _where = output.raw_setting(context, s)
+        col.label(text=f"Output: {raw or '(none: set the Output Directory)'}",
+                     icon="NONE" if raw else "ERROR")
 
     def execute(self, context):
-        s = context.scene.path_warp
-        compute.CANCEL.clear()
-        try:
-            rep, warnings, summary = run(context, s, *self._args(), cancel=compute.CANCEL.is_set)
-        except (ValueError, export.ExportError, cs.SceneError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        except Cancelled:
-            self.report({"WARNING"}, "Path Warp error report: cancelled; nothing written")
-            return {"CANCELLED"}
-        except OSError as e:
-            self.report({"ERROR"}, f"Path Warp: cannot write the error report: {e}")
-            return {"CANCELLED"}
-        finally:
-            compute.CANCEL.clear()
-        for w in warnings:
-            self.report({"INFO"}, w)
-        self.report({"INFO"}, summary)
-        return {"FINISHED"}
-
-    def start_runner(self, context):
-        return start_job(context, context.scene.path_warp, *self._args())
+        if self.from_dialog and job.has_event_loop(context):
+            return self.start_modal(context)
+        return super().execute(context)
 
 
 CLASSES = (PATHWARP_OT_error_report,)
-
-
-def register():
-    for c in CLASSES:
-        if not c.is_registered:
-            bpy.utils.register_class(c)
-
-
-def unregister():
-    r = compute.ACTIVE["runner"]
-    if isinstance(r, Runner):           # never leave a thread running into unloaded code
-        r.job.cancel()
-        r.job.join(10.0)
-        r.end()
-    for c in reversed(CLASSES):
-        if c.is_registered:
-            bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

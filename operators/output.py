@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import bpy
 
+from ..blender import preferences
 from ..core import outdir
-from ..ui import preferences
 from .export import ExportError
 
 SETTING = "Output Directory (scene.path_warp.output_dir)"

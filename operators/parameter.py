@@ -32,6 +32,7 @@ import re
 
 import numpy as np
 
+from ..blender.animation import animated_ids as _animated_ids, fcurves as _fcurves
 from .export import ExportError, ExportLog, RawState, gather
 
 EPS32 = float(np.finfo(np.float32).eps)
@@ -360,19 +361,6 @@ def check_finite(context, raw: RawState, param: Parameter):
     raise ExportError(f"{bad[0]} is not finite (NaN or Inf) {at}")
 
 
-def _animated_ids(context):
-    import bpy
-    seen = set()
-    for coll in (bpy.data.objects, bpy.data.meshes, bpy.data.lights, bpy.data.cameras,
-                 bpy.data.materials, bpy.data.worlds, bpy.data.scenes, bpy.data.shape_keys,
-                 bpy.data.armatures, bpy.data.node_groups, bpy.data.curves):
-        for idb in coll:
-            for i in (idb, getattr(idb, "node_tree", None)):
-                if i is not None and i.animation_data is not None and id(i) not in seen:
-                    seen.add(id(i))
-                    yield i
-
-
 _MATH = {k: getattr(math, k) for k in dir(math) if not k.startswith("_")}
 _MATH.update(min=min, max=max, abs=abs, round=round, int=int, float=float, bool=bool, pow=pow)
 
@@ -446,23 +434,6 @@ def _bad_driver(context, depsgraph=None):
             if not math.isfinite(v):
                 return f"{type(idb).__name__} '{idb.name}' {fc.data_path}[{fc.array_index}]"
     return None
-
-
-def _fcurves(idb):
-    ad = idb.animation_data
-    act = ad.action if ad is not None else None
-    if act is None:
-        return []
-    if hasattr(act, "fcurves"):  # legacy API (< 5.0)
-        return list(act.fcurves)
-    out = []
-    slot = getattr(ad, "action_slot", None)
-    for layer in act.layers:
-        for strip in layer.strips:
-            cb = strip.channelbag(slot) if slot is not None else None
-            if cb is not None:
-                out.extend(cb.fcurves)
-    return out
 
 
 def constant_interpolation_warnings(context, p0: float, log: ExportLog):

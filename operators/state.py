@@ -6,12 +6,13 @@ value — including values the user edited by hand without keying them.  :class:
 records, before anything is touched: frame and sub-frame, the parameter property (exact value,
 type preserved), the current value of every f-curve-animated property, the selection and the
 active object.  :meth:`Snapshot.restore` puts all of it back (used in a ``finally``: after
-success, errors and cancels).  The computation never pushes undo steps (the operator has no
-``UNDO`` flag and calls no undo-pushing operators), so the undo history is unchanged.
+success, errors and cancels).  Nothing here pushes an undo step: a run that brings results back
+pushes exactly one afterwards (:func:`..blender.job.push_undo`), so Ctrl+Z undoes the run and
+keeps the user's previous step.
 """
 from __future__ import annotations
 
-from .parameter import _animated_ids, _fcurves
+from ..blender.animation import animated_ids, fcurves
 
 
 class Snapshot:
@@ -26,8 +27,8 @@ class Snapshot:
         act = self.view_layer.objects.active
         self.active = act.name if act is not None else None
         self.animated = []
-        for idb in _animated_ids(context):
-            for fc in _fcurves(idb):
+        for idb in animated_ids(context):
+            for fc in fcurves(idb):
                 try:
                     v = idb.path_resolve(fc.data_path)
                 except (ValueError, AttributeError):

@@ -227,7 +227,7 @@ def export(**settings):
     returns ``(core Scene, ExportLog)``."""
     import bpy
     load_addon()
-    from path_warp_gradient.operators import compute, export as ex, parameter, state
+    from path_warp_gradient.operators import export as ex, parameter, prepare, state
     s = bpy.context.scene.path_warp
     for k, v in settings.items():
         setattr(s, k, v)
@@ -235,7 +235,8 @@ def export(**settings):
     log = ex.ExportLog()
     snap = state.Snapshot(bpy.context, param)
     try:
-        scene = compute.export_all(bpy.context, s, param, lambda: False, log, {})
+        scene = prepare.export_all(bpy.context, s, param, lambda: False, log, {},
+                                   fd_steps=prepare.compute_fd_steps(s))
     finally:
         snap.restore()
     return scene, log
@@ -243,8 +244,8 @@ def export(**settings):
 
 def fcurves(idb):
     load_addon()
-    from path_warp_gradient.operators.parameter import _fcurves
-    return _fcurves(idb)
+    from path_warp_gradient.blender.animation import fcurves
+    return fcurves(idb)
 
 
 def set_interpolation(idb, kind):

@@ -27,7 +27,7 @@ def test_total_matches_cycles_finite_difference_on_a_moving_occluder(tmp_path):
                                p0=x0, spp=256, max_bounces=0,
                                estimators={"TOTAL", "BOUNDARY", "INTERIOR"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     total, interior = images.get_image("grad_total"), images.get_image("grad_interior")
     boundary = images.get_image("grad_boundary")
     assert ob.location.x == pytest.approx(x0)

@@ -17,8 +17,6 @@ SETTINGS = dict(parameter="FRAME", p0=10.0, fd_step=1.0, spp=4, seed=2)
 def setup(tmp_path, **extra):
     sc, ob = build()
     bu.load_addon()
-    from path_warp_gradient.operators import error_report
-    error_report.register()                      # idempotent; the lead wires it in __init__.py
     s = sc.path_warp
     values = dict(SETTINGS, estimators={"FD", "INTERIOR"}, output_dir=str(tmp_path))
     values.update(extra)
@@ -49,7 +47,7 @@ def test_error_report_headless_restores_the_scene_and_writes_everything(tmp_path
     panel = json.loads(s.report_json)["error_report"]
     assert [list(r) for r in panel["rows"]][0] == ["estimator", "spp", "seconds", "rmse", "rel_rmse", "bias"]
     assert [r["rmse"] for r in panel["rows"]] == [r["rmse"] for r in doc["rows"]]
-    from path_warp_gradient.ui import results
+    from path_warp_gradient.blender import report as results
     cols, table = results.error_table(s)                  # what the Error Report panel draws
     assert cols[:2] == ["estimator", "spp"] and len(table) == 6
 
@@ -69,20 +67,21 @@ def test_empty_output_dir_is_a_clear_error_and_touches_nothing(tmp_path):
 
 def test_worker_path_finishes_and_cancel_writes_nothing(tmp_path):
     sc, ob, s = setup(tmp_path, estimators={"INTERIOR"})
-    from path_warp_gradient.operators import compute, error_report
+    from path_warp_gradient.blender import job
+    from path_warp_gradient.operators import error_report
     before = state_of(sc, ob)
     r = error_report.start_job(bpy.context, s, "1,2", 8)
-    assert compute.ACTIVE["runner"] is r                   # the panel shows its progress
+    assert job.active() is r and bpy.context.window_manager.path_warp_job.running   # the panel shows it
     assert state_of(sc, ob) == before                      # restored before the thread runs
     r.job.cancel()
     r.job.wait(120)
     assert r.step(bpy.context) == "CANCELLED"
-    assert compute.ACTIVE["runner"] is None and os.listdir(tmp_path) == []
+    assert job.active() is None and os.listdir(tmp_path) == []
     r = error_report.start_job(bpy.context, s, "1,2", 8)
     r.job.wait(120)
     assert r.step(bpy.context) == "FINISHED", r.messages
     assert sorted(os.listdir(tmp_path)) == ["error_report.csv", "error_report.json", "error_report.png"]
-    assert compute.ACTIVE["runner"] is None and state_of(sc, ob) == before
+    assert job.active() is None and state_of(sc, ob) == before
 
 
 def test_default_series():

@@ -28,7 +28,7 @@ def test_grad_fd_matches_cycles_finite_difference(tmp_path):
     p0, h = 6, 1.0
     res, err = bu.run_operator(parameter="FRAME", p0=float(p0), fd_step=h, spp=256, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("grad_fd").astype(np.float64)
     sc.frame_set(p0 + 1)
     plus = bu.render_cycles(str(tmp_path / "plus.exr"), spp=1024, seed=3)

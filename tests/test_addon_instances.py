@@ -60,7 +60,7 @@ def test_curve_text_surface_and_metaball_are_exported_once(tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=1.0, spp=256, estimators={"FD"}, fd_step=0.5,
                                output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ref = bu.render_cycles(str(tmp_path / "c.exr"), spp=1024)
     mean_rel, worst = bu.compare(images.get_image("radiance"), ref)
     print(f"\n[cycles] curve/text/meta/surface: mean rel diff {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
@@ -72,7 +72,7 @@ def _boundary_of_moving(ob, x0):
     res, err = bu.run_operator(parameter="PROPERTY", target=ob, data_path="location", array_index=0,
                                p0=x0, spp=128, estimators={"BOUNDARY", "TOTAL"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     return images.get_image("grad_boundary").astype(np.float64), images.get_image("grad_total").astype(np.float64)
 
 
@@ -159,7 +159,7 @@ def test_instances_of_other_objects_are_each_exported_once(tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=1.0, spp=256, estimators={"FD"}, fd_step=0.5,
                                output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ref = bu.render_cycles(str(tmp_path / "c.exr"), spp=1024)
     mean_rel, worst = bu.compare(images.get_image("radiance"), ref)
     print(f"\n[cycles] instances (geometry nodes, particles, collection): mean rel diff {mean_rel:.4f}, "

@@ -42,7 +42,7 @@ def test_mirrored_smooth_mesh_is_lit_like_cycles(scale, tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=1.0, spp=256, estimators={"FD"}, fd_step=0.5,
                                output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance")
     ref = bu.render_cycles(str(tmp_path / "c.exr"), spp=1024)
     mean_rel, worst = bu.compare(ours, ref)
@@ -71,7 +71,7 @@ def test_smooth_wave_gradient_matches_cycles_finite_difference(tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=p0, spp=256, fd_step=h,
                                estimators={"TOTAL", "INTERIOR"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     gi, gt = images.get_image("grad_interior"), images.get_image("grad_total")
     ref = bu.cycles_central_difference(bu.set_frame, p0, h, str(tmp_path / "fd"), spp=1024)
     scene, _ = bu.export(parameter="FRAME", p0=p0, fd_step=h)

@@ -15,7 +15,7 @@ SETTINGS = dict(parameter="FRAME", p0=10.0, fd_step=1.0, spp=2, seed=1, estimato
 
 
 def images_now():
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     return {im.name: images._read_rgb(im.name).tobytes() for im in bpy.data.images
             if im.name.startswith(images.PREFIX) and tuple(im.size) != (0, 0)}
 
@@ -95,6 +95,6 @@ def test_relative_folder_on_an_unsaved_file_is_refused_then_works_once_saved(tmp
     assert res == {"FINISHED"}, err
     assert {"grad_fd.exr", "grad_fd.png", "report.json"} <= set(os.listdir(blend.parent / "out"))
     from path_warp_gradient.core import imageio
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     np.testing.assert_array_equal(imageio.read_exr(blend.parent / "out" / "grad_fd.exr"),
                                   images.get_image("grad_fd"))

@@ -93,7 +93,7 @@ def test_the_suggested_smallest_step_works():
     for p0 in (250.0, 250.3):                 # multiples of the spacing are exact wherever p0 is
         assert par.smallest_step(p0, 1e-5) == 2.0 ** -16
         assert par.step_error(p0, 2e-5) > 0.01 >= par.step_error(p0, 2e-3)   # else: 100 spacings
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     for p0, h in ((250.0, 2.0 ** -16), (250.3, 2e-3)):
         res, err = bu.run_operator(parameter="FRAME", p0=p0, fd_step=h, velocity_step=0.0, spp=4,
                                    estimators={"FD", "INTERIOR"}, output_dir="")

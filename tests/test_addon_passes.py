@@ -33,7 +33,7 @@ def test_seed_passes_come_out_as_images_and_exrs(tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=6.0, fd_step=0.5, spp=4, max_bounces=0,
                                estimators={"FD", "INTERIOR", "PATHWARP"}, output_dir=out)
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     for name in SEED_PASSES:
         assert os.path.exists(os.path.join(out, f"{name}.exr")), name
         img = bpy.data.images.get(f"PathWarp {name}")
@@ -55,7 +55,7 @@ def test_light_power_parameter_gives_the_shading_term_exactly(tmp_path):
     res, err = bu.run_operator(parameter="PROPERTY", target=light, data_path="data.energy", array_index=0,
                                p0=800.0, fd_step=10.0, spp=4, estimators={"FD", "INTERIOR"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     gi, gfd = images.get_image("grad_interior"), images.get_image("grad_fd")
     assert np.abs(gfd).max() > 0
     # radiance is linear in the power: the interior term is the whole derivative, exactly
@@ -73,7 +73,7 @@ def test_radiance_with_one_bounce_matches_cycles(tmp_path):
     res, err = bu.run_operator(parameter="FRAME", p0=1.0, spp=256, max_bounces=1, estimators={"FD"},
                                fd_step=0.5, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance").astype(np.float64)
     ref = bu.render_cycles(str(tmp_path / "b1.exr"), spp=1024, seed=1, bounces=1)
     direct = bu.render_cycles(str(tmp_path / "b0.exr"), spp=256, seed=1, bounces=0)

@@ -19,7 +19,7 @@ SETTINGS = dict(parameter="FRAME", p0=10.0, fd_step=1.0, spp=2, seed=3, estimato
 
 def compute_save_reopen(tmp_path, output_dir, before_reopen=None):
     build()
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     res, err = bu.run_operator(output_dir=output_dir, **SETTINGS)
     assert res == {"FINISHED"}, err
     s = bpy.context.scene.path_warp
@@ -38,7 +38,7 @@ def compute_save_reopen(tmp_path, output_dir, before_reopen=None):
 
 
 def check_restored(names, data, shown):
-    from path_warp_gradient.ui import colormaps, display, images, results
+    from path_warp_gradient.blender import colormaps, display, images, report as results
     sc = bpy.context.scene
     s = sc.path_warp
     assert list(json.loads(s.report_json)["passes"]) == names
@@ -74,7 +74,7 @@ def test_results_without_an_output_folder_are_packed_and_survive(tmp_path):
     res, err = bu.run_operator(output_dir=str(out))
     assert res == {"FINISHED"}, err
     from path_warp_gradient.core import imageio
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     img = bpy.data.images["PathWarp grad_fd"]
     assert img.packed_file is None and img.source == "FILE"
     np.testing.assert_array_equal(images.get_image("grad_fd"), imageio.read_exr(out / "grad_fd.exr"))
@@ -84,7 +84,7 @@ def test_results_without_an_output_folder_are_packed_and_survive(tmp_path):
 def test_results_whose_folder_is_gone_are_marked_stale(tmp_path):
     out = tmp_path / "out"
     names, _, _ = compute_save_reopen(tmp_path, str(out), before_reopen=lambda: shutil.rmtree(out))
-    from path_warp_gradient.ui import display, results
+    from path_warp_gradient.blender import display, report as results
     s = bpy.context.scene.path_warp
     assert results.stale(s) == names                             # every pass: the panel says so
     assert display.shown(bpy.context.scene) is None              # no blank overlay

@@ -104,7 +104,7 @@ def test_radiance_matches_cycles(case, tmp_path):
     sc = _case(case)
     res, err = bu.run_operator(p0=1.0, spp=OUR_SPP, estimators={"PATHWARP"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance")
     ref = bu.render_cycles(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
     assert ours.shape == ref.shape

@@ -20,7 +20,7 @@ MEAN_TOL, BLOCK_TOL = 0.02, 0.05
 
 
 def _radiance_vs_cycles(tmp_path, case, spp=256, cycles_spp=1024):
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance")
     ref = bu.render_cycles(str(tmp_path / f"{case}.exr"), spp=cycles_spp)
     mean_rel, worst = bu.compare(ours, ref)
@@ -63,7 +63,7 @@ def test_viewport_hidden_objects_are_exported_and_render_disabled_ones_are_not(t
     assert res == {"FINISHED"}, err
     mean_rel, worst = _radiance_vs_cycles(tmp_path, "viewport_hidden")
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     total = images.get_image("grad_total")
 
     def at(x):
@@ -130,7 +130,7 @@ def test_collection_instance_with_hidden_sources_matches_cycles(tmp_path):
     assert res == {"FINISHED"}, err
     mean_rel, worst = _radiance_vs_cycles(tmp_path, "collection_instance")
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     total = images.get_image("grad_total")
 
     def at(x):

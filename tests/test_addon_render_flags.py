@@ -21,7 +21,7 @@ def _radiance_case(tmp_path, case, estimators=frozenset({"FD"}), **settings):
     settings = dict(dict(parameter="FRAME", p0=1.0, fd_step=0.5), **settings)
     res, err = bu.run_operator(spp=256, estimators=set(estimators), output_dir="", **settings)
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance")
     ref = bu.render_cycles(str(tmp_path / f"{case}.exr"), spp=1024)
     mean_rel, worst = bu.compare(ours, ref)
@@ -127,7 +127,7 @@ def test_ray_visibility_in_the_gradient_matches_cycles(tmp_path):
     res, err = bu.run_operator(parameter="PROPERTY", target=mover, data_path="location", array_index=0,
                                p0=0.25, spp=256, estimators={"TOTAL"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     total = images.get_image("grad_total")
 
     def at(x):

@@ -66,7 +66,7 @@ def test_restored_after_success(settings, tmp_path):
     assert rep["settings"]["estimators"] == ["FD"]
     from path_warp_gradient.core import imageio
     exr = imageio.read_exr(tmp_path / "radiance.exr")
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     np.testing.assert_allclose(exr[..., :3], images.get_image("radiance"), rtol=1e-6, atol=1e-7)
 
 
@@ -89,13 +89,13 @@ def test_restored_after_cancel():
     sc, ob = build()
     before = state_of(sc, ob)
     bu.load_addon()
-    from path_warp_gradient.operators import compute
+    from path_warp_gradient.blender import job
     calls = []
 
     def handler(scene, *args):
         calls.append(1)
         if len(calls) == 3:
-            compute.request_cancel()
+            job.request_cancel()
     bpy.app.handlers.frame_change_post.append(handler)
     try:
         res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=2)
@@ -104,7 +104,7 @@ def test_restored_after_cancel():
     assert res == {"CANCELLED"}
     assert len(calls) >= 3
     assert state_of(sc, ob) == before
-    assert not compute.CANCEL.is_set()
+    assert not job.CANCEL.is_set()
 
 
 @pytest.mark.parametrize("settings, needle", [

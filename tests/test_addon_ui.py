@@ -35,8 +35,8 @@ def registered(name):
 def test_register_unregister_twice_leaves_nothing():
     bu.reset_scene((16, 12))
     pkg = bu.load_addon()
-    from path_warp_gradient.operators import compute
-    from path_warp_gradient.ui import overlay, preferences, properties
+    from path_warp_gradient.blender import job, preferences
+    from path_warp_gradient.ui import overlay, properties
     assert all(registered(n) for n in CLASS_NAMES) and properties.PathWarpSettings.is_registered
     assert len(our_load_handlers()) == 1 and preferences.PathWarpPreferences.is_registered
     n_handlers = len(bpy.app.handlers.load_post)
@@ -50,7 +50,7 @@ def test_register_unregister_twice_leaves_nothing():
             assert not properties.PathWarpSettings.is_registered
             assert our_load_handlers() == []
             assert len(bpy.app.handlers.load_post) == n_handlers - 1
-            assert not overlay.is_active() and compute.ACTIVE["runner"] is None
+            assert not overlay.is_active() and job.active() is None
             assert worker_threads() == []
             pkg.register()
             assert all(registered(n) for n in CLASS_NAMES)
@@ -65,14 +65,15 @@ def test_register_unregister_twice_leaves_nothing():
 def test_unregister_stops_a_running_job():
     sc, ob = build()
     pkg = bu.load_addon()
+    from path_warp_gradient.blender import job
     from path_warp_gradient.operators import compute
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 4
     runner = compute.start_job(bpy.context, s)
-    assert compute.ACTIVE["runner"] is runner
+    assert job.active() is runner
     pkg.unregister()
     try:
-        assert compute.ACTIVE["runner"] is None
+        assert job.active() is None
         assert not runner.job.thread.is_alive() and worker_threads() == []
     finally:
         pkg.register()
@@ -81,7 +82,7 @@ def test_unregister_stops_a_running_job():
 def test_preferences_bl_idname_and_fallbacks(tmp_path):
     import addon_utils
     pkg = bu.load_addon()
-    from path_warp_gradient.ui import preferences
+    from path_warp_gradient.blender import preferences
     assert preferences.ROOT_PACKAGE == pkg.__name__ == "path_warp_gradient"
     assert preferences.PathWarpPreferences.bl_idname == pkg.__name__
     sc = bu.reset_scene((16, 12))
@@ -120,8 +121,8 @@ def run_worker(s, timeout=60.0):
 def test_worker_end_to_end_images_and_panel_data(tmp_path):
     sc, ob = build()
     before = state_of(sc, ob)
+    from path_warp_gradient.blender import colormaps, display, images, job, report as results
     from path_warp_gradient.operators import compute
-    from path_warp_gradient.ui import colormaps, display, images, results
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp, s.estimators = "FRAME", 10.0, 0.5, 2, {"FD"}
     s.output_dir = str(tmp_path)
@@ -133,7 +134,7 @@ def test_worker_end_to_end_images_and_panel_data(tmp_path):
         assert time.perf_counter() < t_end
         time.sleep(0.005)
     assert st == "FINISHED", runner.messages
-    assert runner.job.fraction == 1.0 and compute.ACTIVE["runner"] is None
+    assert runner.job.fraction == 1.0 and job.active() is None
     assert state_of(sc, ob) == before
     # data images (numbers) and view images (display colours)
     for name, space in (("radiance", "Linear Rec.709"), ("grad_fd", "Non-Color")):
@@ -175,8 +176,9 @@ def test_worker_end_to_end_images_and_panel_data(tmp_path):
 def test_cancel_before_and_inside_the_core_writes_nothing(tmp_path):
     sc, ob = build()
     before = state_of(sc, ob)
+    from path_warp_gradient.blender import job as jobs
+    from path_warp_gradient.blender.worker import Job
     from path_warp_gradient.operators import compute
-    from path_warp_gradient.operators.worker import Job
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp, s.output_dir = "FRAME", 10.0, 0.5, 2, str(tmp_path)
     # 1. Esc right away (what the modal does on ESC: job.cancel())
@@ -203,23 +205,24 @@ def test_cancel_before_and_inside_the_core_writes_nothing(tmp_path):
     assert [i.name for i in bpy.data.images if i.name.startswith("PathWarp")] == []
     assert list(tmp_path.iterdir()) == [] and s.report_json == ""
     assert state_of(sc, ob) == before
-    assert compute.ACTIVE["runner"] is None and not compute.CANCEL.is_set()
+    assert jobs.active() is None and not jobs.CANCEL.is_set()
     job.join(5)
     assert worker_threads() == []
 
 
 def test_errors_in_the_worker_come_back_clearly():
     sc, ob = build()
+    from path_warp_gradient.blender import job
     from path_warp_gradient.operators import compute
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 2
     prep = compute.prepare(bpy.context, s)
     prep.spp = 0                                        # the core refuses it, in the thread
-    runner = compute.Runner(bpy.context, prep).start()
+    runner = job.Runner(compute.SPEC, bpy.context, prep).start()
     while (st := runner.step(bpy.context)) == "RUNNING":
         time.sleep(0.005)
     assert st == "ERROR" and "spp must be a positive integer" in runner.messages[0][1]
-    assert compute.ACTIVE["runner"] is None
+    assert job.active() is None
     with pytest.raises(ValueError, match="spp"):
         s.spp = 0
         compute.start_job(bpy.context, s)
@@ -227,21 +230,25 @@ def test_errors_in_the_worker_come_back_clearly():
 
 def test_display_settings_remap_the_view_image():
     sc, ob = build()
-    from path_warp_gradient.ui import colormaps, display, images
+    from path_warp_gradient.blender import colormaps, display, images
     res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=2, estimators={"FD"})
     assert res == {"FINISHED"}, err
     s = sc.path_warp
     g = images.get_image("grad_fd")
     s.range_mode, s.range_max = "MANUAL", 0.01
+    display.flush()                          # the update callbacks only asked the timer to re-map
     m = display.shown(sc)
     assert (m.vmin, m.vmax) == pytest.approx((-0.01, 0.01), rel=1e-6)
     np.testing.assert_allclose(images.get_view_image("grad_fd"),
                                colormaps.colorize("grad_fd", g, "DIVERGING", vmax=0.01).rgb, atol=1 / 255 + 1e-6)
     s.colormap = "SEQUENTIAL"
+    display.flush()
     assert display.shown(sc).mode == "SEQUENTIAL"
     s.display_pass = "radiance"
+    display.flush()
     assert display.shown(sc).pass_name == "radiance"
     s.colormap, s.range_mode = "IMAGE", "AUTO"
+    display.flush()
     rad = images.get_image("radiance")
     np.testing.assert_allclose(images.get_view_image("radiance"), colormaps.srgb_encode(rad), atol=1 / 255 + 1e-6)
     # the non-shown pass keeps its automatic map
@@ -253,7 +260,7 @@ def test_display_settings_remap_the_view_image():
 
 def test_error_report_table_and_messages_from_the_report():
     sc = bu.reset_scene((16, 12))
-    from path_warp_gradient.ui import results
+    from path_warp_gradient.blender import report as results
     s = sc.path_warp
     assert results.error_table(s) is None and not bpy.types.VIEW3D_PT_path_warp_errors.poll(bpy.context)
     rep = {"passes": {"radiance": {"min": 0.0, "max": 2.0, "rms": 1.0}},
@@ -315,12 +322,12 @@ def test_estimator_list_comes_from_the_core():
 def test_invoke_in_background_is_synchronous():
     sc, ob = build()
     before = state_of(sc, ob)
-    from path_warp_gradient.operators import compute
+    from path_warp_gradient.blender import job
     s = sc.path_warp
     s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 1
     assert bpy.app.background
     assert bpy.ops.pathwarp.compute_gradient("INVOKE_DEFAULT") == {"FINISHED"}
-    assert compute.ACTIVE["runner"] is None and worker_threads() == []
+    assert job.active() is None and worker_threads() == []
     assert "PathWarp grad_fd (view)" in bpy.data.images and state_of(sc, ob) == before
 
 
@@ -355,7 +362,7 @@ def test_motion_passes_get_their_maps():
     """With the interior / path-warp estimators the core adds flow, velocity and divergence
     passes: each gets a data image and a view image with its automatic map."""
     sc, ob = build()
-    from path_warp_gradient.ui import colormaps, display, images
+    from path_warp_gradient.blender import colormaps, display, images
     res, err = bu.run_operator(parameter="FRAME", p0=10.0, fd_step=0.5, spp=1,
                                estimators={"INTERIOR", "PATHWARP"})
     assert res == {"FINISHED"}, err
@@ -369,8 +376,10 @@ def test_motion_passes_get_their_maps():
         np.testing.assert_allclose(images.get_view_image(name), ref.rgb, atol=1 / 255 + 1e-6, err_msg=name)
     if "flow" in rep["passes"]:
         s.display_pass = "flow"
+        display.flush()
         m = display.shown(sc)
         assert m.mode == "FLOW" and m.vmax > 0        # the cube moves on screen
     if "velocity_world" in rep["passes"]:
         s.display_pass = "velocity_world"
+        display.flush()
         assert display.shown(sc).mode == "SEQUENTIAL" and display.shown(sc).label == "|v|"

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from ui import colormaps as cm
+from blender import colormaps as cm
 
 
 def hx(code):
@@ -14,7 +14,8 @@ def hx(code):
 
 
 def test_imports_without_bpy():
-    code = "import sys, ui.colormaps, ui.overlay_math, ui.results; print('bpy' in sys.modules)"
+    code = ("import sys, blender, blender.colormaps, blender.report, ui.overlay_math;"
+            "print('bpy' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"

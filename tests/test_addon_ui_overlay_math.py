@@ -8,6 +8,17 @@ from ui import overlay_math as om
 W, H = 800, 600
 
 
+def perspective_matrix(fov_x, aspect, near=0.1, far=100.0):
+    """OpenGL-style projection (camera looking down −Z) with horizontal field of view ``fov_x``
+    and ``aspect`` = width / height: known views to place the frame in."""
+    sx = 1.0 / np.tan(fov_x / 2.0)
+    sy = sx * aspect
+    return np.array([[sx, 0, 0, 0],
+                     [0, sy, 0, 0],
+                     [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
+                     [0, 0, -1, 0]], dtype=np.float64)
+
+
 def frame_local(t, aspect, d=1.0):
     """Blender's ``view_frame`` order: top-right, bottom-right, bottom-left, top-left (z = -d)."""
     hx, hy = t * d, t * d / aspect
@@ -27,7 +38,7 @@ def test_project_matches_formula_and_behind():
     I4 = np.eye(4)
     px = om.project_to_region(np.array([[0, 0, 0], [1, 1, 0], [-1, -1, 0.5]]), I4, W, H)
     np.testing.assert_allclose(px, [[W / 2, H / 2], [W, H], [0, 0]])
-    P = om.perspective_matrix(np.radians(60), W / H)
+    P = perspective_matrix(np.radians(60), W / H)
     behind = om.project_to_region(np.array([[0, 0, 1.0]]), P, W, H)      # +z is behind a -Z camera
     assert np.all(np.isnan(behind))
 
@@ -42,7 +53,7 @@ def test_frame_fills_region_when_view_is_the_camera(move):
     elif move == "rotated":
         M[:3, :3] = rot_y(0.7)
         M[:3, 3] = (0.5, 0.0, -4.0)
-    P = view_of(M, om.perspective_matrix(fov, W / H))
+    P = view_of(M, perspective_matrix(fov, W / H))
     quad = om.camera_frame_in_region(frame_local(t, W / H, d=2.5), M, P, W, H)
     assert quad is not None
     pos, uv = quad
@@ -53,7 +64,7 @@ def test_frame_fills_region_when_view_is_the_camera(move):
 def test_frame_in_a_wider_view_is_centred_and_scaled():
     # the viewport sees twice the camera's tan(half-angle): the frame is the middle half
     t = 0.4
-    P = om.perspective_matrix(2 * np.arctan(2 * t), W / H)
+    P = perspective_matrix(2 * np.arctan(2 * t), W / H)
     pos, _ = om.camera_frame_in_region(frame_local(t, W / H), np.eye(4), P, W, H)
     np.testing.assert_allclose(pos, [[W / 4, H / 4], [3 * W / 4, H / 4], [3 * W / 4, 3 * H / 4],
                                      [W / 4, 3 * H / 4]], atol=1e-9)

@@ -1,8 +1,10 @@
 """Where the overlay goes: camera frame → region pixels, as pure numpy (issue 6 §2).
 
-No bpy, no window: the draw callback feeds these functions the numbers it reads from Blender
-(``camera.data.view_frame(scene=scene)`` corners, ``matrix_world``, ``rv3d.perspective_matrix``,
-region size) so the placement is tested on known views without a GPU.
+No bpy, no window: the draw callback (:func:`.overlay.draw`) feeds :func:`camera_frame_in_region`
+the numbers it reads from Blender (``camera.data.view_frame(scene=scene)`` corners,
+``matrix_world``, ``rv3d.perspective_matrix``, region size), and the tests call the same
+function — on known views, and against ``bpy_extras.view3d_utils.location_3d_to_region_2d``
+on a real camera (``tests/test_addon_ui.py``).
 
 Conventions: region pixels have the origin at the bottom-left of the region, x right, y up (as
 ``bpy_extras.view3d_utils.location_3d_to_region_2d`` and ``POST_PIXEL`` drawing).  The image is
@@ -22,8 +24,8 @@ def to_world(local_corners, matrix_world):
 
 
 def project_to_region(points_world, perspective_matrix, width, height):
-    """Same formula as ``location_3d_to_region_2d``, vectorised: (N, 3) → (N, 2) region pixels,
-    NaN rows for points behind a perspective view (w ≤ 0)."""
+    """``location_3d_to_region_2d`` for many points at once: (N, 3) → (N, 2) region pixels, NaN
+    rows for points behind a perspective view (w ≤ 0, where Blender's returns ``None``)."""
     P = np.asarray(points_world, dtype=np.float64)
     M = np.asarray(perspective_matrix, dtype=np.float64)
     h = np.column_stack([P, np.ones(len(P))]) @ M.T
@@ -66,31 +68,28 @@ def camera_frame_in_region(local_corners, matrix_world, perspective_matrix, widt
     return frame_quad(local_corners, project_to_region(world, perspective_matrix, width, height))
 
 
+#: the narrowest colour bar drawn (px); a frame narrower than this gets a bar as wide as the region
+MIN_BAR_WIDTH = 32.0
+
+
 def colorbar_rect(quad_positions, region_width, region_height, bar_height=12.0, margin=8.0,
                   label_space=18.0):
-    """Colour bar rectangle ``(x0, y0, x1, y1)`` in region pixels: under the camera frame, as
-    wide as the frame (at most the region minus margins), kept inside the region (above the
-    bottom edge when the frame reaches it)."""
+    """Colour bar rectangle ``(x0, y0, x1, y1)`` in region pixels, or ``None`` when the region
+    cannot hold a bar and its labels.
+
+    Under the camera frame, as wide as the frame (clipped to the region minus margins; a frame
+    narrower than :data:`MIN_BAR_WIDTH` gets the region's width), kept inside the region with
+    room for the labels under it.  Always ``margin ≤ x0 < x1 ≤ W − margin`` and
+    ``margin + label_space ≤ y0 < y1 ≤ H − margin`` with ``y1 − y0 = bar_height``."""
+    W, H = float(region_width), float(region_height)
+    if W < 2 * margin + MIN_BAR_WIDTH or H < 2 * margin + label_space + bar_height:
+        return None
     P = np.asarray(quad_positions, dtype=np.float64)
-    x0 = max(float(P[:, 0].min()), margin)
-    x1 = min(float(P[:, 0].max()), region_width - margin)
-    if x1 - x0 < 32:
-        x0, x1 = margin, max(margin + 32.0, region_width - margin)
-    y1 = float(P[:, 1].min()) - margin
-    y0 = y1 - bar_height
-    if y0 < margin + label_space:
-        y0 = margin + label_space
-        y1 = y0 + bar_height
-    y1 = min(y1, region_height - margin)
-    return x0, y0, x1, y1
-
-
-def perspective_matrix(fov_x, aspect, near=0.1, far=100.0):
-    """OpenGL-style projection (camera looking down −Z) with horizontal field of view ``fov_x``
-    and ``aspect`` = width / height; for building known views in tests and checks."""
-    sx = 1.0 / np.tan(fov_x / 2.0)
-    sy = sx * aspect
-    return np.array([[sx, 0, 0, 0],
-                     [0, sy, 0, 0],
-                     [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
-                     [0, 0, -1, 0]], dtype=np.float64)
+    lo_x, hi_x = margin, W - margin
+    x0 = min(max(float(P[:, 0].min()), lo_x), hi_x)
+    x1 = min(max(float(P[:, 0].max()), lo_x), hi_x)
+    if x1 - x0 < MIN_BAR_WIDTH:
+        x0, x1 = lo_x, hi_x
+    lo_y, hi_y = margin + label_space, H - margin
+    y0 = min(max(float(P[:, 1].min()) - margin - bar_height, lo_y), hi_y - bar_height)
+    return x0, y0, x1, y0 + bar_height

@@ -6,31 +6,39 @@ map, range, opacity), Results (passes, timings), Warnings & Left Out, Error Repo
 Image Editor sidebar, tab "Path Warp": ``IMAGE_PT_path_warp`` (per-pass min / max / RMS /
 seconds, the warnings) and the display settings.
 
-Panels only draw: everything shown comes from ``scene.path_warp`` (``report_json`` parsed by
-:mod:`.results`) and the running job (``operators.compute.ACTIVE``).
+Panels only draw, and only from RNA: ``scene.path_warp`` (``report_json`` parsed by
+:mod:`..blender.report`) and the running job's state ``window_manager.path_warp_job``
+(:mod:`..blender.job`).  Every ``draw`` is exercised headless by ``tests/ui_harness.py``.
 """
+import textwrap
+
 import bpy
 
-from . import results
+from ..blender import display, job, report
 
 MAX_LINES = 12
 
 
-def _runner():
-    from ..operators import compute
-    return compute.ACTIVE["runner"]
-
-
-def draw_button_or_progress(layout):
-    r = _runner()
-    if r is None:
+def draw_button_or_progress(layout, context):
+    st = job.state(context)
+    if st is None or not st.running:
         layout.operator("pathwarp.compute_gradient", icon="RENDER_STILL")
         layout.operator("pathwarp.error_report", icon="GRAPH")
+        if st is not None and st.outcome in ("ERROR", "CANCELLED") and st.message:
+            box = layout.box()
+            box.alert = st.outcome == "ERROR"
+            label = "Last run failed" if st.outcome == "ERROR" else "Last run cancelled"
+            box.label(text=label, icon="ERROR" if st.outcome == "ERROR" else "CANCEL")
+            draw_lines(box, _wrap(st.message), limit=4)
         return
     row = layout.row(align=True)
-    row.progress(factor=float(r.job.fraction),
-                 text=f"{100 * r.job.fraction:.0f}% {r.job.message}", type="BAR")
+    row.progress(factor=float(st.fraction), text=f"{100 * st.fraction:.0f}% {st.message}", type="BAR")
     row.operator("pathwarp.cancel_compute", text="", icon="CANCEL")
+
+
+def _wrap(text, width=60) -> list:
+    """A long message as panel lines (labels do not wrap)."""
+    return textwrap.wrap(str(text), width) or [""]
 
 
 def draw_lines(layout, lines, icon="NONE", limit=MAX_LINES):
@@ -42,7 +50,7 @@ def draw_lines(layout, lines, icon="NONE", limit=MAX_LINES):
 
 
 def draw_stats_table(layout, s, highlight=None):
-    rows = results.stats_rows(s)
+    rows = report.stats_rows(s)
     if not rows:
         layout.label(text="No results yet")
         return
@@ -51,16 +59,16 @@ def draw_stats_table(layout, s, highlight=None):
         grid.label(text=h)
     for r in rows:
         grid.label(text=r["name"], icon="RIGHTARROW" if r["name"] == highlight else "NONE")
-        grid.label(text=results.fmt(r["min"]))
-        grid.label(text=results.fmt(r["max"]))
-        grid.label(text=results.fmt(r["rms"]))
-        sec = results.fmt(r["seconds"])
+        grid.label(text=report.fmt(r["min"]))
+        grid.label(text=report.fmt(r["max"]))
+        grid.label(text=report.fmt(r["rms"]))
+        sec = report.fmt(r["seconds"])
         grid.label(text=sec + (" (shared)" if r["shared"] else ""))
 
 
 def draw_stale(layout, s):
     """The stored report lists passes whose images did not come back with the file."""
-    missing = results.stale(s)
+    missing = report.stale(s)
     if not missing:
         return
     box = layout.box()
@@ -70,7 +78,7 @@ def draw_stale(layout, s):
                    f"output folder moved or deleted? Compute again")
 
 
-def draw_display(layout, s):
+def draw_display(layout, s, context):
     layout.use_property_split = True
     layout.use_property_decorate = False
     col = layout.column()
@@ -81,8 +89,7 @@ def draw_display(layout, s):
         col.prop(s, "range_percentile")
     else:
         col.prop(s, "range_max")
-    from . import display
-    m = display.shown(bpy.context.scene)
+    m = display.shown(context.scene)
     if m is not None:
         col.label(text=f"Range {m.vmin:.4g} … {m.vmax:.4g} ({m.mode.lower()}, {m.label})")
 
@@ -119,7 +126,7 @@ class VIEW3D_PT_path_warp(bpy.types.Panel):
         layout.label(text="Estimators")
         layout.prop(s, "estimators", expand=True)
         layout.prop(s, "output_dir")
-        draw_button_or_progress(layout)
+        draw_button_or_progress(layout, context)
         draw_stale(layout, s)
         if s.last_report:
             draw_lines(layout.box(), s.last_report.splitlines())
@@ -141,7 +148,7 @@ class VIEW3D_PT_path_warp_display(_Sub, bpy.types.Panel):
 
     def draw(self, context):
         s = context.scene.path_warp
-        draw_display(self.layout, s)
+        draw_display(self.layout, s, context)
         col = self.layout.column()
         col.active = s.show_overlay
         col.prop(s, "overlay_opacity")
@@ -157,16 +164,16 @@ class VIEW3D_PT_path_warp_results(_Sub, bpy.types.Panel):
 
     @classmethod
     def poll(cls, context):
-        return bool(context.scene.path_warp.report_json)
+        return report.has_passes(context.scene.path_warp)     # not after an error report alone
 
     def draw(self, context):
         s = context.scene.path_warp
         draw_stats_table(self.layout, s, s.display_pass)
-        t = results.timings(s)
+        t = report.timings(s)
         if t:
             box = self.layout.box()
             box.label(text="Timings (s)")
-            draw_lines(box, [f"{k}: {v:.3f}" for k, v in t], limit=20)
+            draw_lines(box, [f"{k}: {'—' if v is None else f'{v:.3f}'}" for k, v in t], limit=20)
 
 
 class VIEW3D_PT_path_warp_messages(_Sub, bpy.types.Panel):
@@ -177,11 +184,11 @@ class VIEW3D_PT_path_warp_messages(_Sub, bpy.types.Panel):
     @classmethod
     def poll(cls, context):
         s = context.scene.path_warp
-        return bool(results.warnings(s) or results.left_out(s))
+        return bool(report.warnings(s) or report.left_out(s))
 
     def draw(self, context):
         s = context.scene.path_warp
-        w, lo = results.warnings(s), results.left_out(s)
+        w, lo = report.warnings(s), report.left_out(s)
         if w:
             self.layout.label(text=f"Warnings ({len(w)})")
             draw_lines(self.layout, w, icon="ERROR")
@@ -196,17 +203,23 @@ class VIEW3D_PT_path_warp_errors(_Sub, bpy.types.Panel):
 
     @classmethod
     def poll(cls, context):
-        return results.error_table(context.scene.path_warp) is not None
+        return report.error_table(context.scene.path_warp) is not None
 
     def draw(self, context):
-        cols, rows = results.error_table(context.scene.path_warp)
+        s = context.scene.path_warp
+        cols, rows = report.error_table(s)
         cols = cols[:6]
         grid = self.layout.grid_flow(row_major=True, columns=len(cols), even_columns=False, align=True)
         for c in cols:
             grid.label(text=str(c))
         for r in rows[:40]:
             for c in cols:
-                grid.label(text=results.fmt(r.get(c)))
+                grid.label(text=report.fmt(r.get(c)))
+        notes = report.error_notes(s)
+        if notes:
+            box = self.layout.box()
+            box.label(text=f"Notes ({len(notes)})")
+            draw_lines(box, [line for n in notes for line in _wrap(n)], icon="INFO")
 
 
 class IMAGE_PT_path_warp(bpy.types.Panel):
@@ -223,14 +236,14 @@ class IMAGE_PT_path_warp(bpy.types.Panel):
     def draw(self, context):
         s = context.scene.path_warp
         layout = self.layout
-        draw_button_or_progress(layout)
+        draw_button_or_progress(layout, context)
         shown = None
         sp = context.space_data
         img = getattr(sp, "image", None)
-        if img is not None and img.name.startswith("PathWarp "):
-            shown = img.name[len("PathWarp "):].removesuffix(" (view)")
+        if img is not None and img.name.startswith(report.IMAGE_PREFIX):
+            shown = img.name[len(report.IMAGE_PREFIX):].removesuffix(" (view)")
         draw_stats_table(layout, s, shown)
-        w = results.warnings(s)
+        w = report.warnings(s)
         if w:
             box = layout.box()
             box.label(text=f"Warnings ({len(w)})")
@@ -246,7 +259,7 @@ class IMAGE_PT_path_warp_display(bpy.types.Panel):
     bl_parent_id = "IMAGE_PT_path_warp"
 
     def draw(self, context):
-        draw_display(self.layout, context.scene.path_warp)
+        draw_display(self.layout, context.scene.path_warp, context)
 
 
 CLASSES = (VIEW3D_PT_path_warp, VIEW3D_PT_path_warp_display, VIEW3D_PT_path_warp_results,
@@ -254,11 +267,4 @@ CLASSES = (VIEW3D_PT_path_warp, VIEW3D_PT_path_warp_display, VIEW3D_PT_path_warp
            IMAGE_PT_path_warp, IMAGE_PT_path_warp_display)
 
 
-def register():
-    for c in CLASSES:
-        bpy.utils.register_class(c)
-
-
-def unregister():
-    for c in reversed(CLASSES):
-        bpy.utils.unregister_class(c)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

@@ -1,15 +1,15 @@
 """Pick the animated property that is ``p`` instead of typing its data path (issue 6 §4).
 
 :func:`animated_properties` lists what is animated on the target (an object, or the scene when
-the target is empty): f-curves of its action (``_fcurves`` handles Blender 5's layered actions)
-and its drivers, plus those of its data block (a light's ``energy`` is ``data.energy`` seen from
-the object).  ``PATHWARP_OT_pick_property`` offers them in a search popup and fills
+the target is empty): f-curves of its action (:func:`..blender.animation.fcurves` handles
+Blender 5's layered actions) and its drivers, plus those of its data block (a light's
+``energy`` is ``data.energy`` seen from the object).  ``PATHWARP_OT_pick_property`` offers them in a search popup and fills
 ``data_path`` / ``array_index``.
 """
 import bpy
 from bpy.props import EnumProperty
 
-from ..operators.parameter import _fcurves
+from ..blender.animation import fcurves
 
 
 def animated_properties(owner) -> list:
@@ -24,7 +24,7 @@ def animated_properties(owner) -> list:
         ad = getattr(idb, "animation_data", None)
         if ad is None:
             continue
-        for fc in _fcurves(idb):
+        for fc in fcurves(idb):
             out.setdefault((prefix + fc.data_path, int(fc.array_index)), "fcurve")
         for fc in ad.drivers:
             out.setdefault((prefix + fc.data_path, int(fc.array_index)), "driver")
@@ -83,9 +83,5 @@ class PATHWARP_OT_pick_property(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
 
-def register():
-    bpy.utils.register_class(PATHWARP_OT_pick_property)
-
-
-def unregister():
-    bpy.utils.unregister_class(PATHWARP_OT_pick_property)
+CLASSES = (PATHWARP_OT_pick_property,)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

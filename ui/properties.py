@@ -11,16 +11,26 @@ The estimators, their labels and descriptions come from the core's table
 (``core.estimators.TABLE``: one source of truth).
 
 Display (issue 6 §2-3): ``show_overlay``, ``display_pass``, ``colormap``, ``range_mode``,
-``range_percentile``, ``range_max``, ``overlay_opacity``, ``show_colorbar``.  Changing any of them
-re-maps the shown pass (its ``PathWarp <pass> (view)`` image and the overlay texture).
+``range_percentile``, ``range_max``, ``overlay_opacity``, ``show_colorbar``.  Changing the pass,
+the colour map or the range re-maps the shown pass (its ``PathWarp <pass> (view)`` image and the
+overlay texture) on the main loop (:func:`..blender.display.request`: an update callback never
+creates datablocks); the switch, the opacity and the colour bar only redraw.
+
+``display_pass`` is presented over ``display_pass_name`` (issue 11 §5): the passes of a run are
+a dynamic enum, and Blender stores a dynamic enum as the index of its item, so after a run with
+other passes the stored index named another pass.  The name is what is stored; the enum's
+``get`` / ``set`` map it to and from the current items.
 
 Results: ``report_json`` holds the last report (JSON) so the panels have their data after a file
-is saved and reopened; ``last_report`` is the short text summary.
+is saved and reopened.  ``last_report`` (the short text summary) is derived from it, not stored:
+it was once a ``StringProperty`` with ``SKIP_SAVE``, an operator-property option that does
+nothing on a scene, so the file saved it anyway, beside the report it repeats.
 """
 import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
                        StringProperty)
 
+from ..blender import display, report
 from ..core import estimators as core_estimators
 
 ESTIMATORS = tuple((e.name, e.label, e.description) for e in core_estimators.TABLE)
@@ -38,28 +48,38 @@ COLORMAPS = (
 PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set()
 
 # Enum items returned by a callback must stay referenced from Python (Blender keeps pointers).
-_pass_items = [("radiance", "radiance", "Pass to show")]
+_pass_items = [("radiance", "radiance", "Pass to show", 0)]
+
+
+def _pass_names(s) -> list:
+    return report.pass_names(s) or ["radiance"]
 
 
 def _display_pass_items(self, context):
-    from . import results
-    names = results.pass_names(self)
     global _pass_items
-    new = [(n, n, f"Show pass {n}") for n in names] or [("radiance", "radiance", "Pass to show")]
+    new = [(n, n, f"Show pass {n}", i) for i, n in enumerate(_pass_names(self))]
     if new != _pass_items:
         _pass_items = new
     return _pass_items
 
 
-def _display_changed(self, context):
-    from . import display
-    display.refresh(context.scene if context is not None else None)
+def _display_pass_get(self) -> int:
+    names = _pass_names(self)
+    return names.index(self.display_pass_name) if self.display_pass_name in names else 0
 
 
-def _overlay_switch(self, context):
-    from . import overlay
-    overlay.sync(self.show_overlay)
-    _display_changed(self, context)
+def _display_pass_set(self, value: int):
+    names = _pass_names(self)
+    if 0 <= value < len(names):
+        self.display_pass_name = names[value]
+
+
+def _remap(self, context):
+    display.request(self.id_data if isinstance(self.id_data, bpy.types.Scene) else None)
+
+
+def _redraw(self, context):
+    display.tag_redraw(("VIEW_3D",))
 
 
 class PathWarpSettings(bpy.types.PropertyGroup):
@@ -98,34 +118,45 @@ class PathWarpSettings(bpy.types.PropertyGroup):
                                description="Write <pass>.exr, PNG previews and report.json here, "
                                            "replacing the folder's last run as a whole "
                                            "('' = the add-on preference; both empty = nothing)")
-    last_report: StringProperty(name="Last Result", default="", options={"SKIP_SAVE"})
     report_json: StringProperty(name="Report", default="",
                                 description="The last computation's report (JSON), for the panels")
 
     # display
-    show_overlay: BoolProperty(name="Viewport Overlay", default=True, update=_overlay_switch,
+    show_overlay: BoolProperty(name="Viewport Overlay", default=True, update=_redraw,
                                description="Draw the shown pass over the camera frame in camera view")
-    display_pass: EnumProperty(name="Pass", items=_display_pass_items, update=_display_changed,
+    display_pass_name: StringProperty(name="Pass Name", default="", options={"HIDDEN"},
+                                      description="The shown pass, by name (what display_pass stores)")
+    display_pass: EnumProperty(name="Pass", items=_display_pass_items, get=_display_pass_get,
+                               set=_display_pass_set, update=_remap,
                                description="Pass shown in the viewport overlay and its view image")
-    colormap: EnumProperty(name="Colour Map", items=COLORMAPS, default="AUTO", update=_display_changed)
-    range_mode: EnumProperty(name="Range", default="AUTO", update=_display_changed,
+    colormap: EnumProperty(name="Colour Map", items=COLORMAPS, default="AUTO", update=_remap)
+    range_mode: EnumProperty(name="Range", default="AUTO", update=_remap,
                              items=(("AUTO", "Percentile", "Percentile of |value| (symmetric for diverging)"),
                                     ("MANUAL", "Manual", "Fixed maximum |value|")))
     range_percentile: FloatProperty(name="Percentile", default=99.0, min=50.0, max=100.0,
-                                    update=_display_changed)
-    range_max: FloatProperty(name="Max", default=1.0, min=0.0, precision=5, update=_display_changed,
+                                    update=_remap)
+    range_max: FloatProperty(name="Max", default=1.0, min=0.0, precision=5, update=_remap,
                              description="Manual range: ±max (diverging) or [0, max]")
     overlay_opacity: FloatProperty(name="Opacity", default=0.85, min=0.0, max=1.0, subtype="FACTOR",
-                                   update=_display_changed)
-    show_colorbar: BoolProperty(name="Colour Bar", default=True, update=_display_changed)
+                                   update=_redraw)
+    show_colorbar: BoolProperty(name="Colour Bar", default=True, update=_redraw)
+
+    @property
+    def last_report(self) -> str:
+        """The short text of the stored compute: passes, number of warnings, folder."""
+        return report.summary(self)
+
+
+CLASSES = (PathWarpSettings,)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
 
 def register():
-    bpy.utils.register_class(PathWarpSettings)
+    _register_classes()
     bpy.types.Scene.path_warp = PointerProperty(type=PathWarpSettings)
 
 
 def unregister():
     if hasattr(bpy.types.Scene, "path_warp"):
         del bpy.types.Scene.path_warp
-    bpy.utils.unregister_class(PathWarpSettings)
+    _unregister_classes()

@@ -9,12 +9,15 @@ it, and a generated image comes back blank.  With an output folder, :func:`show_
 ``PathWarp <pass>`` an image of source FILE whose file is the run's ``<pass>.exr`` (float32,
 read back bit for bit); without one, :func:`pack` packs the pixels into the .blend as float
 EXR.  Both get a fake user so the file keeps them.  The ``(view)`` images are rebuilt from the
-data images after a file is opened (``ui.display.restore``).
+data images after a file is opened or an undo step is loaded (:func:`.display.restore`).
+
+Only operators (a run's publish step) and the deferred display timer call the functions that
+create or remove datablocks — never an RNA update callback (:mod:`.display`).
 """
 import bpy
 import numpy as np
 
-PREFIX = "PathWarp "
+from .report import IMAGE_PREFIX as PREFIX
 
 
 def image_name(pass_name: str) -> str:

@@ -3,8 +3,9 @@
 Blender's data (``bpy``) is not thread-safe, so the split is strict: the main thread exports the
 scene to a plain-numpy ``core.Scene`` and restores the user's scene *before* the thread starts;
 the thread runs only ``fn(progress, cancel)`` (``core.pipeline.compute`` on that Scene) and
-sends messages; the main thread drains them with :meth:`Job.poll` (from a modal operator's timer,
-or by hand in tests) and creates images and files itself.  No bpy import here.
+sends messages; the main thread drains them with :meth:`Job.poll` (from a modal operator's timer
+through :class:`.job.Runner`, or by hand in tests) and creates images and files itself.  No bpy
+import here.
 
 Messages: ``("progress", (fraction, text))``, ``("done", result)``, ``("cancelled", None)``,
 ``("error", (exception, traceback text))``.

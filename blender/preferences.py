@@ -2,13 +2,14 @@
 
 ``bl_idname`` must be the add-on's module name: ``path_warp_gradient`` when loaded as a legacy
 add-on or in the tests, ``bl_ext.<repository>.path_warp_gradient`` when installed as an
-extension.  It is derived from this module's own package (the root is one level up from ``ui``),
-never hard-coded.
+extension.  It is derived from this module's own package (the root is one level up from
+``blender``), never hard-coded.  Read by the operators (threads, output folder) and drawn by
+Blender's preferences window.
 """
 import bpy
 from bpy.props import IntProperty, StringProperty
 
-ROOT_PACKAGE = __package__.rpartition(".")[0]     # "<root>.ui" -> "<root>"
+ROOT_PACKAGE = __package__.rpartition(".")[0]     # "<root>.blender" -> "<root>"
 
 
 class PathWarpPreferences(bpy.types.AddonPreferences):
@@ -53,9 +54,5 @@ def output_dir(s, context=None) -> str:
     return bpy.path.abspath(d) if d else ""
 
 
-def register():
-    bpy.utils.register_class(PathWarpPreferences)
-
-
-def unregister():
-    bpy.utils.unregister_class(PathWarpPreferences)
+CLASSES = (PathWarpPreferences,)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

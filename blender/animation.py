@@ -1,0 +1,43 @@
+"""What is animated in the file: the f-curves of a datablock and every datablock with animation
+data (issue 3 §4, issue 6 §4).
+
+Used by the exporter (kinks, constant interpolation, drivers: :mod:`..operators.parameter`), the
+scene snapshot (:mod:`..operators.state`) and the property picker (:mod:`..ui.pick_property`).
+"""
+from __future__ import annotations
+
+import bpy
+
+#: the ``bpy.data`` collections whose datablocks can carry animation data that moves the render
+ANIMATED_COLLECTIONS = ("objects", "meshes", "lights", "cameras", "materials", "worlds", "scenes",
+                        "shape_keys", "armatures", "node_groups", "curves")
+
+
+def animated_ids(context=None):
+    """Every datablock (and embedded node tree) with animation data, each once."""
+    seen = set()
+    for name in ANIMATED_COLLECTIONS:
+        for idb in getattr(bpy.data, name):
+            for i in (idb, getattr(idb, "node_tree", None)):
+                if i is not None and i.animation_data is not None and id(i) not in seen:
+                    seen.add(id(i))
+                    yield i
+
+
+def fcurves(idb) -> list:
+    """The f-curves of ``idb``'s action: the legacy ``action.fcurves`` (< 5.0), or the channel bag
+    of the datablock's slot in every strip of a layered action (5.0+)."""
+    ad = idb.animation_data
+    act = ad.action if ad is not None else None
+    if act is None:
+        return []
+    if hasattr(act, "fcurves"):  # legacy API (< 5.0)
+        return list(act.fcurves)
+    out = []
+    slot = getattr(ad, "action_slot", None)
+    for layer in act.layers:
+        for strip in layer.strips:
+            cb = strip.channelbag(slot) if slot is not None else None
+            if cb is not None:
+                out.extend(cb.fcurves)
+    return out
