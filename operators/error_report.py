@@ -82,7 +82,6 @@ class Prepared:
     max_bounces: int
     threads: int | None
     out_dir: str
-    notes: list = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
 
@@ -128,7 +127,7 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
     extra = {"file": bpy.data.filepath, "scene": context.scene.name, "version": bpy.app.version_string,
              "settings": dict(settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
     return Prepared(scene, asked, spps, ref_spp, reference_method.lower(), int(s.seed), int(s.max_bounces),
-                    preferences.threads(s, context), out, [], extra)
+                    preferences.threads(s, context), out, extra)
 
 
 def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
@@ -144,7 +143,6 @@ def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
     rep = er.run(prep.scene, prep.estimators, prep.spps, ref, seed=prep.seed, threads=prep.threads,
                  max_bounces=prep.max_bounces, cancel=cancel,
                  progress=lambda f, m: progress(share + (1 - share) * f, m))
-    rep.notes = list(prep.notes) + rep.notes
     rep.settings["blender"] = prep.extra
     return rep
 
@@ -254,7 +252,7 @@ class PATHWARP_OT_error_report(job.JobOperator, bpy.types.Operator):
     def execute(self, context):
         if self.from_dialog and job.has_event_loop(context):
             return self.start_modal(context)
-        return super().execute(context)
+        return job.JobOperator.execute(self, context)
 
 
 CLASSES = (PATHWARP_OT_error_report,)

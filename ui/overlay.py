@@ -27,7 +27,7 @@ import numpy as np
 from ..blender import colormaps, display
 from . import overlay_math
 
-_state = {"handle": None, "key": None, "tex": None, "bar": None, "size": None}
+_state = {"handle": None, "key": None, "tex": None, "bar": None}
 
 
 def is_active() -> bool:
@@ -44,7 +44,7 @@ def unregister():
     h = _state["handle"]
     if h is not None:
         bpy.types.SpaceView3D.draw_handler_remove(h, "WINDOW")
-    _state.update(handle=None, key=None, tex=None, bar=None, size=None)
+    _state.update(handle=None, key=None, tex=None, bar=None)
 
 
 def _buffer(gpu, a):
@@ -64,7 +64,7 @@ def _textures(gpu, m, opacity):
         _state["tex"] = gpu.types.GPUTexture((W, H), format="RGBA32F", data=_buffer(gpu, rgba))
         bar = colormaps.rgba(colormaps.colorbar(m.mode, 256)[None, :, :], 1.0)
         _state["bar"] = gpu.types.GPUTexture((256, 1), format="RGBA32F", data=_buffer(gpu, bar))
-        _state["key"], _state["size"] = key, (W, H)
+        _state["key"] = key
     return _state["tex"], _state["bar"]
 
 
