@@ -12,9 +12,10 @@ def _modules():
     from .blender import handlers, job, preferences
     from .operators import compute, error_report
     from .ui import overlay, panel, pick_property, properties
-    # dependencies first: the job state and the settings before the operators and panels
-    return (preferences, job, properties, compute, error_report, pick_property, panel, overlay,
-            handlers)
+    # the settings before what reads them; the job last, so that unregistering stops a running
+    # job before anything else goes away
+    return (preferences, properties, compute, error_report, pick_property, panel, overlay,
+            handlers, job)
 
 
 def register():

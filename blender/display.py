@@ -17,11 +17,21 @@ from __future__ import annotations
 
 import bpy
 
+from ..core import estimators as core_estimators
 from . import colormaps, images, report
 
 SHOWN = {}     # scene session_uid -> colormaps.Mapped of the shown pass, with .pass_name
 VERSION = [0]  # bumped on every change, the overlay rebuilds its texture when it moves
 _pending = {}  # scene session_uid -> all passes (True) or the shown one (False), for the timer
+
+
+def default_pass(names) -> str:
+    """The pass shown after a compute (and when the stored choice is not among the passes): the
+    pass of the estimator with the highest ``shown`` in the core's table, else the first."""
+    grads = [e for e in core_estimators.TABLE if e.pass_name in names]
+    if grads:
+        return max(grads, key=lambda e: e.shown).pass_name
+    return names[0] if names else "radiance"
 
 
 def key(scene):

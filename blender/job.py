@@ -29,6 +29,7 @@ queue) is :func:`active`.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -161,22 +162,24 @@ def run_now(spec: JobSpec, context, settings, **args) -> tuple:
         return "ERROR", ("ERROR", "Path Warp: a computation is already running")
     CANCEL.clear()
     _write_state(running=False, kind=spec.kind, fraction=0.0, message="", seconds=0.0, outcome="NONE")
+    t0 = time.perf_counter()
     try:
         prepared = spec.prepare(context, settings, **args)
         result = spec.work(prepared, None, CANCEL.is_set)
         pub = spec.publish(context, settings, prepared, result)
     except Cancelled:
-        return _ended("CANCELLED", ("WARNING", spec.cancelled))
+        return _ended("CANCELLED", ("WARNING", spec.cancelled), t0)
     except (ValueError, OSError) as e:
-        return _ended("ERROR", ("ERROR", _failure_message(spec, e)))
+        return _ended("ERROR", ("ERROR", _failure_message(spec, e)), t0)
     finally:
         CANCEL.clear()
     push_undo(spec.label)
-    return _ended("FINISHED", _finished_message(spec, pub), fraction=1.0)
+    return _ended("FINISHED", _finished_message(spec, pub), t0, fraction=1.0)
 
 
-def _ended(status, message, **values):
-    _write_state(running=False, outcome=status, message=message[1], **values)
+def _ended(status, message, t0, **values):
+    _write_state(running=False, outcome=status, message=message[1],
+                 seconds=time.perf_counter() - t0, **values)
     return status, message
 
 

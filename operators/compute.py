@@ -14,7 +14,8 @@ Issue 3 §5, issue 6 §1, issue 11 §3, DESIGN §1, §5, §8.  The compute is on
    cancel leaves no half-written images or files.
 
 The estimators and their order come from the core's table (``core.estimators.TABLE``); the
-pass shown after a run is the asked estimator's with the highest ``shown``.
+pass shown after a run is the asked estimator's with the highest ``shown``
+(:func:`..blender.display.default_pass`), unless the user's chosen pass is among the new ones.
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ from ..core.report import dumps as report_dumps
 from . import output, parameter
 from .prepare import check_settings, compute_fd_steps, export_run, settings_dict
 
-__all__ = ["SPEC", "prepare", "core_compute", "finish", "start_job", "default_pass"]
+__all__ = ["SPEC", "prepare", "core_compute", "finish", "start_job"]
 
 
 @dataclass
@@ -72,15 +73,6 @@ def core_compute(prep: Prepared, progress=None, cancel=None):
     return pipeline.compute(prep.scene, estimators=prep.estimators, spp=prep.spp, seed=prep.seed,
                             max_bounces=prep.max_bounces, threads=prep.threads,
                             progress=progress, cancel=cancel)
-
-
-def default_pass(names) -> str:
-    """The pass shown after a compute: the asked estimator's pass with the highest ``shown`` in
-    the core's table, else radiance."""
-    grads = [e for e in core_estimators.TABLE if e.pass_name in names]
-    if grads:
-        return max(grads, key=lambda e: e.shown).pass_name
-    return names[0] if names else "radiance"
 
 
 def finish(context, s, prep: Prepared, result) -> job.Published:
@@ -123,7 +115,7 @@ def finish(context, s, prep: Prepared, result) -> job.Published:
     s.report_json = report_dumps(rep)
     names = list(result.passes)
     if not had_results or s.display_pass_name not in names:   # keep the user's choice when it exists
-        s.display_pass_name = default_pass(names)
+        s.display_pass_name = display.default_pass(names)
     warnings += display.refresh(context.scene, all_passes=True)
     show_in_image_editors(context, s.display_pass_name)
     extra["blender"]["seconds"]["images"] = time.perf_counter() - t

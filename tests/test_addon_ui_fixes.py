@@ -43,6 +43,8 @@ def test_the_chosen_pass_survives_a_second_compute():
     assert s.display_pass == "grad_fd"
     s.display_pass = "radiance"
     assert s.display_pass_name == "radiance"
+    s.display_pass_name = ""                  # a file from before the name was stored
+    assert s.display_pass == "grad_fd"        # the run's default, not the first item
 
 
 def test_last_report_is_derived_from_the_report_not_saved(tmp_path):

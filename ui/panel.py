@@ -29,7 +29,7 @@ def draw_button_or_progress(layout, context):
             box.alert = st.outcome == "ERROR"
             label = "Last run failed" if st.outcome == "ERROR" else "Last run cancelled"
             box.label(text=label, icon="ERROR" if st.outcome == "ERROR" else "CANCEL")
-            draw_lines(box, _wrap(st.message), limit=4)
+            draw_lines(box, _wrap(st.message), limit=6, more="")
         return
     row = layout.row(align=True)
     row.progress(factor=float(st.fraction), text=f"{100 * st.fraction:.0f}% {st.message}", type="BAR")
@@ -41,12 +41,12 @@ def _wrap(text, width=60) -> list:
     return textwrap.wrap(str(text), width) or [""]
 
 
-def draw_lines(layout, lines, icon="NONE", limit=MAX_LINES):
+def draw_lines(layout, lines, icon="NONE", limit=MAX_LINES, more=" (see report.json)"):
     col = layout.column(align=True)
     for line in lines[:limit]:
         col.label(text=line, icon=icon)
     if len(lines) > limit:
-        col.label(text=f"… {len(lines) - limit} more (see report.json)")
+        col.label(text=f"… {len(lines) - limit} more{more}")
 
 
 def draw_stats_table(layout, s, highlight=None):

@@ -65,7 +65,8 @@ def _display_pass_items(self, context):
 
 def _display_pass_get(self) -> int:
     names = _pass_names(self)
-    return names.index(self.display_pass_name) if self.display_pass_name in names else 0
+    name = self.display_pass_name
+    return names.index(name if name in names else display.default_pass(names))
 
 
 def _display_pass_set(self, value: int):
