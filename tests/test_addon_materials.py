@@ -203,7 +203,7 @@ CASES = {
 def ours(estimators=("PATHWARP",), spp=OUR_SPP, bounces=0, p0=1.0, name="radiance"):
     res, err = bu.run_operator(p0=p0, spp=spp, estimators=set(estimators), output_dir="", max_bounces=bounces)
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     return images.get_image(name)
 
 
@@ -342,7 +342,7 @@ def test_approximations_are_warned_once_per_material_and_node_and_uvs_are_export
     np.testing.assert_allclose(scene.meshes[0].uv, uv, atol=1e-7)
     res, err = bu.run_operator(p0=1.0, spp=4, estimators={"INTERIOR"}, output_dir="")
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import results
+    from path_warp_gradient.blender import report as results
     assert any("Toon BSDF" in x for x in results.warnings(bpy.context.scene.path_warp))
 
 
