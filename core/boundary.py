@@ -25,8 +25,9 @@ relative to the material behind it is
 Cycles' ray visibility and clipping: only meshes the camera sees have primary silhouettes, only
 shadow casters have shadow edges (and block the light), and "seen by the camera" means between
 the clipping planes with nothing the camera sees in front.  Not covered: visibility between
-bounces (``max_bounces > 0``), lights with area, the moving curve where a clipping plane cuts a
-moving surface, and the shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
+bounces (``max_bounces > 0``), the penumbrae of lights with a size (spheres, disks, area lights,
+sun disks, emitting meshes, the world), the moving curve where a clipping plane cuts a moving
+surface, and the shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
 weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples over length ``Λ``.
 """
 from __future__ import annotations
@@ -210,7 +211,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         L_b = mp.radiance()
         u_b[verts[0].sample] = np.column_stack([mp.sx.d[0], mp.sy.d[0]])
     miss = ~hits.hit
-    L_b[miss] = state.scene.background
+    L_b[miss] = state.lights.background(d_out[miss])
     if cam.turns and miss.any():
         u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
     w = total / n * np.sum((u_e - u_b) * nB, axis=1)
@@ -388,10 +389,10 @@ def boundary_term(job) -> np.ndarray:
         img += primary_boundary(state, settings, stats)
     else:
         job.left_out.append("primary silhouettes: no mesh and no camera moves")
-    lights_move = any(np.any(l.d_position != 0) for l in scene.point_lights) or \
+    lights_move = any(np.any(l.d_position != 0) for l in scene.point_lights + scene.spot_lights) or \
         any(np.any(l.d_direction != 0) for l in scene.sun_lights)
-    if not (scene.point_lights or scene.sun_lights):
-        job.left_out.append("shadow edges: no point or sun light casts shadows")
+    if not state.lights.delta_lights():
+        job.left_out.append("shadow edges: no point or sun light of zero size (spots included) casts hard shadows")
     elif not (moves["meshes"] or lights_move):
         job.left_out.append("shadow edges: no mesh and no light moves")
     else:
@@ -399,8 +400,9 @@ def boundary_term(job) -> np.ndarray:
     if settings.max_bounces > 0:
         job.warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
                             " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
-    if scene.info.get("area_lights"):
-        job.warnings.append(f"lights with a size ({', '.join(scene.info['area_lights'])}) are rendered as points:"
-                            " their penumbrae are not in grad_boundary")
+    sized = state.lights.sized_lights()
+    if sized:
+        job.warnings.append(f"lights with a size ({', '.join(sized)}) are rendered with their size; their"
+                            " penumbrae are not in grad_boundary yet (moving soft shadow edges: fd shows the gap)")
     job.sections["boundary"] = stats
     return img

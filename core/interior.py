@@ -75,10 +75,13 @@ class MaterialPaths:
 def background_terms(state, d_miss):
     """The background seen along ``d_miss`` is fixed to directions: it moves in the image only
     with the camera's rotation, and its measure is ``|dπ/dω| = f_x f_y / cos³θ_c``.  Modelled as
-    points at unit distance that move with the camera centre (``V = Ċ``)."""
+    points at unit distance that move with the camera centre (``V = Ċ``).  Its radiance
+    ``B(ω)`` (the world's colour × strength, or its image) changes with ``p`` only through its
+    strength or colour (``Ḃ``)."""
     cam = state.camera
     X = Dual(cam.C + d_miss, np.broadcast_to(cam.dC, d_miss.shape)[None])
     sx, sy = cam.project_dual(X, PK)
     dpi = cam.dpi_dA_dual(X, Dual(-d_miss), PK)
-    B = np.broadcast_to(state.scene.background, d_miss.shape)
-    return (sx.d[0][:, None] * B, sy.d[0][:, None] * B, B * (dpi.d[0] / dpi.v)[:, None])
+    Bd = state.lights.background_dual(d_miss, PK)
+    B, dB = Bd.v, Bd.tangent(0)
+    return (sx.d[0][:, None] * B, sy.d[0][:, None] * B, B * (dpi.d[0] / dpi.v)[:, None] + dB)

@@ -89,12 +89,15 @@ def radiance_terms(w: TileWork) -> dict:
         L = paths.path_radiance(w.state, w.verts, w.n)
     else:
         L = np.zeros((w.n, 3))
-    L[w.miss] = w.state.scene.background
+    L[w.miss] = w.state.lights.background(w.d[w.miss])
     return {"radiance": (None, None, L)}
 
 
 def _background_moves(state) -> bool:
-    return state.camera.turns and bool(np.any(state.scene.background != 0))
+    """The background seen past the geometry changes in the image: the camera turns, or the
+    world's strength or colour depends on p."""
+    lights = state.lights
+    return (state.camera.turns and len(lights.world) > 0) or lights.background_varies
 
 
 def interior_terms(w: TileWork) -> dict:

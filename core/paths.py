@@ -3,19 +3,26 @@
 Tracing (:func:`trace_paths`, values only): vertex 1 is the camera-ray hit; at every vertex the
 lights are sampled and their shadow rays traced (:meth:`core.lights.LightSet.sample`), and a
 bounce direction is drawn from the BSDF (:meth:`core.bsdf.Closures.sample`, density ``pdf_ω``)
-and traced to the next vertex.  Every random decision and every visibility is taken here, at
-``p0``, and then held fixed.
+and traced to the next vertex.  The lights the bounce meets before that vertex (lights with a
+size; past all geometry, sun disks and the world) become light terms of the vertex it left
+(:meth:`core.lights.LightSet.hits`), and a vertex on an emitting triangle carries the MIS weight
+of its emission.  After the last bounce one more bounce is traced when the scene has anything a
+bounce can meet (as Cycles does: emission found by BSDF sampling pairs with next-event
+estimation by MIS, and emitters not sampled by next-event estimation are found that way); its
+vertices are *terminal*: they only emit.  Every random decision, MIS weight and visibility is
+taken here, at ``p0``, and then held fixed.
 
 Evaluation in material form (:func:`contributions`, DESIGN §3): every vertex is a material
 point (triangle + barycentrics), so the path's measurement is written in area measure,
 
-    C_k = T_1 ⋯ T_{k−1} R(x_k),    T_i = f_i(ω_{i−1}, ω) ⟨n_s,i, ω⟩ |⟨n_f,i+1, ω⟩| / r² / pdf_A,
+    C_k = T_1 ⋯ T_{k−1} (w_k L_e(x_k) + R(x_k)),
+    T_i = f_i(ω_{i−1}, ω) ⟨n_s,i, ω⟩ |⟨n_f,i+1, ω⟩| / r² / pdf_A,
 
 with ``pdf_A = pdf_ω |⟨n_f,i+1, ω⟩| / r²`` evaluated at ``p0`` and held fixed (the sample is
 fixed; only the integrand moves), so ``T_i`` is the usual throughput ``f cos / pdf_ω`` in value
-and carries the derivative of the geometry term.  ``R`` is the reflected direct light of
-next-event estimation (:meth:`core.lights.LightSet.reflected`); vertex 1 adds its emission.
-Emission met after a bounce is not counted (emitters are seen directly only in this core).
+and carries the derivative of the geometry term.  ``R`` is the light terms of the vertex
+(:meth:`core.lights.LightSet.reflected`: next-event estimation and the lights its bounce met),
+``w_k`` the MIS weight of the emission at ``x_k`` (1 at the camera hit).
 """
 from __future__ import annotations
 
@@ -59,8 +66,11 @@ class Vertex:
     sample: np.ndarray      # (M,) index of the image sample each path belongs to
     parent: np.ndarray      # (M,) index into the previous vertex's arrays (None for vertex 1)
     d_in: np.ndarray        # (M,3) direction the vertex was reached along
-    lights: list            # next-event samples here: [(family, LightSamples), …] (core.lights)
+    lights: list            # light terms here: [(family, LightSamples), …] (core.lights): next-event
+                            # samples and the lights the bounce leaving the vertex met
     pdf_w: np.ndarray = None  # (M,) density at p0 of the bounce direction that reached it
+    emission_weight: np.ndarray = None  # (M,) MIS weight of its emission (None: 1, the camera hit)
+    terminal: bool = False  # reached by the bounce after the last: it only emits
 
 
 def camera_hits(state, o, d):
@@ -77,31 +87,58 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
     :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch)."""
     hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
-    lights = state.lights
-    verts = [Vertex(sp, sp.idx, None, d[sp.idx],
-                    lights.sample(sp.x, sp.ng, sp.ns, sp.prim, _at(lights, rand, 0, sp.idx)))]
-    for depth in range(max_bounces):
+    lights, tracer = state.lights, state.tracer
+    verts = [Vertex(sp, sp.idx, None, d[sp.idx], [])]
+    for depth in range(max_bounces + 1):
         v = verts[-1]
         if not len(v.sample):
             break
-        u = rand.bounce(depth)[v.sample]
+        last = depth == max_bounces
+        bounce = not last or lights.hittable
         clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in), labels=Dual(v.sp.bary))
+        v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
+        if not bounce:
+            break
+        u = rand.bounce(depth)[v.sample]
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective)
-        o2 = state.tracer.spawn(v.sp.x[keep], v.sp.ng[keep], v.sp.prim[keep])
-        h2 = state.tracer.intersect(o2, w[keep])
+        o2 = tracer.spawn(v.sp.x[keep], v.sp.ng[keep], v.sp.prim[keep])
+        h2 = tracer.intersect(o2, w[keep])
+        if lights.hittable:
+            v.lights += lights.hits(v.sp.x[keep], v.sp.ns[keep], w[keep], h2.t, keep, pdf[keep])
         sp2 = surface_points(state.geom, o2, w[keep], h2)
         parent = keep[sp2.idx]
-        sample = v.sample[parent]
-        verts.append(Vertex(sp2, sample, parent, w[parent],
-                            lights.sample(sp2.x, sp2.ng, sp2.ns, sp2.prim, _at(lights, rand, depth + 1, sample)),
-                            pdf[parent]))
+        ew = lights.emission_weight(sp2.prim, v.sp.x[parent], v.sp.ns[parent], sp2.x, pdf[parent])
+        if last:                     # the bounce after the last: keep the emitters it found
+            e = np.flatnonzero(lights.emits[sp2.prim]) if lights.emits is not None else np.zeros(0, np.int64)
+            sp2 = SurfacePoints(sp2.idx[e], sp2.prim[e], sp2.x[e], sp2.bary[e], sp2.ng[e], sp2.ns[e])
+            parent, ew = parent[e], ew[e]
+        verts.append(Vertex(sp2, v.sample[parent], parent, w[parent], [], pdf[parent], ew, last))
+        if last:
+            break
+    if verts[-1].terminal and not len(verts[-1].sample):
+        verts.pop()
     return hits, verts
+
+
+def _light_samples(lights, v, clo, u, bounce):
+    """Next-event samples at the vertices that reflect light (a black surface needs none)."""
+    if not len(lights):
+        return []
+    r = np.flatnonzero(clo.reflective)
+    if len(r) == len(v.sample):
+        return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce else None)
+    sp = v.sp
+    out = lights.sample(sp.x[r], sp.ng[r], sp.ns[r], sp.prim[r], None if u is None else u[r],
+                        clo.take(r) if bounce else None)
+    for _, s in out:
+        s.vertex = r[s.vertex]
+    return out
 
 
 def _at(lights, rand, depth, sample):
     """The light-sampling uniforms of the paths ``sample`` at ``depth`` (None: no light needs any)."""
-    return rand.light(depth)[sample] if lights.random_width else None
+    return rand.light(depth, lights.random_width)[sample] if lights.random_width else None
 
 
 def dual_vertices(state, verts, kinds_of):
@@ -117,16 +154,22 @@ def outgoing(state, verts, svs, k, pk):
     return normalize(svs[k - 1].x[verts[k].parent] - svs[k].x)
 
 
-def contributions(state, verts, svs, pk):
-    """``C_k`` (dual, (M_k,3), aligned with vertex k) of every path prefix, NEE at each vertex."""
+def contributions(state, verts, svs, pk, seed=None):
+    """``C_k`` (dual, (M_k,3), aligned with vertex k) of every path prefix: the vertex's weighted
+    emission and its light terms.  ``seed``: the light-vertex slots of the seed's route
+    (:class:`core.lights.SeedSlots`)."""
     shading, lights = state.shading, state.lights
     out, P, prev = [], None, None
     for k, (v, sv) in enumerate(zip(verts, svs)):
-        wo = outgoing(state, verts, svs, k, pk) if shading.uses_wo else None
-        clo = shading.closures(v.sp.prim, sv.ns, sv.ng, wo, pk, labels=sv.labels)
-        R = lights.reflected(v.lights, sv.x, clo, pk)
+        E = shading.emitted(v.sp.prim, pk)
+        if v.emission_weight is not None:
+            E = E * v.emission_weight[:, None]
+        if not v.terminal:
+            wo = outgoing(state, verts, svs, k, pk) if shading.uses_wo else None
+            clo = shading.closures(v.sp.prim, sv.ns, sv.ng, wo, pk, labels=sv.labels)
+            E = E + lights.reflected(v.lights, sv.x, clo, pk, seed)
         if k == 0:
-            C = shading.emitted(v.sp.prim, pk) + R
+            C = E
         else:
             par = v.parent
             w = sv.x - svs[k - 1].x[par]
@@ -136,16 +179,16 @@ def contributions(state, verts, svs, pk):
             pdf_area = v.pdf_w * cos_o.v / r2.v
             T = prev.take(par).eval_cos(w) * (cos_o / r2 * (1.0 / pdf_area)).col()
             P = T if P is None else P[par] * T
-            C = P * R
+            C = P * E
         out.append(C)
-        prev = clo
+        prev = None if v.terminal else clo
     return out
 
 
 def shade(state, prim, x: Dual, ng: Dual, ns: Dual, pk=None, u=None, wo=None, labels=None) -> Dual:
     """``L_e + R`` (M,3) at surface points seen directly (lights sampled at ``x``'s value with
-    the uniforms ``u``), towards ``wo`` (dual; needed by glossy materials), at barycentric
-    ``labels`` (dual; needed by textured ones)."""
+    the uniforms ``u``; next-event estimation alone, no MIS), towards ``wo`` (dual; needed by
+    glossy materials), at barycentric ``labels`` (dual; needed by textured ones)."""
     clo = state.shading.closures(prim, ns, ng, wo, pk, labels=labels)
     samples = state.lights.sample(x.v, ng.v, ns.v, prim, u)
     return state.shading.emitted(prim, pk) + state.lights.reflected(samples, x, clo, pk)

@@ -20,29 +20,51 @@ part is ``⟨∇(h_j∘π), v_1⟩ = ∇h_j · (∂s/∂t1 v1 + ∂s/∂t2 v2)``
 On meshes this equals the interior term exactly (Reynolds; DESIGN §4): a separate route to the
 same number, so their agreement tests both.  What it lacks is the boundary term: the velocity
 that matters on a visibility boundary is the boundary's, not the path's (the seed's preface).
+
+**Light vertices.**  A point sampled on a light with a size (or the light a bounce met) is a path
+vertex ``y`` too (:mod:`core.lights`).  It gets three slots of its own (:func:`light_slots`,
+shared by all light terms: each has one light vertex): its Eulerian motion is the normal part of
+its velocity ``v_n n``, it slides along two directions ``t_1, t_2`` of the light's tangent plane
+(a direction's tangent plane for a sun disk), and ``∇_y·(G v_y) = Σ_j ⟨v_y, t_j⟩ ∂_{t_j} G +
+G ∇·v_y`` is collected per term into the third slot.  ``∇·v_y`` equals the light's ``J̇`` on
+flat lights (area lights, disks, triangles) and on the sphere of directions; on a sphere light
+of radius ``r`` it is ``J̇ − (2/r) v_n``, and the area change ``(2/r) v_n G`` of the normal
+motion (which the seed's flat-face formula does not have) is added to ``∂g/∂p``.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .dual import dot
+from .lights import SeedSlots
 from .paths import contributions, dual_vertices, index_to, to_samples
 
 
 def kinds_for(n_vertices: int):
-    """Tangent kinds of vertex ``i``: the Eulerian ``∂/∂p``, then two slots per vertex."""
+    """Tangent kinds of vertex ``i``: the Eulerian ``∂/∂p``, two slots per vertex, and three
+    slots for the light vertices (:func:`light_slots`), which no path vertex moves along."""
     def kinds(i):
-        return ("eulerian",) + ("none", "none") * i + ("t1", "t2") + ("none", "none") * (n_vertices - 1 - i)
+        return (("eulerian",) + ("none", "none") * i + ("t1", "t2") + ("none", "none") * (n_vertices - 1 - i)
+                + ("none",) * 3)
     return kinds
+
+
+def light_slots(n_vertices: int) -> SeedSlots:
+    """The slots of a light vertex (a sampled point on a light, or the light a bounce met): it
+    slides along the last-but-one two and its divergence ``∇_y·(G v_y)`` lands in the last.  A
+    light term has exactly one light vertex, so all light terms share them."""
+    n = 1 + 2 * n_vertices + 3
+    return SeedSlots(eulerian=0, slide=(n - 3, n - 2), div=n - 1, n=n)
 
 
 def pathwarp_terms(state, verts, n):
     """``(gx, gy, h, warp)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
     ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass)."""
     nv = len(verts)
-    pk = np.zeros(1 + 2 * nv); pk[0] = 1.0
+    seed = light_slots(nv)
+    pk = np.zeros(seed.n); pk[0] = 1.0
     svs = dual_vertices(state, verts, kinds_for(nv))
-    C = contributions(state, verts, svs, pk)
+    C = contributions(state, verts, svs, pk, seed)
     x1 = svs[0].x
     sx, sy = state.camera.project_dual(x1, pk)
     dpi = state.camera.dpi_dA_dual(x1, svs[0].ng, pk)
@@ -55,7 +77,7 @@ def pathwarp_terms(state, verts, n):
     Gv, Gd, div_all = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
     for k, (v, Ck) in enumerate(zip(verts, C)):
         G = Ck * dpi[index_to(verts, k, 0)].col()
-        div = 0.0
+        div = G.d[seed.div]                                          # the light vertices' ∇·(G v_y)
         for i in range(k + 1):
             to_i = index_to(verts, k, i)
             for j in range(2):

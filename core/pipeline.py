@@ -37,6 +37,19 @@ class Result:
     warnings: list = field(default_factory=list)
 
 
+def light_warnings(scene: Scene, names) -> list:
+    """What the gradients leave out about the scene's lights (the radiance has them all)."""
+    out = []
+    gradient = {"PATHWARP", "INTERIOR", "TOTAL", "BOUNDARY"} & set(names)
+    if not gradient:
+        return out
+    hard = [l.name for l in scene.spot_lights if l.spot_blend == 0 and (l.d_spot_size != 0 or np.any(l.d_matrix != 0))]
+    if hard:
+        out.append(f"spot light(s) {', '.join(hard)}: blend 0 gives the cone a hard edge; its motion with p is a"
+                   " boundary term in no estimator but fd")
+    return out
+
+
 def check_estimators(names) -> tuple:
     """The asked estimator names in table order; :class:`SceneError` for unknown ones."""
     names = [str(n).strip().upper() for n in names]
@@ -82,10 +95,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     left_out = []
     if settings.max_bounces > 0 and {"PATHWARP", "INTERIOR", "TOTAL"} & set(names):
         warnings.append("with max_bounces > 0, visibility changes between bounces are in no estimator but fd")
-    if any(np.any(m.emission > 0) for m in scene.materials):
-        warnings.append("emissive meshes are seen directly but do not light other surfaces yet")
-    if np.any(scene.background > 0):
-        warnings.append("the background is seen by camera rays but does not light surfaces")
+    warnings += light_warnings(scene, names)
     if "FD" not in names:
         left_out.append("fd renders: FD not asked")
 
@@ -172,6 +182,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
         "passes": {k: pass_stats(v) for k, v in res.passes.items()},
         "warnings": warnings,
         "left_out": left_out,
+        "lights": state.lights.summary(),
         **job.sections,
         "exporter": scene.info,
     }

@@ -53,22 +53,30 @@ def scene_summary(scene: Scene) -> dict:
         "moving_meshes": [m.name for m in scene.meshes if m.moves],
         "camera_moves": cam.moves,
         "point_lights": len(scene.point_lights),
+        "spot_lights": len(scene.spot_lights),
+        "area_lights": len(scene.area_lights),
         "sun_lights": len(scene.sun_lights),
         "emissive_materials": [m.name for m in scene.materials if np.any(m.emission > 0)],
+        "world": ("environment image" if scene.environment is not None else
+                  "constant" if np.any(scene.background != 0) else "black"),
         "extent": scene.extent,
     }
+
+
+def light_moves(light) -> bool:
+    """Some quantity of ``light`` depends on ``p`` (any of its ``d_*`` fields is non-zero)."""
+    return any(np.any(np.asarray(v) != 0) for k, v in vars(light).items() if k.startswith("d_"))
 
 
 def what_moves(scene: Scene) -> dict:
     """Which parts of the scene depend on ``p`` (DESIGN §8: plan the passes from this)."""
     cam = scene.camera
+    world = bool(np.any(scene.d_background != 0)) or (scene.environment is not None
+                                                       and scene.environment.d_strength != 0)
     return {
         "meshes": [m.name for m in scene.meshes if m.moves],
         "camera": cam.moves,
-        "lights": [l.name for l in scene.point_lights
-                   if np.any(l.d_position != 0) or l.d_power != 0 or np.any(l.d_color != 0)]
-                  + [l.name for l in scene.sun_lights
-                     if np.any(l.d_direction != 0) or l.d_strength != 0 or np.any(l.d_color != 0)],
+        "lights": [l.name for l in scene.lights if light_moves(l)] + (["World"] if world else []),
         "materials": [m.name for m in scene.materials if m.moves],
     }
 

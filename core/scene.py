@@ -15,15 +15,32 @@ Conventions (DESIGN §2):
   ``visible_shadow`` (it casts shadows), ``terminator_offset`` (Cycles' per-object shadow
   terminator geometry offset, 0 = off).
 * The camera sees depths ``clip_start ≤ z ≤ clip_end`` along its axis (Cycles' clipping planes).
-* Point light of power ``P`` W has radiant intensity ``P/(4π)`` W/sr; a sun's ``strength`` is
-  irradiance in W/m² on a surface facing it; ``direction`` is the direction the light travels
-  (Blender's sun local −Z).
+* Lights in Cycles' units (measured against Cycles: tests/test_addon_lights.py):
+
+  - point light of power ``P`` W and radius 0: radiant intensity ``P c/(4π)`` W/sr; with a radius
+    ``r`` it is a sphere (``soft_falloff=False``) or, Cycles' default, a disk of radius ``r``
+    facing the shading point, of radiance ``P c/(4π² r²)`` either way;
+  - spot light: a point light whose emission is scaled by Cycles' cone falloff
+    ``smoothstep((cos∠ − cos(size/2)) / ((1 − cos(size/2))·blend))``, the angle measured in the
+    light's own (possibly non-uniformly scaled) frame ``matrix``;
+  - area light (SQUARE, RECTANGLE, DISK, ELLIPSE) spanned by the world matrix's x and y columns
+    times ``size`` (and ``size_y``), emitting along its −Z on one side only, radiance
+    ``P c/(π A)``, scaled by Cycles' spread falloff when ``spread < π``;
+  - sun: ``strength`` is irradiance in W/m² on a surface facing it; ``direction`` is the
+    direction the light travels (Blender's sun local −Z); with an ``angle`` it is a disk of
+    radiance ``E c/(π sin²(angle/2))`` of that angular diameter.
+
+  ``normalize=False`` is Blender's *Normalize* off (the power is not divided by the light's area).
 * Materials: emitted radiance ``emission`` (colour × strength) plus the BSDF of their flattened
   node tree, ``bsdfs`` (:class:`Bsdf`: Principled, Diffuse, Glossy or Metallic nodes, each with
   the product of the Mix Shader factors above it as ``weight``); without ``bsdfs`` a material is
   diffuse ``albedo/π`` (older scene files).  Image textures (:class:`Texture`) are read at the
   surface point's UV (``Mesh.uv``, per corner) through a :class:`TextureMap` on a BSDF input.
-* ``background`` is the radiance seen by rays that miss everything (it lights nothing).
+  The emission lights the scene from both sides (``emission_sampling`` says which sides
+  next-event estimation samples, as Cycles' material setting; the image does not depend on it).
+* ``background`` is the world's constant radiance (colour × strength): what rays that miss
+  everything see, and a light; ``environment`` (optional) replaces it by an equirectangular
+  image × strength.
 
 :func:`Scene.validate` checks shapes, dtypes and finiteness and names the offending object.
 """
@@ -61,6 +78,7 @@ def physical_memory() -> Optional[int]:
 def image_memory(width: int, height: int) -> int:
     """Bytes the smallest render of a ``width`` × ``height`` image needs (see IMAGE_COPIES)."""
     return IMAGE_COPIES * BYTES_PER_PIXEL * int(width) * int(height)
+EMISSION_SAMPLING = ("AUTO", "NONE", "FRONT", "BACK", "FRONT_BACK")
 
 
 
@@ -276,6 +294,7 @@ class Material:
     d_albedo: np.ndarray = field(default_factory=lambda: np.zeros(3))
     d_emission: np.ndarray = field(default_factory=lambda: np.zeros(3))
     bsdfs: list = field(default_factory=list)
+    emission_sampling: str = "AUTO"   # Cycles' Emission Sampling: which sides NEE samples
 
     def __post_init__(self):
         for k in ("albedo", "emission", "d_albedo", "d_emission"):
@@ -288,9 +307,15 @@ class Material:
             any(b.moves for b in self.bsdfs)
 
 
+LIGHT_FLAGS = ("normalize", "mis", "shadow")
+
+
 @dataclass
 class PointLight:
-    """Isotropic point light: radiant intensity ``power·color/(4π)`` W/sr."""
+    """Point light: radiant intensity ``power·color/(4π)`` W/sr at ``radius`` 0; a sphere or a
+    disk facing the shading point (``soft_falloff``, Cycles' default) of radiance
+    ``power·color/(4π² r²)`` otherwise.  ``mis``: bounces may hit it (multiple importance
+    sampling); ``shadow``: it casts shadows."""
 
     name: str = "Light"
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -299,16 +324,131 @@ class PointLight:
     d_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     d_power: float = 0.0
     d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    radius: float = 0.0
+    d_radius: float = 0.0
+    soft_falloff: bool = True
+    normalize: bool = True
+    mis: bool = True
+    shadow: bool = True
 
     def __post_init__(self):
         for k in ("position", "color", "d_position", "d_color"):
             setattr(self, k, _vec(getattr(self, k)))
-        self.power, self.d_power = float(self.power), float(self.d_power)
+        for k in ("power", "d_power", "radius", "d_radius"):
+            setattr(self, k, float(getattr(self, k)))
+        for k in ("soft_falloff",) + LIGHT_FLAGS:
+            setattr(self, k, bool(getattr(self, k)))
+
+    @property
+    def delta(self) -> bool:
+        """A point (no size): its shadows have hard edges, no bounce can hit it."""
+        return self.radius == 0.0
+
+
+@dataclass
+class SpotLight(PointLight):
+    """A point light (radius, soft falloff as :class:`PointLight`) restricted to a cone:
+    emission × ``smoothstep((cos∠ − cos(spot_size/2)) / ((1 − cos(spot_size/2))·spot_blend))``
+    with ``∠`` the angle between the light's local −Z and the direction to the shading point
+    measured in the light's frame ``matrix`` (the object's world 3×3: rotation × scale, so a
+    non-uniform scale makes an elliptic cone, as in Cycles); a hard edge at ``spot_blend`` 0."""
+
+    name: str = "Spot"
+    matrix: np.ndarray = field(default_factory=lambda: np.eye(3))
+    d_matrix: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    spot_size: float = np.pi / 4
+    spot_blend: float = 0.15
+    d_spot_size: float = 0.0
+    d_spot_blend: float = 0.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.matrix = np.asarray(self.matrix, dtype=np.float64).reshape(3, 3)
+        self.d_matrix = np.asarray(self.d_matrix, dtype=np.float64).reshape(3, 3)
+        for k in ("spot_size", "spot_blend", "d_spot_size", "d_spot_blend"):
+            setattr(self, k, float(getattr(self, k)))
+
+
+AREA_SHAPES = ("SQUARE", "RECTANGLE", "DISK", "ELLIPSE")
+
+
+@dataclass
+class AreaLight:
+    """Blender's area light: the parallelogram ``c + a·e_u + b·e_v`` (``|a|, |b| ≤ ½``, or the
+    inscribed ellipse for DISK and ELLIPSE) with ``e_u = col0·size``, ``e_v = col1·size_y``
+    (``size`` for SQUARE and DISK) of ``matrix_world``, emitting on its −Z side only: radiance
+    ``power·color/(π A)`` with ``A = |e_u||e_v|`` (× π/4 for the ellipses), times Cycles' spread
+    falloff ``max(0, (tan(spread/2) − tan θ) / (tan(spread/2) − spread/2))`` when spread < π."""
+
+    name: str = "Area"
+    matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    d_matrix_world: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
+    shape: str = "SQUARE"
+    size: float = 1.0
+    size_y: float = 1.0
+    d_size: float = 0.0
+    d_size_y: float = 0.0
+    power: float = 100.0
+    d_power: float = 0.0
+    color: np.ndarray = field(default_factory=lambda: np.ones(3))
+    d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    spread: float = np.pi
+    d_spread: float = 0.0
+    normalize: bool = True
+    mis: bool = True
+    shadow: bool = True
+
+    def __post_init__(self):
+        self.matrix_world = np.asarray(self.matrix_world, dtype=np.float64).reshape(4, 4)
+        self.d_matrix_world = np.asarray(self.d_matrix_world, dtype=np.float64).reshape(4, 4)
+        for k in ("color", "d_color"):
+            setattr(self, k, _vec(getattr(self, k)))
+        for k in ("size", "size_y", "d_size", "d_size_y", "power", "d_power", "spread", "d_spread"):
+            setattr(self, k, float(getattr(self, k)))
+        if np.pi < self.spread <= np.pi * (1 + 1e-6):
+            self.spread = np.pi          # π in float32 (Blender's maximum) is a hair above π
+        for k in LIGHT_FLAGS:
+            setattr(self, k, bool(getattr(self, k)))
+        self.shape = str(self.shape)
+
+    @property
+    def ellipse(self) -> bool:
+        return self.shape in ("DISK", "ELLIPSE")
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.matrix_world[:3, 3]
+
+    def extents(self, M=None):
+        """``(e_u, e_v)`` of the light at world matrix ``M`` (default: its own)."""
+        M = self.matrix_world if M is None else M
+        sy = self.size if self.shape in ("SQUARE", "DISK") else self.size_y
+        return M[:3, 0] * self.size, M[:3, 1] * sy
+
+
+@dataclass
+class Environment:
+    """An equirectangular world image (Cycles' Environment Texture, default mapping, linear
+    interpolation): radiance ``strength · image(u, v)`` towards the direction
+    ``(sin θ cos φ, sin θ sin φ, cos θ)``, ``φ = π − 2πu``, ``θ = π(1 − v)``; ``image`` (H, W, 3)
+    is linear RGB with row 0 at ``v`` = 0 (the bottom, as Blender stores pixels)."""
+
+    name: str = "Environment"
+    image: np.ndarray = field(default_factory=lambda: np.ones((1, 1, 3)))
+    strength: float = 1.0
+    d_strength: float = 0.0
+
+    def __post_init__(self):
+        self.image = np.asarray(self.image, dtype=np.float64)
+        if self.image.ndim == 2:
+            self.image = np.repeat(self.image[..., None], 3, axis=2)
+        self.strength, self.d_strength = float(self.strength), float(self.d_strength)
 
 
 @dataclass
 class SunLight:
-    """Distant light travelling along unit ``direction``; irradiance ``strength·color`` W/m²."""
+    """Distant light travelling along unit ``direction``; irradiance ``strength·color`` W/m²
+    (from a disk of angular diameter ``angle``, or a single direction at ``angle`` 0)."""
 
     name: str = "Sun"
     direction: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
@@ -317,11 +457,23 @@ class SunLight:
     d_direction: np.ndarray = field(default_factory=lambda: np.zeros(3))
     d_strength: float = 0.0
     d_color: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    angle: float = 0.0           # angular diameter of the sun's disk (radians)
+    d_angle: float = 0.0
+    normalize: bool = True
+    mis: bool = True
+    shadow: bool = True
 
     def __post_init__(self):
         for k in ("direction", "color", "d_direction", "d_color"):
             setattr(self, k, _vec(getattr(self, k)))
-        self.strength, self.d_strength = float(self.strength), float(self.d_strength)
+        for k in ("strength", "d_strength", "angle", "d_angle"):
+            setattr(self, k, float(getattr(self, k)))
+        for k in LIGHT_FLAGS:
+            setattr(self, k, bool(getattr(self, k)))
+
+    @property
+    def delta(self) -> bool:
+        return self.angle == 0.0
 
 
 @dataclass
@@ -354,9 +506,19 @@ class Scene:
     info: dict = field(default_factory=dict)
     fd_states: Optional[FDStates] = None
     fd_extra: list = field(default_factory=list)    # more FDStates at other steps (fd reference)
+    spot_lights: list = field(default_factory=list)
+    area_lights: list = field(default_factory=list)
+    d_background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    environment: Optional[Environment] = None
 
     def __post_init__(self):
         self.background = _vec(self.background)
+        self.d_background = _vec(self.d_background)
+
+    @property
+    def lights(self) -> list:
+        """Every light object (point, spot, area, sun), for iteration and reports."""
+        return list(self.point_lights) + list(self.spot_lights) + list(self.area_lights) + list(self.sun_lights)
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> "Scene":
@@ -412,19 +574,24 @@ class Scene:
                 raise SceneError(f"image '{t.name}': pixels are not finite (NaN or Inf)")
         for i, mesh in enumerate(self.meshes):
             _validate_mesh(mesh, len(self.materials))
-        for l in self.point_lights:
-            for k in ("position", "color", "d_position", "d_color", "power", "d_power"):
-                if not np.all(np.isfinite(getattr(l, k))):
-                    raise SceneError(f"point light '{l.name}': {k} is not finite")
-            _check_range(f"point light '{l.name}'", "position", l.position)
-        for l in self.sun_lights:
-            for k in ("direction", "color", "d_direction", "d_color", "strength", "d_strength"):
-                if not np.all(np.isfinite(getattr(l, k))):
-                    raise SceneError(f"sun light '{l.name}': {k} is not finite")
-            if abs(np.linalg.norm(l.direction) - 1.0) > 1e-6:
-                raise SceneError(f"sun light '{l.name}': direction must be a unit vector")
-        if not np.all(np.isfinite(self.background)):
-            raise SceneError("background is not finite")
+        for m in self.materials:
+            if m.emission_sampling not in EMISSION_SAMPLING:
+                raise SceneError(f"material '{m.name}': emission_sampling {m.emission_sampling!r} is not one"
+                                 f" of {EMISSION_SAMPLING}")
+        _validate_lights(self)
+        for k in ("background", "d_background"):
+            if not np.all(np.isfinite(getattr(self, k))):
+                raise SceneError(f"{k} is not finite")
+        env = self.environment
+        if env is not None:
+            if not isinstance(env, Environment):
+                raise SceneError(f"environment must be an Environment, got {type(env).__name__}")
+            if env.image.ndim != 3 or env.image.shape[2] != 3 or min(env.image.shape[:2]) < 1:
+                raise SceneError(f"environment '{env.name}': image must have shape (H, W, 3), got {env.image.shape}")
+            if not (np.all(np.isfinite(env.image)) and np.isfinite(env.strength) and np.isfinite(env.d_strength)):
+                raise SceneError(f"environment '{env.name}': image or strength is not finite")
+            if np.any(env.image < 0):
+                raise SceneError(f"environment '{env.name}': image has negative radiance")
         if not np.isfinite(self.p0):
             raise SceneError("p0 is not finite")
         if self.fd_states is not None:
@@ -454,7 +621,7 @@ class Scene:
         """Diagonal of the bounding box of geometry, lights and camera: the scene's length scale."""
         pts = [self.camera.matrix_world[:3, 3][None]] if self.camera is not None else []
         pts += [m.vertices for m in self.meshes if len(m.vertices)]
-        pts += [l.position[None] for l in self.point_lights]
+        pts += [l.position[None] for l in self.point_lights + self.spot_lights + self.area_lights]
         if not pts:
             return 1.0
         p = np.concatenate(pts)
@@ -555,3 +722,48 @@ def _validate_mesh(mesh: Mesh, n_materials: int) -> None:
             raise SceneError(f"{who}: uv must have shape ({len(t)}, 3, 2), got {mesh.uv.shape}")
         if not np.all(np.isfinite(mesh.uv)):
             raise SceneError(f"{who}: uv is not finite")
+
+
+def _finite(who: str, obj, names) -> None:
+    for k in names:
+        if not np.all(np.isfinite(getattr(obj, k))):
+            raise SceneError(f"{who}: {k} is not finite (NaN or Inf)")
+
+
+def _validate_lights(scene: Scene) -> None:
+    """Light parameters: finite, in Blender's ranges, named in the error."""
+    for l in scene.point_lights + scene.spot_lights:
+        who = f"{'spot' if isinstance(l, SpotLight) else 'point'} light '{l.name}'"
+        _finite(who, l, ("position", "color", "d_position", "d_color", "power", "d_power", "radius", "d_radius"))
+        _check_range(who, "position", l.position)
+        if l.radius < 0:
+            raise SceneError(f"{who}: radius must be >= 0, got {l.radius}")
+        if isinstance(l, SpotLight):
+            _finite(who, l, ("matrix", "d_matrix", "spot_size", "spot_blend", "d_spot_size", "d_spot_blend"))
+            if not 0 < l.spot_size <= np.pi:
+                raise SceneError(f"{who}: spot_size must be in (0, π], got {l.spot_size}")
+            if not 0 <= l.spot_blend <= 1:
+                raise SceneError(f"{who}: spot_blend must be in [0, 1], got {l.spot_blend}")
+            if abs(np.linalg.det(l.matrix)) < 1e-300:
+                raise SceneError(f"{who}: matrix is singular (a zero scale)")
+    for l in scene.area_lights:
+        who = f"area light '{l.name}'"
+        _finite(who, l, ("matrix_world", "d_matrix_world", "size", "size_y", "d_size", "d_size_y", "power",
+                         "d_power", "color", "d_color", "spread", "d_spread"))
+        if l.shape not in AREA_SHAPES:
+            raise SceneError(f"{who}: shape {l.shape!r} is not one of {AREA_SHAPES}")
+        _check_range(who, "position", l.position)
+        eu, ev = l.extents()
+        if not (np.linalg.norm(eu) > 0 and np.linalg.norm(ev) > 0):
+            raise SceneError(f"{who}: zero size (size, size_y or the object's scale is 0)")
+        if np.linalg.norm(np.cross(eu, ev)) < 1e-9 * np.linalg.norm(eu) * np.linalg.norm(ev):
+            raise SceneError(f"{who}: its x and y axes are parallel (a degenerate object matrix)")
+        if not 0 < l.spread <= np.pi * (1 + 1e-6):
+            raise SceneError(f"{who}: spread must be in (0, π], got {l.spread}")
+    for l in scene.sun_lights:
+        who = f"sun light '{l.name}'"
+        _finite(who, l, ("direction", "color", "d_direction", "d_color", "strength", "d_strength", "angle", "d_angle"))
+        if abs(np.linalg.norm(l.direction) - 1.0) > 1e-6:
+            raise SceneError(f"{who}: direction must be a unit vector")
+        if not 0 <= l.angle < np.pi:
+            raise SceneError(f"{who}: angle must be in [0, π), got {l.angle}")

@@ -16,6 +16,12 @@ terminator_offset`` (header scalars); and the materials' node-tree BSDFs
 lowest version that holds what it uses (a scene without them stays version 1 or 2), so older
 cores read what they can; files of every version load, missing fields taking their defaults (no
 clipping, no normal derivatives, visible, no terminator offset, diffuse materials, no UVs).
+
+Version 4 adds the lights of issue 9: ``spot/<i>/…`` and ``area/<i>/…`` lists, the new fields of
+point and sun lights (radius, angle, flags: header scalars), ``Material.emission_sampling``,
+``Scene.d_background`` and ``Scene.environment`` (``environment/image`` and a header entry);
+written only when a scene uses them (:func:`file_version`), missing fields taking their defaults
+(no radius, no angle, no environment).
 """
 from __future__ import annotations
 
@@ -28,16 +34,18 @@ from dataclasses import fields
 import numpy as np
 
 from .report import json_default
-from .scene import (Bsdf, Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError, SunLight,
-                    Texture, TextureMap)
+from .scene import (AreaLight, Bsdf, Camera, Environment, FDStates, Material, Mesh, PointLight, Scene, SceneError,
+                    SpotLight, SunLight, Texture, TextureMap)
 
 FORMAT = "path-warp-gradient scene"
-VERSION = 3
-READS = (1, 2, 3)
+VERSION = 4
+READS = (1, 2, 3, 4)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
           ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight),
-          ("texture", "textures", Texture))
+          ("texture", "textures", Texture), ("spot", "spot_lights", SpotLight), ("area", "area_lights", AreaLight))
+#: lists an older core does not know: left out of the header when empty
+_NEW_LISTS = ("spot", "area")
 #: dataclass fields holding lists of dataclasses, stored nested under ``<prefix><field>/<k>/``
 _NESTED = {(Material, "bsdfs"): Bsdf, (Bsdf, "maps"): TextureMap}
 
@@ -83,12 +91,18 @@ def _needs_v3(scene: Scene) -> bool:
 def _pack(scene: Scene, prefix: str, out: dict) -> dict:
     header = {"p0": float(scene.p0), "info": scene.info}
     out[prefix + "background"] = scene.background
+    if np.any(scene.d_background != 0):
+        out[prefix + "d_background"] = scene.d_background
+    if scene.environment is not None:
+        header["environment"] = _dump(scene.environment, f"{prefix}environment/", out)
     if scene.camera is not None:
         s, a = _split(scene.camera)
         header["camera"] = s
         for k, v in a.items():
             out[f"{prefix}camera/{k}"] = v
     for tag, attr, _ in _LISTS:
+        if tag in _NEW_LISTS and not getattr(scene, attr):
+            continue
         header[attr] = [_dump(obj, f"{prefix}{tag}/{i}/", out) for i, obj in enumerate(getattr(scene, attr))]
     return header
 
@@ -120,10 +134,25 @@ def _uses_v3(scene: Scene) -> bool:
                                    or not m.visible_shadow or m.terminator_offset != 0 for m in scene.meshes)
 
 
+_LIGHT_DEFAULTS = {"radius": 0.0, "d_radius": 0.0, "soft_falloff": True, "angle": 0.0, "d_angle": 0.0,
+                   "normalize": True, "mis": True, "shadow": True}
+
+
+def _uses_v4(scene: Scene) -> bool:
+    """Whether ``scene`` uses anything version 4 added (the lights of issue 9, the world light)."""
+    if scene.spot_lights or scene.area_lights or scene.environment is not None or np.any(scene.d_background != 0):
+        return True
+    if any(m.emission_sampling != "AUTO" for m in scene.materials):
+        return True
+    return any(getattr(l, k, v) != v for l in scene.point_lights + scene.sun_lights for k, v in _LIGHT_DEFAULTS.items())
+
+
 def file_version(scene: Scene) -> int:
     """The lowest version that holds everything ``scene`` (with its fd states) uses."""
     states = [scene] + ([scene.fd_states.minus, scene.fd_states.plus] if scene.fd_states else [])
     states += [s for fd in scene.fd_extra for s in (fd.minus, fd.plus)]
+    if any(_uses_v4(s) for s in states):
+        return 4
     if any(_uses_v3(s) for s in states):
         return 3
     return 2 if scene.fd_extra else 1
@@ -140,8 +169,10 @@ def _unpack(header: dict, data, prefix: str) -> Scene:
     lists = {}
     for tag, attr, cls in _LISTS:
         lists[attr] = [_load(cls, s, data, f"{prefix}{tag}/{i}/") for i, s in enumerate(header.get(attr, []))]
+    env = _load(Environment, header["environment"], data, f"{prefix}environment/") if "environment" in header else None
+    d_bg = data[prefix + "d_background"] if prefix + "d_background" in data.files else np.zeros(3)
     return Scene(camera=cam, background=data[prefix + "background"], p0=header["p0"],
-                 info=header.get("info", {}), **lists)
+                 info=header.get("info", {}), d_background=d_bg, environment=env, **lists)
 
 
 # What a damaged file raises somewhere inside numpy / zipfile / zlib / json: a truncated archive

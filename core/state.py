@@ -47,8 +47,8 @@ class SceneState:
         self.geom = Geometry(scene)
         self.tracer = Tracer(self.geom)
         self.camera = PinholeCamera(scene.camera)
-        self.lights = LightSet(scene, self.tracer)
         self.shading = Shading(scene, self.geom)
+        self.lights = LightSet(scene, self.tracer, self.geom, self.shading)
         self.timer.add("build_bvh", t0)
 
     @functools.cached_property

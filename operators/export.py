@@ -29,20 +29,19 @@ every object left out is recorded with the reason, for the report.
   ``d(matrix_world)/dp`` alone (§8: no mesh evaluation per step).
 * Materials: the node tree's BSDF nodes, image textures and emission (:mod:`.materials`);
   textured meshes also export their per-corner UVs; no material → diffuse grey 0.8.
-* Lights: point (radius > 0 rendered as a point, warned) and sun (angle > 0 rendered hard,
-  warned); spot and area lights are left out with a warning.  Power includes ``exposure``.
+* Lights and the world: every Blender light type, the world's Background colour × strength or
+  an Environment Texture, in Cycles' units (:mod:`operators.lights`).
 * Camera: the scene camera, perspective only (anything else is an :class:`ExportError`), with
   its ``clip_start``/``clip_end``.
-* World: a plain Background node gives ``Scene.background`` = colour × strength.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..core import scene as cs
+from . import lights
 from . import materials as mx
 
 DEFAULT_MATERIAL = "PathWarp default grey"
@@ -123,9 +122,12 @@ class RawState:
     meshes: dict = field(default_factory=dict)       # key -> RawMesh
     materials: dict = field(default_factory=dict)    # name -> {"albedo", "emission", "bsdfs"} (.materials)
     images: dict = field(default_factory=dict)       # image name -> {"pixels", "srgb"} (.materials)
-    points: dict = field(default_factory=dict)       # name -> {"position", "power", "color"}
-    suns: dict = field(default_factory=dict)         # name -> {"direction", "strength", "color"}
+    points: dict = field(default_factory=dict)       # name -> {"position", "power", "color", "radius", …}
+    suns: dict = field(default_factory=dict)         # name -> {"direction", "strength", "color", "angle", …}
     background: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    spots: dict = field(default_factory=dict)        # name -> point fields + "matrix", "spot_size", "spot_blend"
+    areas: dict = field(default_factory=dict)        # name -> {"matrix", "shape", "size", "size_y", "spread", …}
+    environment: dict = None                         # {"name", "image", "strength"} or None (.lights)
 
     # -------- the quantities that may depend on p, flattened (for velocities / checks)
     def quantities(self, with_vertices=True) -> dict:
@@ -139,14 +141,7 @@ class RawState:
                     q[f"mesh/{k}/normals"] = m.world_normals()
         for n, d in self.materials.items():
             q.update(mx.material_quantities(n, d))
-        for n, d in self.points.items():
-            q[f"point/{n}/position"] = d["position"]
-            q[f"point/{n}/power"] = np.array([d["power"]])
-            q[f"point/{n}/color"] = d["color"]
-        for n, d in self.suns.items():
-            q[f"sun/{n}/direction"] = d["direction"]
-            q[f"sun/{n}/strength"] = np.array([d["strength"]])
-            q[f"sun/{n}/color"] = d["color"]
+        q.update(lights.quantities(self))
         return q
 
 
@@ -370,30 +365,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
     bscene = depsgraph.scene
     view_layer = depsgraph.view_layer
     state = RawState(p=p, camera=camera_values(bscene, log, depsgraph))
-    # world
-    world = bscene.world
-    if world is not None:
-        wt = world.node_tree
-        bg = None
-        if wt is not None:
-            out = _output_node(wt, "ShaderNodeOutputWorld")
-            if out is not None and out.inputs["Surface"].is_linked:
-                node = out.inputs["Surface"].links[0].from_node
-                if node.bl_idname == "ShaderNodeBackground":
-                    we = world.evaluated_get(depsgraph)
-                    node = we.node_tree.nodes[node.name]
-                    c = _input_value(node, ("Color",), log, f"world {world.name}", "Color", np.zeros(3))
-                    s = _input_value(node, ("Strength",), log, f"world {world.name}", "Strength", 1.0)
-                    bg = np.asarray(c) * float(s)
-                else:
-                    log.warn(f"world '{world.name}': surface is '{node.name}', not a plain Background "
-                             f"node; the background is black", key=("worldnode",))
-                    bg = np.zeros(3)
-            else:
-                bg = np.zeros(3)
-        if bg is None:
-            bg = _rgb(world.color)
-        state.background = bg   # the core warns that it lights nothing
+    lights.gather_world(state, bscene, depsgraph, log, _input_value)
 
     def material_name(m):
         if m is None:
@@ -404,6 +376,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
         if n not in state.materials:
             me = m.evaluated_get(depsgraph) if not m.is_evaluated else m
             state.materials[n] = mx.material_values(me, log, state.images)
+            state.materials[n]["emission_sampling"] = lights.emission_sampling(m)
         return n
 
     override = getattr(view_layer, "material_override", None)
@@ -413,7 +386,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
         orig = obj.original
         if obj.type == "LIGHT":
             key, name = _instance_key(inst)
-            _gather_light(state, obj, orig, name, _matrix(inst.matrix_world), log)
+            lights.gather_light(state, obj, orig, name, _matrix(inst.matrix_world), log)
             continue
         if not isinstance(obj.data, bpy.types.Mesh):
             # curve, text, surface, metaball: their geometry comes again as a mesh instance
@@ -454,32 +427,6 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
     return state
 
 
-def _gather_light(state: RawState, obj, orig, name: str, M: np.ndarray, log: ExportLog):
-    light = obj.data
-    power = float(light.energy) * 2.0 ** float(getattr(light, "exposure", 0.0))
-    color = _rgb(light.color)
-    if getattr(light, "use_nodes", False) and light.node_tree is not None:
-        log.warn(f"light '{name}': light nodes ignored", key=("lnodes", name))
-    if hasattr(light, "use_shadow") and not light.use_shadow:
-        log.warn(f"light '{name}': 'cast shadow' is off in Blender but shadows are traced", key=("lshadow", name))
-    if light.type == "POINT":
-        if light.shadow_soft_size > 0:
-            log.sized_light(name, f"point light '{name}': radius {light.shadow_soft_size:g} > 0 is rendered "
-                                  f"as a point (hard shadows)", key=("radius", name))
-        state.points[name] = {"position": M[:3, 3].copy(), "power": power, "color": color}
-    elif light.type == "SUN":
-        if light.angle > 0:
-            log.sized_light(name, f"sun light '{name}': angle {math.degrees(light.angle):g}° > 0 is rendered "
-                                  f"hard (a single direction)", key=("angle", name))
-        d = -M[:3, 2]
-        d = d / np.linalg.norm(d)
-        state.suns[name] = {"direction": d, "strength": power, "color": color}
-    else:
-        log.warn(f"{light.type.lower()} light '{name}' is not supported yet and is left out",
-                 key=("ltype", name))
-        log.leave_out(name, f"{light.type.lower()} light", "light type not supported by the core")
-
-
 # ---------------------------------------------------------------------------------- build
 def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = None,
                 log: ExportLog | None = None) -> cs.Scene:
@@ -505,6 +452,8 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
     mat_index = {n: i for i, n in enumerate(mat_names)}
     textures, texture_index = mx.core_textures(raw.images)
     materials = [mx.core_material(n, v, d, texture_index) for n, v in raw.materials.items()]
+    for m, v in zip(materials, raw.materials.values()):
+        m.emission_sampling = v.get("emission_sampling", "AUTO")
     meshes = []
     for k, m in raw.meshes.items():
         world = m.world()
@@ -528,19 +477,8 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
                               smooth=m.smooth, d_corner_normals=dcn, uv=m.uv, **m.flags))
     if log is not None:
         _clip_warnings(cam, meshes, log)
-    points = [cs.PointLight(name=n, position=v["position"], power=v["power"], color=v["color"],
-                            d_position=d(f"point/{n}/position", v["position"]),
-                            d_power=float(d(f"point/{n}/power", [0.0])[0]),
-                            d_color=d(f"point/{n}/color", v["color"]))
-              for n, v in raw.points.items()]
-    suns = [cs.SunLight(name=n, direction=v["direction"], strength=v["strength"], color=v["color"],
-                        d_direction=d(f"sun/{n}/direction", v["direction"]),
-                        d_strength=float(d(f"sun/{n}/strength", [0.0])[0]),
-                        d_color=d(f"sun/{n}/color", v["color"]))
-            for n, v in raw.suns.items()]
-    return cs.Scene(camera=cam, meshes=meshes, materials=materials, point_lights=points,
-                    sun_lights=suns, textures=textures, background=raw.background, p0=raw.p,
-                    info=dict(info or {}))
+    return cs.Scene(camera=cam, meshes=meshes, materials=materials, textures=textures, p0=raw.p,
+                    info=dict(info or {}), **lights.build(raw, deriv))
 
 
 def _clip_warnings(cam: cs.Camera, meshes, log: ExportLog):

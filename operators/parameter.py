@@ -480,7 +480,7 @@ def _same_topology(a: RawState, b: RawState):
             raise ExportError(f"object '{ma.name}': topology changes with p (vertices {len(ma.local)} "
                               f"→ {len(mb.local)}, triangles {len(ma.triangles)} → {len(mb.triangles)} "
                               f"between p = {a.p:g} and p = {b.p:g}); velocities are undefined")
-    for attr in ("materials", "points", "suns"):
+    for attr in ("materials", "points", "suns", "spots", "areas"):
         if getattr(a, attr).keys() != getattr(b, attr).keys():
             raise ExportError(f"the set of {attr} changes between p = {a.p:g} and p = {b.p:g}")
 

@@ -35,12 +35,8 @@ def base_scene(res=(64, 48), smooth=False, sun=False, point=True, emission=False
         # (core/terminator.py); the former ob.cycles setting of the same name is dead
     if emission:
         m = bu.diffuse_material("emit", emission=((1.0, 0.6, 0.2), 2.0))
-        m.cycles.emission_sampling = "NONE"
         e = bu.add_plane("Emitter", 0.8, m, (0.8, -0.5, 1.2))
-        e.rotation_euler = (math.radians(70), 0, math.radians(20))
-        # the core's emitters light nothing: keep Cycles' emitter from lighting the floor
-        e.visible_diffuse = False
-        e.visible_glossy = False
+        e.rotation_euler = (math.radians(70), 0, math.radians(20))   # seen directly, and lights the floor
     bu.add_camera()
     if point:
         bu.add_point_light()

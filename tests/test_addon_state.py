@@ -150,11 +150,11 @@ def test_left_out_and_warnings_are_reported(tmp_path):
     rep = json.loads((tmp_path / "report.json").read_text())
     lo = rep["exporter"]["left_out"]
     assert {"name": "Floor", "kind": "mesh", "reason": "disabled in renders (hide_render)"} in lo
-    assert any(x["name"] == "Spot" for x in lo)
+    assert not any(x["name"] == "Spot" for x in lo)           # spot lights are rendered now
     assert any("velocity, flow and divergence passes" in x for x in rep["left_out"])
     w = " ".join(rep["warnings"])
-    assert "radius" in w and "spot light" in w
-    assert "lights with a size (Point)" in w and "penumbrae are not in grad_boundary" in w
+    assert "rendered as a point" not in w                      # a radius is rendered as a radius
+    assert "lights with a size (" in w and "Point" in w and "penumbrae are not in grad_boundary" in w
     assert "grad_boundary" in rep["passes"]
 
 

@@ -119,3 +119,60 @@ def test_cli_renders_a_saved_scene(tmp_path):
     r = subprocess.run([sys.executable, "-m", "core", "render", str(tmp_path / "nope.npz")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "not a readable .npz" in r.stderr
+
+
+def _every_light_scene():
+    from core.scene import AreaLight, Environment, SpotLight
+    s = lit_scene()
+    M = np.eye(4); M[:3, 3] = [0.2, 0.1, 2.0]
+    s.point_lights.append(PointLight("R", [0.4, -0.2, 1.5], 100, radius=0.3, d_radius=0.1, soft_falloff=False))
+    s.spot_lights = [SpotLight("Sp", [0, 0, 2], 200, radius=0.1, matrix=np.diag([1.5, 1, 1]), spot_size=0.9,
+                               spot_blend=0.3, d_spot_size=0.2, mis=False)]
+    s.area_lights = [AreaLight("Ar", M, np.diag([0.1, 0, 0, 0]), shape="ELLIPSE", size=0.5, size_y=0.3,
+                               spread=1.2, d_size=0.05, normalize=False)]
+    s.sun_lights[0].angle, s.sun_lights[0].d_angle = 0.1, 0.01
+    s.materials[1].emission_sampling = "FRONT"
+    s.environment = Environment("env", np.random.default_rng(0).random((4, 8, 3)), strength=2.0, d_strength=0.5)
+    s.d_background = np.array([0.1, 0.2, 0.3])
+    return s
+
+
+def test_npz_round_trip_with_every_light(tmp_path):
+    from core.scenefile import file_version
+    s = _every_light_scene()
+    assert file_version(lit_scene()) == 1 and file_version(s) == 4
+    p = tmp_path / "lights.npz"
+    save_scene(p, s)
+    b = load_scene(p)
+    assert int(np.load(p)["version"]) == 4
+    for a, c in zip(s.lights, b.lights):
+        assert type(a) is type(c) and a.name == c.name
+        for k, v in vars(a).items():
+            np.testing.assert_array_equal(getattr(c, k), v, err_msg=f"{a.name}.{k}")
+    assert b.materials[1].emission_sampling == "FRONT"
+    np.testing.assert_array_equal(b.environment.image, s.environment.image)
+    assert b.environment.d_strength == 0.5
+    np.testing.assert_array_equal(b.d_background, s.d_background)
+    np.testing.assert_array_equal(render_radiance(b, spp=4), render_radiance(s, spp=4))
+
+
+def test_files_written_before_the_new_lights_still_load(tmp_path):
+    """A file of an older core: no spot/area lists, no radius/angle/flags, no emission sampling."""
+    import json
+    s = lit_scene()
+    p = tmp_path / "old.npz"
+    save_scene(p, s)
+    data = dict(np.load(p))
+    header = json.loads(str(data["header"]))
+    for l in header["point_lights"] + header["sun_lights"]:
+        for k in ("radius", "d_radius", "soft_falloff", "angle", "d_angle", "normalize", "mis", "shadow"):
+            l.pop(k, None)
+    for m in header["materials"]:
+        m.pop("emission_sampling", None)
+    data["header"] = np.array(json.dumps(header))
+    data["version"] = np.array(1)
+    np.savez_compressed(p, **data)
+    b = load_scene(p)
+    assert b.point_lights[0].radius == 0.0 and b.sun_lights[0].angle == 0.0 and not b.spot_lights
+    assert b.materials[0].emission_sampling == "AUTO" and b.environment is None
+    np.testing.assert_array_equal(render_radiance(b, spp=4), render_radiance(s, spp=4))

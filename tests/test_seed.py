@@ -14,9 +14,9 @@ from core.paths import shade
 from core.settings import Settings
 from core.pipeline import compute
 from core.state import SceneState
-from core.scene import Camera, Material, Mesh, PointLight, Scene
+from core.scene import AreaLight, Camera, Material, Mesh, PointLight, Scene, SpotLight, SunLight
 from core.surface import surface_vertex
-from scenes import icosphere, lit_grid, with_fd
+from scenes import corner, icosphere, lit_grid, with_fd
 
 
 def corners(V, F):
@@ -333,3 +333,49 @@ def test_radiance_with_bounces_is_brighter_and_deterministic():
     b = render_radiance(st, spp=16, seed=2, threads=1, max_bounces=1)
     np.testing.assert_array_equal(a, b)
     assert a.mean() > 1.05 * render_radiance(st, spp=16, seed=2).mean()
+
+
+# ---------------------------------------------------------------- light vertices (issue 9)
+def _lit_corner(p):
+    """The corner scene (a wall tilting back: material-fixed boundaries) under every light family
+    with a size, each moving or changing size with p, plus an emissive quad and the world."""
+    sc = corner("tilt", p)
+    a = 0.3 + 0.1 * p
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    dR = 0.1 * np.array([[0, 0, 0], [0, -np.sin(a), -np.cos(a)], [0, np.cos(a), -np.sin(a)]])
+    M, dM = np.eye(4), np.zeros((4, 4))
+    M[:3, :3], dM[:3, :3] = R, dR
+    M[:3, 3], dM[:3, 3] = [1.5 + 0.2 * p, -2.5, 3.0], [0.2, 0, 0]
+    M2 = M.copy()
+    M2[:3, 3] = [-1.8, -3.0, 2.5]
+    dM2 = dM.copy()
+    dM2[:3, 3] = 0
+    sc.area_lights = [AreaLight("Rect", M, dM, shape="RECTANGLE", size=1.0 + 0.2 * p, size_y=0.6, d_size=0.2,
+                                power=300),
+                      AreaLight("Ell", M2, dM2, shape="ELLIPSE", size=0.8, size_y=0.5, spread=np.radians(80) + 0.1 * p,
+                                d_spread=0.1, power=200)]
+    sc.point_lights = [PointLight("Soft", [0.5, -2.0, 3.0], 300, radius=0.3 + 0.1 * p, d_radius=0.1,
+                                  d_position=[0.1, 0.2, 0]),
+                       PointLight("Ball", [-0.5, -1.5, 2.0], 200, radius=0.4, soft_falloff=False,
+                                  d_position=[0.2, -0.1, 0.1])]
+    sc.spot_lights = [SpotLight("Spot", [0.0, -4.0, 3.5], 400, radius=0.2, matrix=R, d_matrix=dR,
+                                spot_size=1.2 + 0.1 * p, d_spot_size=0.1, spot_blend=0.3)]
+    d = np.array([0.2, 0.5, -1.0]) / np.linalg.norm([0.2, 0.5, -1.0])
+    sc.sun_lights = [SunLight("Sun", d, 1.0, angle=0.2 + 0.05 * p, d_angle=0.05)]
+    sc.background = np.array([0.05, 0.06, 0.08])
+    q = np.array([[-3, -1, 2.5], [-2, -1, 2.5], [-2, -1.2, 3.3], [-3, -1.2, 3.3]])
+    sc.meshes.append(Mesh("Emitter", q, [[0, 1, 2], [0, 2, 3]], material=np.full(2, len(sc.materials)),
+                          velocity=np.tile([0.1, 0.0, 0.05], (4, 1))))
+    sc.materials.append(Material("emit", albedo=np.zeros(3), emission=np.full(3, 4.0)))
+    return sc
+
+
+@pytest.mark.parametrize("bounces", [0, 1, 2])
+def test_pathwarp_equals_interior_with_light_vertices(bounces):
+    """Every sampled light point is a path vertex: the seed's route moves it with the normal part
+    of its velocity and slides it along the light (seed §3.7), and must equal the material form."""
+    st = SceneState(_lit_corner(0.0))
+    P = render_passes(st, Settings(spp=4, seed=3, max_bounces=bounces), ["grad_interior", "grad_pathwarp"])
+    gi, gp = P["grad_interior"], P["grad_pathwarp"]
+    assert np.abs(gi).max() > 1e-3
+    np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())

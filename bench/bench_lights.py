@@ -1,0 +1,110 @@
+"""Benchmarks of the lights (issue 9), figures quoted in core/lights.py and the README.
+
+1. ``many``: the light-choice rule.  A floor and a box under K lights (half points of radius 0,
+   half area lights), K = 1 … 32: wall seconds and relative RMSE against a 1024-spp render, for
+   "every light at every vertex" and "one light per vertex chosen by power", and the efficiency
+   1/(error² · seconds) (higher is better; equal-time comparison).
+2. ``default``: the default scene (examples/default_scene.py: a cube over a floor, 160×120) with
+   its point light, and with an area light of the same power and position instead, at 64 spp
+   (radiance + every gradient pass the default run makes), diffuse materials; needs bpy.
+
+    python bench/bench_lights.py many
+    python bench/bench_lights.py default
+"""
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def many():
+    import core.lights as L
+    from core.passes import render_radiance
+    from core.scene import AreaLight, Camera, Material, Mesh, PointLight, Scene
+    from core.state import SceneState
+    u = np.linspace(-6, 6, 7)
+    X, Y = np.meshgrid(u, u)
+    V = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    idx = np.arange(49).reshape(7, 7)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    T = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    box = Mesh("Box", np.array([[-0.5, -0.5, 0.7], [0.5, -0.5, 0.7], [0.5, 0.5, 0.7], [-0.5, 0.5, 0.7]]),
+               [[0, 1, 2], [0, 2, 3]], material=[1, 1])
+    m = np.eye(4); m[:3, 3] = [0, -0.5, 7]
+    cam = Camera(resolution_x=64, resolution_y=48, matrix_world=m, lens=28)
+    rows = []
+    for K in (1, 2, 4, 8, 16, 32, 64, 128):
+        rng = np.random.default_rng(K)
+        pts, areas = [], []
+        for i in range(K):
+            pos = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(1.5, 3)])
+            P = 400.0 / K * rng.uniform(0.5, 1.5)
+            if i % 2 == 0:
+                pts.append(PointLight(f"P{i}", pos, P))
+            else:
+                M = np.eye(4); M[:3, 3] = pos
+                areas.append(AreaLight(f"A{i}", M, size=0.6, power=P))
+        sc = Scene(cam, [Mesh("F", V, T), box], [Material(), Material("b", albedo=[0.6, 0.3, 0.2])],
+                   point_lights=pts, area_lights=areas)
+        old = L.EVERY_LIGHT_MAX
+        try:
+            L.EVERY_LIGHT_MAX = 10_000
+            ref = render_radiance(SceneState(sc), spp=1024, seed=99, threads=1)
+            out = {}
+            for mode, lim in (("every", 10_000), ("one", 0)):
+                L.EVERY_LIGHT_MAX = lim
+                st = SceneState(sc)
+                t = time.perf_counter()
+                img = render_radiance(st, spp=16, seed=1, threads=1)
+                dt = time.perf_counter() - t
+                err = np.sqrt(np.mean((img - ref) ** 2)) / np.sqrt(np.mean(ref ** 2))
+                out[mode] = (dt, err, 1 / (err * err * dt))
+        finally:
+            L.EVERY_LIGHT_MAX = old
+        rows.append((K, out))
+        print(f"K={K:3d}  every: {out['every'][0]:.2f} s rel RMSE {out['every'][1]:.4f} eff {out['every'][2]:.0f}   "
+              f"one by power: {out['one'][0]:.2f} s rel RMSE {out['one'][1]:.4f} eff {out['one'][2]:.0f}   "
+              f"ratio one/every {out['one'][2] / out['every'][2]:.2f}", flush=True)
+    return rows
+
+
+def default():
+    import bpy  # noqa: F401
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples"))
+    import default_scene as ds
+    from core.pipeline import compute
+    res = {}
+    for kind in ("point", "area"):
+        sc = ds.build_default_scene()
+        if kind == "area":
+            old = bpy.data.objects["Point"] if "Point" in bpy.data.objects else \
+                next(o for o in sc.objects if o.type == "LIGHT")
+            loc, power = tuple(old.location), old.data.energy
+            bpy.data.objects.remove(old)
+            li = bpy.data.lights.new("Area", "AREA")
+            li.energy, li.size = power, 1.0
+            ob = bpy.data.objects.new("Area", li)
+            sc.collection.objects.link(ob)
+            ob.location = loc
+        s = sc.path_warp
+        s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 64
+        s.estimators = {"INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"}
+        from tests_util_export import export_scene
+        scene = export_scene()
+        best = np.inf
+        for _ in range(2):
+            t = time.perf_counter()
+            compute(scene, estimators=("INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"), spp=64, threads=1)
+            best = min(best, time.perf_counter() - t)
+        res[kind] = best
+        print(f"default scene, {kind} light: {best:.2f} s (64 spp, 1 thread, best of 2)", flush=True)
+    print(f"area / point = {res['area'] / res['point']:.2f}")
+    return res
+
+
+if __name__ == "__main__":
+    which = sys.argv[1] if len(sys.argv) > 1 else "many"
+    {"many": many, "default": default}[which]()
