@@ -148,7 +148,7 @@ def _compare(case, bounces, tmp_path):
     res, err = bu.run_operator(p0=1.0, spp=OUR_SPP, estimators={"INTERIOR"}, output_dir="",
                                max_bounces=bounces)
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     ours = images.get_image("radiance")
     ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP, bounces=bounces,
                                 transparent_bounces=8)
@@ -249,7 +249,7 @@ def test_light_parameter_gradient_matches_cycles_finite_difference(case, tmp_pat
                                spp=GRAD_SPP.get(case, OUR_SPP), estimators={"TOTAL"}, output_dir="",
                                max_bounces=0, **kw)
     assert res == {"FINISHED"}, err
-    from path_warp_gradient.ui import images
+    from path_warp_gradient.blender import images
     total, radiance = images.get_image("grad_total"), images.get_image("radiance")
 
     def set_(v):

@@ -57,13 +57,23 @@ def light_set(scene):
     return LightSet(scene, Tracer(geom), geom, Shading(scene, geom))
 
 
+def with_floor(scene):
+    """``scene`` with the receiving plane z = 0 as its last mesh (the points' triangle: their ray
+    offsets), and the index of its first triangle."""
+    floor = Mesh("Floor", [[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], [[0, 1, 2], [0, 2, 3]])
+    prim = sum(len(m.triangles) for m in scene.meshes)
+    scene.meshes = list(scene.meshes) + [floor]
+    return scene, prim
+
+
 def estimate(scene, pts=X, K=4096, seed=0):
     """E and dE/dp (means over K samples per point, with standard errors) on the plane z = 0."""
+    scene, prim = with_floor(scene)
     ls = light_set(scene)
     x = np.repeat(pts, K, 0)
     n = np.tile(UP, (len(x), 1))
     u = np.random.default_rng(seed).random((len(x), max(ls.random_width, 1)))
-    S = ls.sample(x, n, n, u if ls.random_width else None)
+    S = ls.sample(x, n, n, np.full(len(x), prim), u if ls.random_width else None)
     clo = Closures(Dual(n), Dual(n), None, [(Diffuse, Dual(np.full((len(x), 3), np.pi)))])   # f cos = cos
     R = ls.reflected(S, Dual(x), clo, np.array([1.0]))
     E, dE = R.v[:, 0].reshape(len(pts), K), R.tangent(0)[:, 0].reshape(len(pts), K)
@@ -311,14 +321,14 @@ def _families_scene():
 
 
 def test_drawn_density_equals_the_density_at_the_hit_and_mis_weights_sum_to_one():
-    scene = _families_scene()
+    scene, prim = with_floor(_families_scene())
     ls = light_set(scene)
     assert ls.every and {f.kind for f in ls.families} == {"sphere", "area", "sun_disk", "mesh", "world"}
     rng = np.random.default_rng(1)
     x = rng.uniform([-1.5, -1.5, 0], [1.5, 1.5, 0], (512, 3))
     n = np.tile(UP, (len(x), 1))
     clo = Closures(Dual(n), Dual(n), None, [(Diffuse, Dual(np.full((len(x), 3), 0.8)))])
-    S = ls.sample(x, n, n, rng.random((len(x), ls.random_width)), clo)
+    S = ls.sample(x, n, n, np.full(len(x), prim), rng.random((len(x), ls.random_width)), clo)
     t_far = np.full(len(x), np.inf)
     checked = 0
     for fam, s in S:
