@@ -71,37 +71,47 @@ def many():
     return rows
 
 
-def default():
-    import bpy  # noqa: F401
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples"))
+def default(threads=1, repeat=2):
+    """The default scene with its point light and with an area light (1 m square, the same power
+    and place), diffuse or with the cube a rough metal (Principled, metallic 1, roughness 0.4)."""
+    import bpy
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sys.path.insert(0, os.path.join(root, "examples"))
+    sys.path.insert(0, os.path.join(root, "tests"))
+    import blender_util as bu
     import default_scene as ds
     from core.pipeline import compute
+    est = ("FD", "INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL")
     res = {}
-    for kind in ("point", "area"):
-        sc = ds.build_default_scene()
-        if kind == "area":
-            old = bpy.data.objects["Point"] if "Point" in bpy.data.objects else \
-                next(o for o in sc.objects if o.type == "LIGHT")
-            loc, power = tuple(old.location), old.data.energy
-            bpy.data.objects.remove(old)
-            li = bpy.data.lights.new("Area", "AREA")
-            li.energy, li.size = power, 1.0
-            ob = bpy.data.objects.new("Area", li)
-            sc.collection.objects.link(ob)
-            ob.location = loc
-        s = sc.path_warp
-        s.parameter, s.p0, s.fd_step, s.spp = "FRAME", 10.0, 0.5, 64
-        s.estimators = {"INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"}
-        from tests_util_export import export_scene
-        scene = export_scene()
-        best = np.inf
-        for _ in range(2):
-            t = time.perf_counter()
-            compute(scene, estimators=("INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"), spp=64, threads=1)
-            best = min(best, time.perf_counter() - t)
-        res[kind] = best
-        print(f"default scene, {kind} light: {best:.2f} s (64 spp, 1 thread, best of 2)", flush=True)
-    print(f"area / point = {res['area'] / res['point']:.2f}")
+    for metal in (False, True):
+        for kind in ("point", "area"):
+            sc = ds.build_default_scene()
+            bu.load_addon()
+            old = next(o for o in sc.objects if o.type == "LIGHT")
+            if kind == "area":
+                loc, power = tuple(old.location), old.data.energy
+                bpy.data.objects.remove(old)
+                li = bpy.data.lights.new("Area", "AREA")
+                li.energy, li.size = power, 1.0
+                ob = bpy.data.objects.new("Area", li)
+                sc.collection.objects.link(ob)
+                ob.location = loc
+            if metal:
+                b = bpy.data.objects["Cube"].data.materials[0].node_tree.nodes["Principled BSDF"]
+                b.inputs["Metallic"].default_value = 1.0
+                b.inputs["Roughness"].default_value = 0.4
+            scene, _ = bu.export(parameter="FRAME", p0=10.0, fd_step=0.5, spp=64, estimators=set(est))
+            best = np.inf
+            for _ in range(repeat):
+                t = time.perf_counter()
+                compute(scene, estimators=est, spp=64, threads=threads)
+                best = min(best, time.perf_counter() - t)
+            res[(metal, kind)] = best
+            print(f"default scene, {'rough metal cube' if metal else 'diffuse'}, {kind} light: {best:.2f} s "
+                  f"(every estimator, 64 spp, {threads} thread(s), best of {repeat})", flush=True)
+    for metal in (False, True):
+        print(f"{'rough metal' if metal else 'diffuse'}: area / point = {res[(metal, 'area')] / res[(metal, 'point')]:.2f}")
+    print(f"rough metal + area / diffuse + point = {res[(True, 'area')] / res[(False, 'point')]:.2f}")
     return res
 
 

@@ -681,6 +681,21 @@ class AreaLights:
                       np.stack([vec.dot(self.eu, self.ev), vec.dot(self.ev, self.ev)], 1)], 1)
         self.gram_inv = np.linalg.inv(G)
         self.spreads = self.spread < np.pi - 1e-9
+        # d/dp of the frame, the normal and Cycles' area, per light (duals are built from these)
+        self.dc = self.dM[:, :3, 3]
+        self.deu = self.dM[:, :3, 0] * self.su[:, None] + self.M[:, :3, 0] * self.dsu[:, None]
+        self.dev = self.dM[:, :3, 1] * self.sv[:, None] + self.M[:, :3, 1] * self.dsv[:, None]
+        dcr = np.cross(self.deu, self.ev) + np.cross(self.eu, self.dev)
+        s_ = np.where(vec.dot(cr, self.n) < 0, -1.0, 1.0)[:, None]
+        self.dn = s_ * (dcr - (cr / self.area_geom[:, None]) * vec.dot(cr / self.area_geom[:, None], dcr)[:, None]) \
+            / self.area_geom[:, None]
+        self.jdot = vec.dot(cr, dcr) / self.area_geom ** 2                   # d log|e_u × e_v| / dp
+        c0, c1 = self.M[:, :3, 0], self.M[:, :3, 1]
+        dc0, dc1 = self.dM[:, :3, 0], self.dM[:, :3, 1]
+        self.area_cyc = np.linalg.norm(c0, axis=1) * np.linalg.norm(c1, axis=1) * self.su * self.sv \
+            * np.where(self.ellipse, np.pi / 4, 1.0)
+        self.darea_cyc = self.area_cyc * (vec.dot(c0, dc0) / vec.dot(c0, c0) + vec.dot(c1, dc1) / vec.dot(c1, c1)
+                                          + self.dsu / self.su + self.dsv / self.sv)
 
     def __len__(self):
         return len(self.lights)
@@ -823,21 +838,11 @@ class AreaLights:
         return where(self.spreads[light] & (cos_a.v > 0), att, where(cos_a.v > 0, 1.0, 0.0))
 
     def vertex(self, light, local, x: Dual, pk=None, seed=None) -> LightVertex:
-        M = param(self.M[light], self.dM[light], pk)
-        su = param(self.su[light], self.dsu[light], pk)
-        sv = param(self.sv[light], self.dsv[light], pk)
-        eu = M[:, :3, 0] * su.col()
-        ev = M[:, :3, 1] * sv.col()
-        y = M[:, :3, 3] + eu * Dual(local[:, 0:1]) + ev * Dual(local[:, 1:2])
-        cr = cross(eu, ev)
-        sign = np.where(vec.dot(cr.v, self.n[light]) < 0, -1.0, 1.0)[:, None]
-        n = normalize(cr) * sign
-        # J̇ = d log|e_u × e_v| / dp
-        e_u, e_v = self.eu[light], self.ev[light]
-        de_u = self.dM[light, :3, 0] * self.su[light, None] + self.M[light, :3, 0] * self.dsu[light, None]
-        de_v = self.dM[light, :3, 1] * self.sv[light, None] + self.M[light, :3, 1] * self.dsv[light, None]
-        c0 = np.cross(e_u, e_v)
-        jdot = vec.dot(c0, np.cross(de_u, e_v) + np.cross(e_u, de_v)) / vec.dot(c0, c0)
+        eu = param(self.eu[light], self.deu[light], pk)
+        ev = param(self.ev[light], self.dev[light], pk)
+        y = param(self.c[light], self.dc[light], pk) + eu * Dual(local[:, 0:1]) + ev * Dual(local[:, 1:2])
+        n = param(self.n[light], self.dn[light], pk)
+        jdot = self.jdot[light]
         if seed is None:
             return LightVertex(y, n, jdot)
         y, v, t, _ = _seed_vertex(y, n.v, seed)
@@ -848,15 +853,14 @@ class AreaLights:
         r2 = dot(w, w)
         wi = w / sqrt(r2).col()
         cos_y = -dot(lv.n, wi)
-        M = param(self.M[light], self.dM[light], pk)
-        su = param(self.su[light], self.dsu[light], pk)
-        sv = param(self.sv[light], self.dsv[light], pk)
-        area = sqrt(dot(M[:, :3, 0], M[:, :3, 0])) * sqrt(dot(M[:, :3, 1], M[:, :3, 1])) * su * sv
-        area = area * where(self.ellipse[light], np.pi / 4, 1.0)
         P = param(self.P[light], self.dP[light], pk)
         col = param(self.col[light], self.dcol[light], pk)
-        k = where(self.normalized[light], 1.0 / (np.pi * area), 1.0 / np.pi)
-        Le = col * (P * k * self._spread_att(light, cos_y, pk)).col()
+        k = where(self.normalized[light], 1.0 / (np.pi * param(self.area_cyc[light], self.darea_cyc[light], pk)),
+                  1.0 / np.pi)
+        a = P * k
+        if self.spreads[light].any():
+            a = a * self._spread_att(light, cos_y, pk)
+        Le = col * a.col()
         return wi, Le * (where(cos_y.v > 0, cos_y, 0.0) / r2).col()
 
 

@@ -152,7 +152,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         o = np.ascontiguousarray(np.broadcast_to(cam.C, (len(s), 3)))
         d = cam.ray_directions(s)
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces,
-                                        streams.PathStreams(seed, film.first_sample(tile), len(s)))
+                                        streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp))
         w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1)
         terms = radiance_terms(w)
         t = timer.add("radiance", t)

@@ -56,20 +56,63 @@ def rng(seed: int, stream: int, *keys: int) -> np.random.Generator:
     return np.random.Generator(np.random.Philox(key=_key(seed, stream, keys)))
 
 
+def jitter_grid(spp: int):
+    """The ``nx × ny = spp`` grid of a cell's strata, as square as ``spp`` allows (the film's)."""
+    nx = max(d for d in range(1, int(np.sqrt(spp)) + 1) if spp % d == 0)
+    return nx, spp // nx
+
+
+def stratified(seed: int, stream: int, first: int, count: int, width: int, spp: int, keys=()) -> np.ndarray:
+    """Rows ``first … first+count−1`` of ``stream`` (``width`` uniforms each) stratified over each
+    image cell's ``spp`` samples (sample ``g`` is sample ``g mod spp`` of cell ``g div spp``): the
+    columns in pairs, each pair jittered in the cell's ``nx × ny`` strata, a lone last column in
+    ``spp`` strata, every pair of every cell with its own random permutation of the strata (so
+    the pairs are independent of each other and of the image position, as padded stratified
+    sampling).  Every row is uniform on [0, 1)^width; the mean over a cell's samples of a smooth
+    integrand converges like a stratified one.  Depends on the seed and the global sample index
+    only (not on the work split)."""
+    g = int(first) + np.arange(int(count))
+    if count == 0 or spp <= 1:
+        return uniforms(seed, stream, first, count, width, keys)
+    c0, c1 = int(first) // spp, (int(first) + int(count) - 1) // spp + 1
+    cell, k = g // spp - c0, g % spp
+    nx, ny = jitter_grid(spp)
+    out = np.empty((int(count), int(width)))
+    jit = uniforms(seed, stream, first, count, width, keys)
+    for p, j in enumerate(range(0, width, 2)):
+        order = uniforms(seed, stream, c0 * spp, (c1 - c0) * spp, 1, tuple(keys) + (1_000 + p,)).reshape(c1 - c0, spp)
+        rank = np.argsort(np.argsort(order, axis=1), axis=1)[cell, k]        # the stratum of each sample
+        if j + 1 < width:
+            out[:, j] = (rank % nx + jit[:, j]) / nx
+            out[:, j + 1] = (rank // nx + jit[:, j + 1]) / ny
+        else:
+            out[:, j] = (rank + jit[:, j]) / spp
+    return out
+
+
 @dataclass(frozen=True)
 class PathStreams:
     """The random numbers of a batch of paths: image samples ``first … first+n−1`` of a job.
-    Path ``i`` of the batch gets the same numbers at every depth whatever else happened (CRN)."""
+    Path ``i`` of the batch gets the same numbers at every depth whatever else happened (CRN).
+    With ``spp`` (the samples of each image cell) the camera vertex's light and bounce numbers
+    are stratified over each cell's samples (:func:`stratified`), as the image positions are."""
 
     seed: int
     first: int
     n: int
     stream_base: int = 0        # distinguishes independent path batches (e.g. boundary rays)
+    spp: int = 0                # samples per image cell (0: no stratification)
+
+    def _draw(self, stream, depth, width):
+        keys = (self.stream_base, depth)
+        if depth == 0 and self.spp > 1:
+            return stratified(self.seed, stream, self.first, self.n, width, self.spp, keys)
+        return uniforms(self.seed, stream, self.first, self.n, width, keys)
 
     def bounce(self, depth: int) -> np.ndarray:
         """(n, 3) uniforms of the bounce leaving depth ``depth`` (2 for the direction, 1 lobe)."""
-        return uniforms(self.seed, BOUNCE, self.first, self.n, 3, (self.stream_base, depth))
+        return self._draw(BOUNCE, depth, 3)
 
     def light(self, depth: int, width: int = 3) -> np.ndarray:
         """(n, width) uniforms of next-event estimation at depth ``depth``."""
-        return uniforms(self.seed, LIGHT, self.first, self.n, width, (self.stream_base, depth))
+        return self._draw(LIGHT, depth, width)
