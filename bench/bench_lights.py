@@ -2,7 +2,7 @@
 
 1. ``many``: the light-choice rule.  A floor and a box under K lights (half points of radius 0,
    half area lights), K = 1 … 32: wall seconds and relative RMSE against a 1024-spp render, for
-   "every light at every vertex" and "one light per vertex chosen by power", and the efficiency
+   "every light at every vertex" and "one light per vertex chosen by an irradiance bound", and the efficiency
    1/(error² · seconds) (higher is better; equal-time comparison).
 2. ``default``: the default scene (examples/default_scene.py: a cube over a floor, 160×120) with
    its point light, and with an area light of the same power and position instead, at 64 spp
@@ -36,7 +36,7 @@ def many():
     m = np.eye(4); m[:3, 3] = [0, -0.5, 7]
     cam = Camera(resolution_x=64, resolution_y=48, matrix_world=m, lens=28)
     rows = []
-    for K in (1, 2, 4, 8, 16, 32, 64, 128):
+    for K in (1, 2, 4, 8, 16, 32, 64):
         rng = np.random.default_rng(K)
         pts, areas = [], []
         for i in range(K):
@@ -66,7 +66,7 @@ def many():
             L.EVERY_LIGHT_MAX = old
         rows.append((K, out))
         print(f"K={K:3d}  every: {out['every'][0]:.2f} s rel RMSE {out['every'][1]:.4f} eff {out['every'][2]:.0f}   "
-              f"one by power: {out['one'][0]:.2f} s rel RMSE {out['one'][1]:.4f} eff {out['one'][2]:.0f}   "
+              f"one per vertex: {out['one'][0]:.2f} s rel RMSE {out['one'][1]:.4f} eff {out['one'][2]:.0f}   "
               f"ratio one/every {out['one'][2] / out['every'][2]:.2f}", flush=True)
     return rows
 

@@ -48,13 +48,19 @@ Both strategies are weighted by the power heuristic ``w = p²/(p_light² + p_bsd
 choice), both densities in solid angle at ``p0``; the weights of a direction sum to 1 and are
 held at ``p0`` (DESIGN §3), so the derivative stays unbiased.
 
-**Choosing lights.**  With at most :data:`EVERY_LIGHT_MAX` lights (a mesh's emitting triangles
-count as one light, the world as one) every light is sampled at every vertex, as before —
-delta lights keep exactly their previous noise.  With more, one light per vertex is chosen with
-probability proportional to a power estimate (:meth:`LightSet.selection_weights`), so the cost
-does not grow with the light count.  The threshold was measured (tests/test_lights.py,
-``test_many_lights_choice``; /work/notes/lights): below it, sampling all lights gives lower
-error for the same time.
+**Choosing lights.**  With at most :data:`EVERY_LIGHT_MAX` lights (all the emitting triangles
+count as one light, the world as one) every light is sampled at every vertex, as before: delta
+lights keep their noise (none from the light choice).  With more, one light per vertex is chosen
+with probability proportional to an irradiance bound (:meth:`LightSet.importance`: the light's
+intensity over the distance to its bounding sphere, above the point's horizon; exact for
+unshadowed point lights), so the rays per vertex do not grow with the light count (the bound is
+O(lights) arithmetic per vertex; a light tree would make that logarithmic).  The threshold is a
+measurement (``bench/bench_lights.py many``: a floor and a box under K lights, half points and
+half area lights, 64×48, 16 spp, relative RMSE against 1024 spp): sampling every light gave the
+lower error for the same time at every K measured, 11× at K = 2 to 26× at K = 32 in
+1/(error²·time), while one light per vertex kept the time per sample flat (0.10 s at K = 1,
+0.68 s at K = 32 against 3.0 s) — so every light is sampled up to 32 lights, and above that the
+cost per sample is bounded instead.
 """
 from __future__ import annotations
 
@@ -69,7 +75,8 @@ from .scene import Scene, SpotLight
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: sample every light at every vertex up to this many lights; above, one light chosen per vertex
-EVERY_LIGHT_MAX = 8
+#: (the module docstring has the measurement)
+EVERY_LIGHT_MAX = 32
 #: rows of the (points × lights) importance matrix evaluated at once (bounds its memory)
 _CHUNK = 2048
 #: half-spread below which Cycles normalises the spread falloff by its Taylor form 3/h³
@@ -1460,13 +1467,31 @@ class LightSet:
                 for n in f.names]
 
     def summary(self) -> dict:
-        """For the report: the families, how lights are chosen, which are found by bounces."""
+        """For the report: the families, how lights are chosen, which are found by bounces, and
+        what of the scene's lights is approximated (and why)."""
+        notes = []
+        if self.hittable:
+            notes.append("lights are transparent to rays: a bounce counts every light it passes before the next "
+                         "surface (Cycles stops a path after Transparent Max Bounces lights, 8 by default)")
+        if not self.every:
+            notes.append(f"more than {EVERY_LIGHT_MAX} lights: one light per vertex, chosen by an irradiance bound "
+                         "(Cycles uses a light tree; the expected image is the same, the noise differs)")
+        kinds = {f.kind for f in self.families}
+        if "sphere" in kinds and not np.all(self._family("sphere").soft):
+            notes.append("sphere lights are sampled by a mixture of their cone and their visible cap (noise only)")
+        if self.world.env is not None:
+            notes.append("the environment image is read equirectangular with the default mapping and bilinear "
+                         "interpolation (other projections, mappings and interpolations are warned by the exporter)")
         return {"families": {f.kind: list(f.names) for f in self.families},
                 "choice": ("every light at every vertex" if self.every else
-                           "one light per vertex, chosen by power"),
+                           "one light per vertex, chosen by an irradiance bound"),
                 "every_light_max": EVERY_LIGHT_MAX,
                 "bounces_meet_emission": bool(self.hittable),
-                "mis": "power heuristic between next-event estimation and BSDF sampling"}
+                "mis": "power heuristic between next-event estimation and BSDF sampling",
+                "approximations": notes}
+
+    def _family(self, kind):
+        return next(f for f in self.families if f.kind == kind)
 
 
 def _with_jacobian(c: Dual, lv: LightVertex, pk, seed) -> Dual:

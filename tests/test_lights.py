@@ -16,7 +16,7 @@ import pytest
 from core.bsdf import Closures, Diffuse
 from core.dual import Dual
 from core.geometry import Geometry
-from core.lights import EVERY_LIGHT_MAX, LightSet, power_heuristic, spherical_rectangle
+from core.lights import LightSet, power_heuristic, spherical_rectangle
 from core.passes import render_passes, render_radiance
 from core.scene import (AreaLight, Camera, Environment, Material, Mesh, PointLight, Scene, SceneError, SpotLight,
                         SunLight)
@@ -464,22 +464,19 @@ def test_power_gradient_is_exactly_I_over_P_for_every_family():
     np.testing.assert_allclose(P["grad_pathwarp"], P["radiance"], rtol=1e-9, atol=1e-12)
 
 
-def test_one_light_chosen_by_power_matches_every_light():
+def test_one_light_chosen_per_vertex_matches_every_light(monkeypatch):
+    import core.lights as L
     lights = [PointLight(f"P{i}", [np.cos(i) * 2, np.sin(i) * 2, 1.5 + 0.1 * i], 50.0 + 20 * i, radius=0.1 * (i % 3))
-              for i in range(EVERY_LIGHT_MAX + 4)]
+              for i in range(8)]
     many = floor_scene(point_lights=lights)
+    monkeypatch.setattr(L, "EVERY_LIGHT_MAX", 4)
     st = SceneState(many)
     assert not st.lights.every and st.lights.random_width == 1 + 2
     img = render_radiance(st, spp=256, seed=2)
-    import core.lights as L
-    old = L.EVERY_LIGHT_MAX
-    try:
-        L.EVERY_LIGHT_MAX = 100
-        st_all = SceneState(many)
-        assert st_all.lights.every
-        ref = render_radiance(st_all, spp=64, seed=2)
-    finally:
-        L.EVERY_LIGHT_MAX = old
+    monkeypatch.setattr(L, "EVERY_LIGHT_MAX", 100)
+    st_all = SceneState(many)
+    assert st_all.lights.every
+    ref = render_radiance(st_all, spp=64, seed=2)
     assert abs(img.mean() / ref.mean() - 1) < 0.01
 
 
