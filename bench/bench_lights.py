@@ -71,9 +71,10 @@ def many():
     return rows
 
 
-def default(threads=1, repeat=2):
+def default(threads=1, repeat=3):
     """The default scene with its point light and with an area light (1 m square, the same power
-    and place), diffuse or with the cube a rough metal (Principled, metallic 1, roughness 0.4)."""
+    and place), diffuse or with the cube a rough metal (Principled, metallic 1, roughness 0.4).
+    The four runs are interleaved ``repeat`` times and the best of each kept (a shared machine)."""
     import bpy
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sys.path.insert(0, os.path.join(root, "examples"))
@@ -82,7 +83,7 @@ def default(threads=1, repeat=2):
     import default_scene as ds
     from core.pipeline import compute
     est = ("FD", "INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL")
-    res = {}
+    scenes = {}
     for metal in (False, True):
         for kind in ("point", "area"):
             sc = ds.build_default_scene()
@@ -100,15 +101,17 @@ def default(threads=1, repeat=2):
                 b = bpy.data.objects["Cube"].data.materials[0].node_tree.nodes["Principled BSDF"]
                 b.inputs["Metallic"].default_value = 1.0
                 b.inputs["Roughness"].default_value = 0.4
-            scene, _ = bu.export(parameter="FRAME", p0=10.0, fd_step=0.5, spp=64, estimators=set(est))
-            best = np.inf
-            for _ in range(repeat):
-                t = time.perf_counter()
-                compute(scene, estimators=est, spp=64, threads=threads)
-                best = min(best, time.perf_counter() - t)
-            res[(metal, kind)] = best
-            print(f"default scene, {'rough metal cube' if metal else 'diffuse'}, {kind} light: {best:.2f} s "
-                  f"(every estimator, 64 spp, {threads} thread(s), best of {repeat})", flush=True)
+            scenes[(metal, kind)], _ = bu.export(parameter="FRAME", p0=10.0, fd_step=0.5, spp=64,
+                                                 estimators=set(est))
+    res = {k: np.inf for k in scenes}
+    for _ in range(repeat):
+        for k, scene in scenes.items():
+            t = time.perf_counter()
+            compute(scene, estimators=est, spp=64, threads=threads)
+            res[k] = min(res[k], time.perf_counter() - t)
+    for (metal, kind), best in res.items():
+        print(f"default scene, {'rough metal cube' if metal else 'diffuse'}, {kind} light: {best:.2f} s "
+              f"(every estimator, 64 spp, {threads} thread(s), best of {repeat} interleaved)", flush=True)
     for metal in (False, True):
         print(f"{'rough metal' if metal else 'diffuse'}: area / point = {res[(metal, 'area')] / res[(metal, 'point')]:.2f}")
     print(f"rough metal + area / diffuse + point = {res[(True, 'area')] / res[(False, 'point')]:.2f}")

@@ -1204,6 +1204,9 @@ class LightSet:
         #: a bounce can meet emission (lights with a size, emitting triangles, the world): trace
         #: one after the last vertex too, for MIS and for emitters only bounces find
         mesh_emits = self.mesh is not None and bool(np.any(self.mesh.emits))
+        #: some emission only a bounce can find (emitting triangles next-event estimation does not
+        #: sample, lights without MIS are not hit): the bounce after the last is traced everywhere
+        self.bounce_only = self.mesh is not None and bool(np.any(self.mesh.emits & (self.mesh.sides < 3)))
         #: (T,) which triangles emit (None without geometry): what a bounce after the last keeps
         self.emits = self.mesh.emits if self.mesh is not None else None
         self.hittable = mesh_emits or any((not f.delta) and bool(np.any(f.mis))
@@ -1287,7 +1290,7 @@ class LightSet:
 
     # ------------------------------------------------------------------ next-event estimation
     def sample(self, x: np.ndarray, ng: np.ndarray, ns: np.ndarray, prim: np.ndarray, u=None,
-               closures=None) -> list:
+               closures=None, mis=None) -> list:
         """``[(family, LightSamples), …]`` for shading points ``x`` on triangles ``prim`` with
         normals ``ng``, ``ns`` oriented towards the viewer, from uniforms ``u`` (M, random_width):
         every light once per point (or one light chosen per point, see the module docstring),
@@ -1298,7 +1301,8 @@ class LightSet:
         offset, :mod:`core.terminator`) and stop short of the light point by
         :meth:`core.tracer.Tracer.end_margin` (and, for an emitting triangle, by its own spawn
         offset: it is geometry).  With ``closures`` (the BSDF at the points, values) a bounce is
-        traced from these points, and the samples of lights it can hit carry their MIS weight."""
+        traced from these points (from those of the mask ``mis`` (M,) if given), and the
+        samples of lights it can hit carry their MIS weight."""
         M = len(x)
         groups = []                                  # (fam, vertex, light, uniforms)
         if self.every:
@@ -1356,9 +1360,9 @@ class LightSet:
             if not fam.delta:
                 weight = np.ones(len(j))
                 if closures is not None and len(j):
-                    mis = fam.mis[li[j]]
+                    on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vi[j]]
                     pb = closures.take(vi[j]).pdf(d.wi[j])
-                    weight = np.where(mis, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
+                    weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
             out.append((fam, LightSamples(vi[j], li[j], d.pdf[j] * ps, weight,
                                           None if d.local is None else d.local[j])))
         return out

@@ -94,14 +94,22 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
         if not len(v.sample):
             break
         last = depth == max_bounces
-        bounce = not last or lights.hittable
         clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in), labels=Dual(v.sp.bary))
+        # where the bounce after the last is traced: everywhere an emitter only bounces find
+        # exists, else only at glossy points (at diffuse ones MIS buys little against the
+        # light's own sampling: next-event estimation takes weight 1 there)
+        if not last:
+            bounce = np.ones(len(v.sample), bool)
+        elif not lights.hittable:
+            bounce = np.zeros(len(v.sample), bool)
+        else:
+            bounce = np.ones(len(v.sample), bool) if lights.bounce_only else ~_diffuse_only(clo)
         v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
-        if not bounce:
+        if not bounce.any():
             break
         u = rand.bounce(depth)[v.sample]
         w, pdf = clo.sample(u)
-        keep = np.flatnonzero((pdf > 0) & clo.reflective)
+        keep = np.flatnonzero((pdf > 0) & clo.reflective & bounce)
         o2 = tracer.spawn(v.sp.x[keep], v.sp.ng[keep], v.sp.prim[keep])
         h2 = tracer.intersect(o2, w[keep])
         if lights.hittable:
@@ -122,17 +130,33 @@ def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
 
 
 def _light_samples(lights, v, clo, u, bounce):
-    """Next-event samples at the vertices that reflect light (a black surface needs none)."""
+    """Next-event samples at the vertices that reflect light (a black surface needs none), with
+    MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
     if not len(lights):
         return []
     r = np.flatnonzero(clo.reflective)
     if len(r) == len(v.sample):
-        return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce else None)
+        return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce.any() else None, bounce)
     sp = v.sp
     out = lights.sample(sp.x[r], sp.ng[r], sp.ns[r], sp.prim[r], None if u is None else u[r],
-                        clo.take(r) if bounce else None)
+                        clo.take(r) if bounce[r].any() else None, bounce[r])
     for _, s in out:
         s.vertex = r[s.vertex]
+    return out
+
+
+def _diffuse_only(clo) -> np.ndarray:
+    """(M,) True where every lobe with a non-zero weight is diffuse (Lambert, Oren–Nayar)."""
+    from .bsdf import Lambert, OrenNayar
+    out = np.ones(len(clo), bool)
+    for lobe, W in clo.lobes:
+        if isinstance(lobe, (Lambert, OrenNayar)):
+            continue
+        nz = np.any(W.v > 0, axis=1)
+        if lobe.idx is None:
+            out &= ~nz
+        else:
+            out[lobe.idx] &= ~nz
     return out
 
 

@@ -59,7 +59,6 @@ class ExportLog:
     def __init__(self):
         self.warnings: list[str] = []
         self.left_out: list[dict] = []
-        self.area_lights: list[str] = []      # lights with a size, rendered as points
         self._seen: set = set()
 
     def warn(self, msg: str, key=None):
@@ -67,12 +66,6 @@ class ExportLog:
         if key not in self._seen:
             self._seen.add(key)
             self.warnings.append(msg)
-
-    def sized_light(self, name: str, msg: str, key):
-        """A light with a size (radius, angle) that the core renders as a point or a direction."""
-        self.warn(msg, key=key)
-        if name not in self.area_lights:
-            self.area_lights.append(name)
 
     def leave_out(self, name: str, kind: str, reason: str):
         item = {"name": name, "kind": kind, "reason": reason}

@@ -157,7 +157,6 @@ def export_run(context, s, fd_steps, cancel=None) -> tuple:
     seconds["export"] = time.perf_counter() - t_export
     scene.info["warnings"] = list(log.warnings)
     scene.info["left_out"] = list(log.left_out)
-    scene.info["area_lights"] = list(log.area_lights)
     scene.validate()
     _check(cancel)
     return scene, seconds

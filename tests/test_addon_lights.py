@@ -84,6 +84,15 @@ def _area(shape, scale=(1.0, 1.0, 1.0), **props):
     return build
 
 
+def _units(**kw):
+    """Colour, exposure, Normalize off, a non-uniform scale, colour temperature."""
+    floor_scene(**kw)
+    light("AREA", (0.5, -0.4, 1.8), rotation=(0.2, -0.1, 0.3), scale=(0.6, 1.8, 1.0), energy=25.0,
+          shape="RECTANGLE", size=1.0, size_y=0.7, color=(1.0, 0.5, 0.25), exposure=1.5, normalize=False)
+    light("POINT", (-0.8, 0.2, 1.6), energy=120.0, shadow_soft_size=0.2, use_temperature=True,
+          temperature=3200.0, name="Warm")
+
+
 def _sun_angle(**kw):
     floor_scene(**kw)
     light("SUN", rotation=(math.radians(40), math.radians(15), 0.4), energy=2.5, angle=math.radians(12))
@@ -135,6 +144,7 @@ CASES = {
     "area_square_spread": _area("SQUARE", size=1.0, spread=math.radians(50)),
     "area_disk_spread": _area("DISK", size=1.2, spread=math.radians(80)),
     "sun_angle": _sun_angle,
+    "units_exposure_normalize_temperature": _units,
     "mesh_emitter": _mesh_emitter,
     "world_constant": _world,
     "world_environment": _world_env,
@@ -273,3 +283,18 @@ def test_light_parameter_gradient_matches_cycles_finite_difference(case, tmp_pat
     if case == "area_power":           # dI/dP = I/P exactly
         np.testing.assert_allclose(total * v0, radiance, rtol=1e-5, atol=1e-6 * np.abs(radiance).max())
     assert rel < GRAD_TOL[case], f"{case}: grad_total differs from Cycles' fd by {100 * rel:.2f}% (8x8 blocks)"
+
+
+def test_unmodelled_light_settings_are_warned_by_name():
+    floor_scene(box=False)
+    ob = light("POINT", (0.5, -0.5, 2.0), energy=100.0, name="Lamp")
+    ob.visible_camera = True
+    ob.data.diffuse_factor = 0.5
+    ob.data.use_custom_distance = True
+    sp = light("SPOT", (0.0, 0.0, 2.0), energy=100.0, name="Cone")
+    sp.data.use_square = True
+    scene, log = bu.export(parameter="FRAME", p0=1.0, estimators={"INTERIOR"})
+    w = " ".join(log.warnings)
+    assert "light 'Lamp': visible to camera rays" in w and "light 'Lamp': Diffuse factor 0.5" in w
+    assert "light 'Lamp': custom cut-off distance" in w and "spot light 'Cone': square cone" in w
+    assert [l.name for l in scene.lights] == ["Lamp", "Cone"] and not log.left_out

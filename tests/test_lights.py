@@ -434,9 +434,9 @@ def test_mis_bounces_alone_and_next_event_alone_agree():
     M = np.eye(4)
     M[:3, 3] = [0.3, 0.2, 1.4]
     imgs = {}
-    for mis in (True, False):
+    for mis in (True, False):       # one bounce: MIS at the camera vertex, whose bounce continues
         sc = floor_scene(area_lights=[AreaLight("A", M, size=2.0, power=300, mis=mis)])
-        imgs[mis] = render_radiance(sc, spp=256, seed=4)
+        imgs[mis] = render_radiance(sc, spp=256, seed=4, max_bounces=1)
     rel = np.abs(imgs[True].mean() / imgs[False].mean() - 1)
     assert rel < 0.005, rel
     # emissive quad: only bounces find it (emission_sampling NONE) vs both
