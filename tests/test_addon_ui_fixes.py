@@ -158,13 +158,12 @@ def test_display_changes_create_no_datablock_in_the_update_callback():
 
 
 def warnings_scene():
-    """The test scene with two things the run warns about: a point light with a radius and an
-    emissive mesh (both rendered only partly, each a warning)."""
+    """The test scene with two things the run warns about: a point light's Diffuse factor and its
+    custom cut-off distance (settings the core does not model, each a warning)."""
     sc, ob = build()
-    bpy.data.objects["Point"].data.shadow_soft_size = 0.25
-    glow = bu.add_plane("Glow", size=0.5, location=(2.0, 2.0, 0.01),
-                        mat=bu.diffuse_material("GlowMat", emission=((1, 1, 1), 2.0)))
-    assert glow
+    lamp = bpy.data.objects["Point"].data
+    lamp.diffuse_factor = 0.5
+    lamp.use_custom_distance = True
     return sc, ob
 
 
