@@ -56,7 +56,6 @@ from . import pipeline
 from .fd import fd_gradient
 from .report import clean, json_default
 from .scene import FDStates, Scene, SceneError
-from .settings import settings_of
 from .streams import REFERENCE_SEED_OFFSET
 
 ROW_KEYS = ("estimator", "spp", "seconds", "rmse", "rel_rmse", "bias")   # the panel's 6 columns

@@ -218,16 +218,6 @@ def _input_value(node, names, log: ExportLog, mat_name: str, what: str, default)
         return float(v)
 
 
-def _output_node(tree, kind):
-    outs = [n for n in tree.nodes if n.bl_idname == kind]
-    if not outs:
-        return None
-    for n in outs:
-        if getattr(n, "is_active_output", False) and getattr(n, "target", "ALL") in ("ALL", "CYCLES"):
-            return n
-    return outs[0]
-
-
 # ---------------------------------------------------------------------------------- meshes
 def _mesh_arrays(me):
     """Vertices, loop triangles, corner normals and smooth flags via ``foreach_get`` (vectorised)."""

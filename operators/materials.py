@@ -27,7 +27,6 @@ Mapping node through the texture's ``uv_matrix``).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

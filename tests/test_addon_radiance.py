@@ -8,7 +8,6 @@ difference averages out.  Cases: camera shift, each sensor fit with non-square r
 non-square pixels, sun, emission, smooth shading.
 """
 import math
-import os
 
 import numpy as np
 import pytest

@@ -8,9 +8,7 @@ renders", issue 10 item 6), through real bpy against Cycles.
 * a collection instance whose source objects are hidden in the viewport;
 * the active view layer is the one exported, with the other layers' settings untouched.
 """
-import json
 
-import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy", reason="add-on tests need Blender's bpy module")

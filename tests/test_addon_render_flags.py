@@ -8,7 +8,6 @@ terminator, issue 10 item 6 render flags):
   about by object name.
 """
 import json
-import math
 
 import numpy as np
 import pytest

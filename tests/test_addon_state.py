@@ -2,7 +2,6 @@
 success, error, cancel and bad settings — through the real operator.  Also the bpy-side outputs:
 image datablocks, EXR + report files, registration names."""
 import json
-import math
 import os
 
 import numpy as np

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from core import microfacet as mf
-from core.bsdf import Closures, Diffuse, Lambert, Microfacet, OrenNayar
+from core.bsdf import Closures, Lambert, Microfacet, OrenNayar
 from core.dual import Dual
 from core.scene import Bsdf, Camera, Material, Mesh, Scene
 from core.state import SceneState

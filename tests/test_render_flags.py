@@ -11,7 +11,7 @@ from core.state import SceneState
 from core.scene import Camera, FDStates, Material, Mesh, PointLight, Scene, SceneError
 from core.scenefile import file_version, load_scene, save_scene
 from core import terminator
-from scenes import icosphere, smooth_wave, vertex_normals
+from scenes import icosphere, smooth_wave
 
 
 # ---------------------------------------------------------------- ∂n/∂p of smooth normals
