@@ -228,7 +228,7 @@ class Microfacet(Lobe):
         a2 = a * a
         ch = np.clip(vec.dot(ns, h), 0.0, 1.0)
         if self.dist == "GGX":
-            cv = np.maximum(vec.dot(ns, wo), 1e-300)
+            cv = np.maximum(vec.dot(ns, wo), 1e-150)      # c² stays a normal float in Λ
             G1 = 1.0 / (1.0 + mf.ggx_lambda(a2, cv).v)
             return G1 * mf.ggx_D(a2, ch).v * np.maximum(vec.dot(wo, h), 0.0) / cv
         if self.dist == "BECKMANN":
