@@ -325,6 +325,9 @@ def camera_values(bscene, log: ExportLog, depsgraph=None) -> dict:
         log.warn(f"camera '{cam_obj.name}': depth of field ignored (pinhole)", key=("dof",))
     r = bscene.render
     pct = r.resolution_percentage / 100.0
+    if r.use_motion_blur:
+        log.warn("motion blur ignored: the images are of the instant p0 (Cycles would blur over the "
+                 "shutter)", key=("motion_blur",))
     if r.use_border:
         log.warn("render region (border) ignored: the whole frame is rendered", key=("border",))
     return {"name": cam_obj.name, "lens": float(cam.lens), "sensor_width": float(cam.sensor_width),

@@ -669,13 +669,18 @@ def check_fd_resolved(raw0: RawState, deriv: dict, minus: RawState, plus: RawSta
 def fd_zero_warning(result, fd_step: float):
     """``grad_fd`` exactly 0 everywhere although something moves with ``p``: with common random
     numbers no sample changed between ``p0 ± h`` (edges moved far less than a pixel), a silent
-    zero the user must hear about.  Returns the warning or ``None``."""
+    zero the user must hear about — or nothing is lit at all (a black image), which it says
+    instead.  Returns the warning or ``None``."""
     g = result.passes.get("grad_fd")
     moves = result.report.get("depends_on_p", {})
     what = [f"mesh '{m}'" for m in moves.get("meshes", [])] + (["the camera"] if moves.get("camera") else []) \
         + [f"light '{n}'" for n in moves.get("lights", [])] + [f"material '{n}'" for n in moves.get("materials", [])]
     if g is None or np.any(g != 0) or not what:
         return None
+    rad = result.passes.get("radiance")
+    if rad is not None and not np.any(rad != 0):
+        return ("the image is black (no light reaches the camera: no light, or none with power, and a "
+                "black world), so every gradient is 0; add a light or a world colour")
     return (f"grad_fd is exactly 0 everywhere although {', '.join(what[:3])} moves with p: over p0 ± "
             f"{fd_step:g} no sample saw a change (edges move far less than a pixel); use a larger FD Step")
 

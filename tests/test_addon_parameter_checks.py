@@ -210,3 +210,18 @@ def test_out_of_range_and_wrong_type_are_one_clear_error(settings, needle):
     assert res == {"CANCELLED"}
     assert "Traceback" not in err and needle in err, err
     assert state_of(sc, ob) == before
+
+
+def test_a_black_image_is_named_as_such_not_as_a_too_small_step():
+    """No light and a black world: grad_fd is 0 because nothing is lit, and the warning says so
+    (not "use a larger FD Step"); motion blur, which Cycles would apply, is warned about."""
+    sc, ob = build()
+    for o in [o for o in sc.objects if o.type == "LIGHT"]:
+        bpy.data.objects.remove(o)
+    sc.render.use_motion_blur = True
+    res, err = bu.run_operator(parameter="FRAME", p0=1.0, fd_step=0.1, spp=2, estimators={"FD"}, output_dir="")
+    assert res == {"FINISHED"}, err
+    w = json.loads(sc.path_warp.report_json)["warnings"]
+    assert any(x.startswith("the image is black (no light reaches the camera") for x in w), w
+    assert not any("use a larger FD Step" in x for x in w), w
+    assert any(x.startswith("motion blur ignored") for x in w), w
