@@ -160,7 +160,14 @@ def test_files_exist_and_agree(square_x_report, tmp_path):
     assert doc["plot"] == (None if importlib.util.find_spec("matplotlib") is None else "error_report.png")
     assert doc["settings"]["estimators"] == ["FD", "INTERIOR"]
     assert list(rep.panel_rows()[0]) == list(er.ROW_KEYS)
-    sp = doc["equal_error_speedup"]["INTERIOR"]
+    # the file's speed-ups are those of its own rows (wall seconds: on a loaded machine a series
+    # may not be monotonic enough to give one, so the claim below counts work, not seconds)
+    again = er.summarize_speedups(er.equal_error_speedups(doc["rows"]))
+    assert sorted(doc["equal_error_speedup"]) == sorted(again)
+    for e, v in again.items():
+        assert doc["equal_error_speedup"][e]["speedup"] == pytest.approx(v["speedup"], rel=1e-12)
+    by_work = [dict(r, seconds=float(r["spp"])) for r in doc["rows"]]
+    sp = er.summarize_speedups(er.equal_error_speedups(by_work))["INTERIOR"]
     assert sp["baseline"] == "FD" and sp["speedup"] > 1     # interior beats fd on this scene
 
 
