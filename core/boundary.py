@@ -108,14 +108,22 @@ def _seen_from_camera(state, x, f0, f1):
 
 def _first_hit_past(tracer, o, d, f0, f1, which="all"):
     """Closest hits from points ``o`` on an edge along ``d``, skipping the edge's own faces
-    ``f0``/``f1`` (met at ``t ≈ 0`` whatever the angle): each such hit is passed by its face's
-    local offset and the ray traced on (at most twice).  ``t`` is measured from ``o``."""
+    ``f0``/``f1``: a line through a point of a face's edge meets the face's plane there only,
+    so any later hit on them is float32 noise of a grazing ray.  Each such hit is passed by the
+    distance along ``d`` that takes the ray its face's local offset off the face's plane,
+    ``δ_f / |⟨d, n_f⟩|`` (``δ_f`` is a normal offset; at a silhouette ``|⟨d, n_f⟩|`` is small), but
+    no further than the face's longest edge (the ray has left the face by then), and the ray
+    traced on (at most twice).  ``t`` is measured from ``o``."""
     h = tracer.intersect(o, d, which=which)
     for _ in range(2):
         own = np.flatnonzero(h.hit & ((h.prim == f0) | (h.prim == f1)))
         if not len(own):
             break
-        t0 = h.t[own] + tracer.face_offset[h.prim[own]]
+        pf = h.prim[own]
+        a, b, c = (tracer.geom.vertices[tracer.geom.triangles[pf, i]] for i in range(3))
+        size = np.sqrt(np.maximum.reduce([np.sum((b - a) ** 2, 1), np.sum((c - b) ** 2, 1), np.sum((a - c) ** 2, 1)]))
+        cos = np.abs(np.sum(d[own] * tracer.geom.face_normal[pf], axis=1))
+        t0 = h.t[own] + np.minimum(tracer.face_offset[pf] / np.maximum(cos, 1e-300), size) + tracer.face_offset[pf]
         h2 = tracer.intersect(o[own] + t0[:, None] * d[own], d[own], which=which)
         h.prim[own] = h2.prim
         h.t[own] = h2.t + t0

@@ -148,3 +148,69 @@ def test_huge_and_zero_velocities_give_finite_passes():
     r = compute(s, estimators=("TOTAL", "PATHWARP"), spp=2)
     for name, img in r.passes.items():
         assert np.all(np.isfinite(img)), name
+
+
+def _hull(P):
+    """Counter-clockwise convex hull of 2D points (monotone chain): indices."""
+    order = np.lexsort((P[:, 1], P[:, 0]))
+    cross2 = lambda o, a, b: (P[a, 0] - P[o, 0]) * (P[b, 1] - P[o, 1]) - (P[a, 1] - P[o, 1]) * (P[b, 0] - P[o, 0])
+    lower, upper = [], []
+    for i in order:
+        while len(lower) >= 2 and cross2(lower[-2], lower[-1], i) <= 0:
+            lower.pop()
+        lower.append(i)
+    for i in order[::-1]:
+        while len(upper) >= 2 and cross2(upper[-2], upper[-1], i) <= 0:
+            upper.pop()
+        upper.append(i)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+@pytest.mark.parametrize("light", ["point", "sun"])
+def test_shadow_of_a_finely_tessellated_ball_is_unbiased(light):
+    """The shadow of a 5120-triangle icosphere (hidden from the camera) translating over a floor:
+    every ray continued past a silhouette edge grazes the edge's own faces, and skipping them by
+    a normal offset taken along the ray (too short at grazing angles) let ~18 % of the samples
+    land back on them (receiver moving with the occluder: ⟨V_rel, n_S⟩ = 0) — a bias growing with
+    tessellation.  Exact reference: the shadow is the convex hull of the vertices' projections
+    from the light (point: ``λ_i = z_l / (z_l − z_i)``, moving with ``λ_i V``; sun: parallel),
+    its flux −∮ h_j L_lit ⟨u, n⟩ dl as in :func:`core.analytic.shadow_square`."""
+    from core.analytic import polygon_flux
+    from core.camera import PinholeCamera
+    from core.scene import PointLight, SunLight
+    rho, P, E_sun = np.array([0.8, 0.6, 0.4]), 300.0, 3.0
+    zl = np.array([0.4, -0.3, 3.0])
+    sun_d = np.array([0.25, 0.1, -1.0]); sun_d /= np.linalg.norm(sun_d)
+    v, f = icosphere(4)
+    X0 = 0.45 * v + [0.0, 0.3, 1.0]
+    V = np.tile([0.3, 0.1, 0.0], (len(X0), 1))
+    m = np.eye(4)
+    fwd = np.array([0.0, 5.5, -2.0]); fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0, 0, 1.0]); right /= np.linalg.norm(right)
+    m[:3, :3] = np.column_stack([right, np.cross(right, fwd), -fwd])
+    m[:3, 3] = [0.0, -4.5, 2.0]
+    cam = Camera(lens=60.0, resolution_x=24, resolution_y=24, matrix_world=m)
+    floor = Mesh("Floor", [[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], [[0, 1, 2], [0, 2, 3]])
+    ball = Mesh("Ball", X0, f, material=np.ones(len(f), np.int32), velocity=V, visible_camera=False)
+    lights = {"point_lights": [PointLight("Light", zl, P)]} if light == "point" else \
+        {"sun_lights": [SunLight("Sun", sun_d, E_sun)]}
+    scene = Scene(cam, [floor, ball], [Material("floor", albedo=rho), Material("black", albedo=np.zeros(3))],
+                  **lights)
+    if light == "point":
+        lam = zl[2] / (zl[2] - X0[:, 2])
+        S, US = zl + (X0 - zl) * lam[:, None], lam[:, None] * V
+
+        def L_lit(x):
+            to = zl - x
+            r2 = np.sum(to * to, axis=1)
+            return (rho / np.pi) * (P / (4 * np.pi)) * (to[:, 2] / np.sqrt(r2) / r2)[:, None]
+    else:
+        S, US = X0 + sun_d * (-X0[:, 2:] / sun_d[2]), V
+
+        def L_lit(x):
+            return np.broadcast_to((rho / np.pi) * E_sun * -sun_d[2], (len(x), 3))
+    k = _hull(S[:, :2])
+    exact = -polygon_flux(PinholeCamera(cam), S[k], US[k], L_lit)
+    r = compute(scene, estimators=("TOTAL",), spp=64, seed=4)
+    err = _rel(r.passes["grad_total"], exact)
+    assert err < 0.04, err                  # measured 0.012 (point), 0.019 (sun); before the fix 0.18, 0.27
