@@ -48,6 +48,9 @@ _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
 _NEW_LISTS = ("spot", "area")
 #: dataclass fields holding lists of dataclasses, stored nested under ``<prefix><field>/<k>/``
 _NESTED = {(Material, "bsdfs"): Bsdf, (Bsdf, "maps"): TextureMap}
+#: the same by class *name*, for writing: a scene built by another import of this package (the
+#: add-on's ``path_warp_gradient.core`` beside a checkout's ``core``) has equal but distinct classes
+_NESTED_BY_NAME = {(owner.__name__, name) for owner, name in _NESTED}
 
 
 def _split(obj):
@@ -57,7 +60,7 @@ def _split(obj):
         v = getattr(obj, f.name)
         if isinstance(v, np.ndarray):
             arr[f.name] = v
-        elif v is not None and (type(obj), f.name) not in _NESTED:
+        elif v is not None and (type(obj).__name__, f.name) not in _NESTED_BY_NAME:
             scal[f.name] = v
     return scal, arr
 
@@ -69,7 +72,7 @@ def _dump(obj, prefix: str, out: dict) -> dict:
     for k, v in arr.items():
         out[prefix + k] = v
     for (cls, name) in _NESTED:
-        if isinstance(obj, cls):
+        if type(obj).__name__ == cls.__name__:
             scal[name] = [_dump(x, f"{prefix}{name}/{k}/", out) for k, x in enumerate(getattr(obj, name))]
     return scal
 

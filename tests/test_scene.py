@@ -176,3 +176,35 @@ def test_files_written_before_the_new_lights_still_load(tmp_path):
     assert b.point_lights[0].radius == 0.0 and b.sun_lights[0].angle == 0.0 and not b.spot_lights
     assert b.materials[0].emission_sampling == "AUTO" and b.environment is None
     np.testing.assert_array_equal(render_radiance(b, spp=4), render_radiance(s, spp=4))
+
+
+def test_a_scene_from_another_import_of_the_package_saves(tmp_path):
+    """The add-on imports this package as ``path_warp_gradient.core``, scripts of a checkout as
+    ``core``: equal classes, distinct objects.  A scene built by one is saved by the other with
+    its nested BSDFs and texture maps as arrays and fields, not as the text of their repr."""
+    import importlib
+    import importlib.util
+    import os
+    import scenes
+    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "core")
+    spec = importlib.util.spec_from_file_location("core_copy", os.path.join(root, "__init__.py"),
+                                                  submodule_search_locations=[root])
+    pkg = importlib.util.module_from_spec(spec)
+    sys.modules["core_copy"] = pkg
+    try:
+        spec.loader.exec_module(pkg)
+        other = importlib.import_module("core_copy.scene")
+        s = scenes.lit_grid("static", 0.0)
+        mat = other.Material("m", albedo=[0.5, 0.5, 0.5], bsdfs=[other.Bsdf(
+            kind="principled", color=np.array([0.7, 0.2, 0.1]), roughness=0.4,
+            maps=[other.TextureMap(texture=0, input="color")])])
+        s.materials = [mat]
+        s.textures = [other.Texture("t", pixels=np.full((2, 2, 3), 0.5))]
+        path = str(tmp_path / "s.npz")
+        save_scene(path, s)
+        b = load_scene(path).materials[0].bsdfs[0]
+        assert b.kind == "principled" and b.roughness == 0.4 and b.maps[0].input == "color"
+        np.testing.assert_array_equal(b.color, [0.7, 0.2, 0.1])
+    finally:
+        for k in [k for k in sys.modules if k == "core_copy" or k.startswith("core_copy.")]:
+            del sys.modules[k]
