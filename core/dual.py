@@ -12,9 +12,22 @@ from __future__ import annotations
 
 import numpy as np
 
+_F64 = np.dtype(np.float64)
+
+
+def _arr(x):
+    """``x`` as a float64 array, without a copy or a call when it is one already (hot path)."""
+    if type(x) is np.ndarray and x.dtype is _F64:
+        return x
+    return np.asarray(x, dtype=np.float64)
+
 
 def _val(x):
-    return x.v if isinstance(x, Dual) else np.asarray(x, dtype=np.float64)
+    if isinstance(x, Dual):
+        return x.v
+    if type(x) is float or type(x) is int:
+        return float(x)            # a Python scalar broadcasts at no cost
+    return _arr(x)
 
 
 def _tan(x, ndim):
@@ -36,13 +49,56 @@ def _add(a, b):
     return a + b
 
 
+def _add_new(a, b):
+    """``a + b`` where ``a`` and ``b`` are temporaries of the caller: summed into whichever already
+    has the broadcast shape (one allocation fewer)."""
+    if a is None:
+        return b
+    if b is None:
+        return a
+    shape = np.broadcast(a, b).shape
+    if a.shape == shape:
+        a += b
+        return a
+    if b.shape == shape:
+        b += a
+        return b
+    return a + b
+
+
+def _sub_new(a, b):
+    """``a − b`` for temporaries ``a``, ``b`` (see :func:`_add_new`)."""
+    if b is None:
+        return a
+    if a is None:
+        return np.negative(b, out=b)
+    shape = np.broadcast(a, b).shape
+    if a.shape == shape:
+        a -= b
+        return a
+    if b.shape == shape:
+        return np.subtract(a, b, out=b)
+    return a - b
+
+
+def _rows(idx):
+    """An integer row index for ``np.take`` (3× faster than fancy indexing of rows), or None when
+    ``idx`` is not a plain index array."""
+    if type(idx) is np.ndarray and idx.ndim == 1:
+        if idx.dtype.kind in "iu":
+            return idx
+        if idx.dtype == bool:
+            return np.flatnonzero(idx)
+    return None
+
+
 class Dual:
     __slots__ = ("v", "d")
     __array_priority__ = 1000          # so ndarray (op) Dual defers to Dual
 
     def __init__(self, v, d=None):
-        self.v = np.asarray(v, dtype=np.float64)
-        self.d = None if d is None else np.asarray(d, dtype=np.float64)
+        self.v = _arr(v)
+        self.d = None if d is None else _arr(d)
 
     @property
     def shape(self):
@@ -70,33 +126,50 @@ class Dual:
         return Dual(-self.v, None if self.d is None else -self.d)
 
     def __sub__(self, o):
-        return self + (-o if isinstance(o, Dual) else -_val(o))
+        v = self.v - _val(o)
+        da, db = _tan(self, v.ndim), _tan(o, v.ndim)
+        if db is None:
+            return Dual(v, da)
+        return Dual(v, -db if da is None else da - db)
 
     def __rsub__(self, o):
-        return (-self) + o
+        v = _val(o) - self.v
+        da, db = _tan(o, v.ndim), _tan(self, v.ndim)
+        if db is None:
+            return Dual(v, da)
+        return Dual(v, -db if da is None else da - db)
 
     def __mul__(self, o):
         ov = _val(o)
         v = self.v * ov
         da, db = _tan(self, v.ndim), _tan(o, v.ndim)
-        return Dual(v, _add(None if da is None else da * ov, None if db is None else db * self.v))
+        return Dual(v, _add_new(None if da is None else da * ov, None if db is None else db * self.v))
 
     __rmul__ = __mul__
 
     def __truediv__(self, o):
         ov = _val(o)
-        v = self.v / ov
+        inv = 1.0 / ov
+        v = self.v * inv
         da, db = _tan(self, v.ndim), _tan(o, v.ndim)
-        d = _add(None if da is None else da / ov, None if db is None else -db * (v / ov))
-        return Dual(v, d)
+        if da is None and db is None:
+            return Dual(v)
+        q = None if db is None else db * (v * inv)
+        return Dual(v, _sub_new(None if da is None else da * inv, q))
 
     def __rtruediv__(self, o):
-        v = _val(o) / self.v
+        inv = 1.0 / self.v
+        v = _val(o) * inv
         da, db = _tan(o, v.ndim), _tan(self, v.ndim)
-        d = _add(None if da is None else da / self.v, None if db is None else -db * (v / self.v))
-        return Dual(v, d)
+        if da is None and db is None:
+            return Dual(v)
+        q = None if db is None else db * (v * inv)
+        return Dual(v, _sub_new(None if da is None else da * inv, q))
 
     def __getitem__(self, idx):
+        rows = _rows(idx)
+        if rows is not None:
+            return Dual(np.take(self.v, rows, axis=0), None if self.d is None else np.take(self.d, rows, axis=1))
         if self.d is None:
             return Dual(self.v[idx])
         idx = idx if isinstance(idx, tuple) else (idx,)
@@ -116,8 +189,21 @@ class Dual:
 
     def scatter(self, idx: np.ndarray, n: int) -> "Dual":
         """Rows of ``self`` (S, …) summed into ``n`` rows at ``idx`` (repeated rows add up)."""
+        if _distinct_increasing(idx):
+            v = np.zeros((n,) + self.v.shape[1:])
+            v[idx] = self.v
+            if self.d is None:
+                return Dual(v)
+            d = np.zeros(self.d.shape[:1] + v.shape)
+            d[:, idx] = self.d
+            return Dual(v, d)
         return Dual(scatter_rows(self.v, idx, n),
                     None if self.d is None else np.stack([scatter_rows(dk, idx, n) for dk in self.d]))
+
+
+def _distinct_increasing(idx) -> bool:
+    idx = np.asarray(idx)
+    return idx.ndim == 1 and (len(idx) < 2 or bool(np.all(idx[1:] > idx[:-1])))
 
 
 def scatter_rows(a: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
@@ -161,23 +247,35 @@ def dot(a, b) -> Dual:
     if a.d is not None:
         d = np.einsum("k...i,...i->k...", a.d, b.v)
     if b.d is not None:
-        db = np.einsum("...i,k...i->k...", a.v, b.d)
-        d = db if d is None else d + db
+        d = _add_new(d, np.einsum("...i,k...i->k...", a.v, b.d))
     if d is not None and d.shape[1:] != v.shape:
         d = np.broadcast_to(d, d.shape[:1] + v.shape)
     return Dual(v, d)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` over the last axis (broadcasting), by components: about 3× faster than
+    ``np.cross``, which moves axes and makes several temporaries."""
+    out = np.empty(np.broadcast(a, b).shape)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    o = out[..., 0]
+    np.multiply(a1, b2, out=o)
+    o -= a2 * b1
+    o = out[..., 1]
+    np.multiply(a2, b0, out=o)
+    o -= a0 * b2
+    o = out[..., 2]
+    np.multiply(a0, b1, out=o)
+    o -= a1 * b0
+    return out
+
+
 def cross(a, b) -> Dual:
     a, b = lift(a), lift(b)
-    v = np.cross(a.v, b.v)
-    d = None
-    if a.d is not None:
-        d = np.cross(a.d, np.broadcast_to(b.v, a.d.shape[:1] + np.broadcast_shapes(a.v.shape, b.v.shape)))
-    if b.d is not None:
-        db = np.cross(np.broadcast_to(a.v, b.d.shape[:1] + np.broadcast_shapes(a.v.shape, b.v.shape)), b.d)
-        d = db if d is None else d + db
-    return Dual(v, d)
+    v = cross3(a.v, b.v)
+    da, db = _tan(a, v.ndim), _tan(b, v.ndim)
+    return Dual(v, _add_new(None if da is None else cross3(da, b.v), None if db is None else cross3(a.v, db)))
 
 
 def sqrt(a) -> Dual:
@@ -191,7 +289,16 @@ def norm(a) -> Dual:
 
 
 def normalize(a) -> Dual:
-    return a / norm(a).col()
+    """``a / |a|`` over the last axis; tangent ``(I − u uᵀ) ȧ / |a|`` (one projection instead
+    of the general quotient)."""
+    a = lift(a)
+    inv = 1.0 / np.sqrt(np.einsum("...i,...i->...", a.v, a.v))[..., None]
+    u = a.v * inv
+    if a.d is None:
+        return Dual(u)
+    d = a.d - np.einsum("k...i,...i->k...", a.d, u)[..., None] * u
+    d *= inv
+    return Dual(u, d)
 
 
 def absolute(a) -> Dual:
