@@ -16,13 +16,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import vec
+
 
 def grad_phi(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """``∇φ_v`` (M, 3 corners, 3) of triangles with corners ``a, b, c`` (M,3)."""
-    cr = np.cross(b - a, c - a)
-    two_area = np.linalg.norm(cr, axis=1, keepdims=True)
+    cr = vec.cross(b - a, c - a)
+    two_area = vec.norm(cr)[:, None]
     n = cr / two_area
-    return np.stack([np.cross(n, c - b), np.cross(n, a - c), np.cross(n, b - a)], axis=1) / two_area[:, None]
+    out = np.empty(a.shape[:1] + (3, 3))
+    out[:, 0] = vec.cross(n, c - b)
+    out[:, 1] = vec.cross(n, a - c)
+    out[:, 2] = vec.cross(n, b - a)
+    out /= two_area[:, None]
+    return out
 
 
 def tangential(V: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -38,5 +45,5 @@ def face_divergence(gphi: np.ndarray, Vc: np.ndarray) -> np.ndarray:
 def face_frame(n: np.ndarray, a: np.ndarray, b: np.ndarray):
     """Orthonormal tangent frame ``(t1, t2)`` of a face: ``t1`` along edge ``ab``, ``t2 = n × t1``."""
     t1 = b - a
-    t1 = t1 / np.linalg.norm(t1, axis=1, keepdims=True)
-    return t1, np.cross(n, t1)
+    t1 /= vec.norm(t1)[:, None]
+    return t1, vec.cross(n, t1)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import vec
+
 _F64 = np.dtype(np.float64)
 
 
@@ -253,22 +255,7 @@ def dot(a, b) -> Dual:
     return Dual(v, d)
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a × b`` over the last axis (broadcasting), by components: about 3× faster than
-    ``np.cross``, which moves axes and makes several temporaries."""
-    out = np.empty(np.broadcast(a, b).shape)
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    o = out[..., 0]
-    np.multiply(a1, b2, out=o)
-    o -= a2 * b1
-    o = out[..., 1]
-    np.multiply(a2, b0, out=o)
-    o -= a0 * b2
-    o = out[..., 2]
-    np.multiply(a0, b1, out=o)
-    o -= a1 * b0
-    return out
+cross3 = vec.cross
 
 
 def cross(a, b) -> Dual:

@@ -18,13 +18,41 @@ without them, where ``has_dn`` is False), and the render flags ``visible_camera`
 """
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import vec
+from .divergence import face_frame, grad_phi
 from .scene import Scene
 
 #: degenerate when twice the area is at most this times the longest edge squared
 SLIVER = 1e-10
+
+
+@dataclass
+class FaceTable:
+    """Per-face quantities every hit needs, computed once per scene state (float64, (T,…)):
+
+    * ``gphi`` (T,3,3): ``∇φ_v = n_f × e_v / 2A`` (:func:`core.divergence.grad_phi`), so the
+      barycentrics of a point ``X`` in the face's plane are ``b_v = ⟨X − a, ∇φ_v⟩`` (``v = 1, 2``);
+    * ``t1``, ``t2`` (T,3): the face frame (:func:`core.divergence.face_frame`);
+    * ``ndot`` (T,3): the rate of the unit normal under the corner velocities,
+      ``ṅ_f = −Σ_v ⟨n_f, V_v⟩ ∇φ_v`` (the normal turns with the plane; the same under the
+      Eulerian motion, which keeps the normal part of ``V``);
+    * ``rot`` (T,3): ``n_f × ṅ_f``, the face's rotation rate about its plane's tilt axes;
+    * ``jdot`` (T,): ``J̇ = Σ_v ⟨V_v, ∇φ_v⟩`` (DESIGN §3-4);
+    * ``plane`` (T,12): ``[a, n_f, ∇φ_1, ∇φ_2]`` packed, so a hit gathers them in one take.
+    """
+
+    gphi: np.ndarray
+    t1: np.ndarray
+    t2: np.ndarray
+    ndot: np.ndarray
+    rot: np.ndarray
+    jdot: np.ndarray
+    plane: np.ndarray
 
 
 class Geometry:
@@ -100,21 +128,37 @@ class Geometry:
         return len(self.triangles)
 
     def corners(self, prim=None):
-        t = self.triangles if prim is None else self.triangles[prim]
-        return self.vertices[t[:, 0]], self.vertices[t[:, 1]], self.vertices[t[:, 2]]
+        t = self.triangles if prim is None else np.take(self.triangles, prim, axis=0)
+        X = np.take(self.vertices, t, axis=0)
+        return X[:, 0], X[:, 1], X[:, 2]
+
+    @functools.cached_property
+    def faces(self) -> FaceTable:
+        """The :class:`FaceTable` of the triangles (built on first use)."""
+        a, b, c = self.corners()
+        gphi = grad_phi(a, b, c) if len(self) else np.zeros((0, 3, 3))
+        t1, t2 = face_frame(self.face_normal, a, b) if len(self) else (np.zeros((0, 3)),) * 2
+        Vc = np.take(self.velocity, self.triangles, axis=0)
+        vn = np.einsum("tkd,td->tk", Vc, self.face_normal)
+        ndot = -np.einsum("tk,tkd->td", vn, gphi)
+        plane = np.concatenate([a, self.face_normal, gphi[:, 1], gphi[:, 2]], axis=1)
+        return FaceTable(gphi, t1, t2, ndot, vec.cross(self.face_normal, ndot),
+                         np.einsum("tkd,tkd->t", gphi, Vc), plane)
 
     def barycentric(self, prim: np.ndarray, X: np.ndarray):
         """Barycentric ``(b0, b1, b2)`` of points ``X`` (projected on the planes of triangles
-        ``prim``): ``b1 = ⟨w × e2, n_f⟩ / 2A``, ``b2 = ⟨e1 × w, n_f⟩ / 2A`` with ``w = X − a``
-        (the part of ``w`` along ``n_f`` drops out)."""
-        a, b, c = self.corners(prim)
-        w = X - a
-        n = self.face_normal[prim]
-        inv = 1.0 / (2 * self.area[prim])
-        b1 = vec.dot(np.cross(w, c - a), n) * inv
-        b2 = vec.dot(np.cross(b - a, w), n) * inv
-        return np.stack([1 - b1 - b2, b1, b2], axis=1)
+        ``prim``): ``b_v = ⟨X − a, ∇φ_v⟩`` for ``v = 1, 2`` (:class:`FaceTable`; ``∇φ_v`` lies in
+        the plane, so the part of ``X − a`` along ``n_f`` drops out)."""
+        P = np.take(self.faces.plane, prim, axis=0)
+        w = X - P[:, 0:3]
+        out = np.empty((len(X), 3))
+        out[:, 1] = vec.dot(w, P[:, 6:9])
+        out[:, 2] = vec.dot(w, P[:, 9:12])
+        np.subtract(1.0, out[:, 1], out=out[:, 0])
+        out[:, 0] -= out[:, 2]
+        return out
 
     def shading_normal(self, prim: np.ndarray, bary: np.ndarray) -> np.ndarray:
-        n = np.einsum("nk,nkd->nd", bary, self.corner_normals[prim])
-        return n / vec.norm(n)[:, None]
+        n = np.einsum("nk,nkd->nd", bary, np.take(self.corner_normals, prim, axis=0))
+        n /= vec.norm(n)[:, None]
+        return n

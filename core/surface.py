@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .divergence import face_frame, grad_phi
-from .dual import Dual, cross, normalize, where
+from . import vec
+from .dual import Dual, normalize, where
 from .geometry import Geometry
 
 @dataclass
@@ -48,65 +48,101 @@ class SurfaceVertex:
 
 def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming: np.ndarray,
                    kinds=None) -> SurfaceVertex:
-    """The dual vertex of the hits ``(prim, bary)`` reached along directions ``incoming``."""
-    a0, b0, c0 = geom.corners(prim)
-    gphi = grad_phi(a0, b0, c0)
-    nf0 = geom.face_normal[prim]
-    t1, t2 = face_frame(nf0, a0, b0)
-    tri = geom.triangles[prim]
-    Vc = geom.velocity[tri]                                   # (M,3 corners,3)
-    flip = np.where(np.sum(nf0 * incoming, axis=1) > 0, -1.0, 1.0)[:, None]
+    """The dual vertex of the hits ``(prim, bary)`` reached along directions ``incoming``.
+
+    The tangents are written out per kind from the per-face quantities of
+    :class:`core.geometry.FaceTable` (built once per scene state), with ``V_x = Σ_v b_v V_v``
+    the velocity at the point and ``v`` its tangential part (eq. 7):
+
+    * position: ``V_x`` (material), ``⟨V_x, n_f⟩ n_f`` (Eulerian), ``t`` (sliding along
+      ``t = t1, t2``: ``Σ_v X_v ⟨∇φ_v, t⟩ = t`` in the plane), 0 (none);
+    * face normal: ``ṅ_f`` along both parameter kinds (the corners' normal motion is the same),
+      0 along the spatial ones;
+    * labels: ``−⟨∇φ_v, v⟩`` (Eulerian), ``⟨∇φ_v, t⟩`` (sliding), 0 otherwise; the velocity
+      field ``V = Σ_v b_v V_v`` and the interpolated corner normals follow the labels;
+    * shading normal: corner normals carried by the material and turned with the face's plane
+      (module docstring): ``normalize(n_lin)`` with ``ṅ_lin = Σ_v ḃ_v n_v + (n_f × ṅ_f) × n_lin``
+      along the parameter kinds, or the exported ``∂n/∂p`` where the mesh has it.  On a flat
+      face ``n_lin = n_f`` and this is ``ṅ_f`` (``ṅ_f ⊥ n_f``): flat faces share the face
+      normal's dual.
+    """
+    M = len(prim)
+    tri = np.take(geom.triangles, prim, axis=0)
+    X = np.take(geom.vertices, tri, axis=0)                   # (M,3 corners,3)
+    Vc = np.take(geom.velocity, tri, axis=0)
+    ft = geom.faces
+    gphi = np.take(ft.gphi, prim, axis=0)
+    t1, t2 = np.take(ft.t1, prim, axis=0), np.take(ft.t2, prim, axis=0)
+    nf0 = np.take(geom.face_normal, prim, axis=0)
+    flip = np.where(vec.dot(nf0, incoming) > 0, -1.0, 1.0)[:, None]
+    x = np.einsum("mk,mkd->md", bary, X)
+    Vx = np.einsum("mk,mkd->md", bary, Vc)
     if kinds is None:
-        corners = [Dual(a0), Dual(b0), Dual(c0)]
-        bd = bl = Dual(bary)
-    else:
-        Vx = np.einsum("mk,mkd->md", bary, Vc)
-        v = Vx - np.sum(Vx * nf0, axis=1, keepdims=True) * nf0   # path velocity (eq. 7)
-        tang_c, tang_b, tang_l = [], [], []
-        zc, zb = np.zeros_like(Vc), np.zeros_like(bary)
-        for k in kinds:
-            if k == "material":
-                tang_c.append(Vc); tang_b.append(zb); tang_l.append(zb)
-            elif k == "eulerian":
+        ns = geom.shading_normal(prim, bary)
+        return SurfaceVertex(Dual(x), Dual(nf0 * flip), Dual(ns * flip), Dual(Vx), gphi, t1, t2, flip, Dual(bary))
+    K = len(kinds)
+    dx = np.zeros((K, M, 3))
+    dn = np.zeros((K, M, 3))
+    dl = np.zeros((K, M, 3))
+    param_k = []
+    ndot = None
+    for k, kind in enumerate(kinds):
+        if kind in ("material", "eulerian"):
+            param_k.append(k)
+            if ndot is None:
+                ndot = np.take(ft.ndot, prim, axis=0)
+            dn[k] = ndot
+            if kind == "material":
+                dx[k] = Vx
+            else:
                 # the point moves with the normal part only; the material under it slides
                 # by −v, so fields carried by the material (labels) change by −⟨∇φ_v, v⟩
-                tang_c.append(np.sum(Vc * nf0[:, None], axis=2, keepdims=True) * nf0[:, None])
-                tang_b.append(zb); tang_l.append(-np.einsum("mkd,md->mk", gphi, v))
-            elif k in ("t1", "t2"):
-                t = t1 if k == "t1" else t2
-                g = np.einsum("mkd,md->mk", gphi, t)
-                tang_c.append(zc); tang_b.append(g); tang_l.append(g)
-            elif k == "none":                                 # another vertex's direction
-                tang_c.append(zc); tang_b.append(zb); tang_l.append(zb)
-            else:
-                raise ValueError(f"unknown tangent kind {k!r}")
-        tc = np.stack(tang_c)                                 # (K,M,3,3)
-        corners = [Dual(c, tc[:, :, i]) for i, c in enumerate((a0, b0, c0))]
-        bd = Dual(bary, np.stack(tang_b))                     # where the point is in its face
-        bl = Dual(bary, np.stack(tang_l))                     # which material point is there
-    a, b, c = corners
-    x = a * bd[:, 0:1] + b * bd[:, 1:2] + c * bd[:, 2:3]
-    nf = normalize(cross(b - a, c - a))
-    if kinds is None:
-        ns = Dual(geom.shading_normal(prim, bary))
+                vn = vec.dot(Vx, nf0)
+                np.multiply(vn[:, None], nf0, out=dx[k])
+                v = Vx - dx[k]
+                np.negative(np.einsum("mkd,md->mk", gphi, v), out=dl[k])
+        elif kind in ("t1", "t2"):
+            t = t1 if kind == "t1" else t2
+            dx[k] = t
+            dl[k] = np.einsum("mkd,md->mk", gphi, t)
+        elif kind != "none":                                  # "none": another vertex's direction
+            raise ValueError(f"unknown tangent kind {kind!r}")
+    bl = Dual(bary, dl)
+    V = Dual(Vx, np.einsum("kmc,mcd->kmd", dl, Vc))
+    ng = Dual(nf0 * flip, dn * flip)
+    smooth = np.take(geom.smooth, prim)
+    if not smooth.any():
+        ns = ng
     else:
-        # Fallback: corner normals carried by the material (interpolated with the labels ``bl``)
-        # and turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
+        ns = _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) * flip
+        ns = where(smooth[:, None], ns, ng)
+    return SurfaceVertex(Dual(x, dx), ng, ns, V, gphi, t1, t2, flip, bl)
+
+
+def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
+    """The shading normal's dual (not yet flipped) at every point (used where ``smooth``)."""
+    cn = np.take(geom.corner_normals, prim, axis=0)           # (M,3,3)
+    n_lin = np.einsum("mk,mkd->md", bary, cn)
+    dlin = np.einsum("kmc,mcd->kmd", dl, cn)
+    if param_k:
+        # Fallback: corner normals carried by the material (interpolated with the labels) and
+        # turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
         # u ↦ u + (n_f0 × n_f) × u: that depends on the face's plane only, which moves alike
         # under V and under its normal part, so D/Dp = ∂/∂p + v·∇ holds and the seed's route
         # agrees with the material one.  Exact for flat faces; for smooth faces it leaves out the
         # twist about the face normal and the bending of a deforming surface.
-        cn = geom.corner_normals[prim]                        # (M,3,3)
-        n_lin = Dual(cn[:, 0]) * bl[:, 0:1] + Dual(cn[:, 1]) * bl[:, 1:2] + Dual(cn[:, 2]) * bl[:, 2:3]
-        ns = normalize(n_lin + cross(cross(nf0, nf), n_lin))
-        has = geom.has_dn[prim] & geom.smooth[prim]
-        if has.any():
-            # exported ∂n/∂p (module docstring): along "material" and "eulerian", zero along the
-            # spatial directions (the geometry is fixed there; the labels move)
-            dcn = np.where(has[:, None, None], geom.d_corner_normals[prim], 0.0)
-            tn = np.stack([dcn if k in ("material", "eulerian") else zc for k in kinds])   # (K,M,3,3)
-            n_mat = normalize(Dual(cn[:, 0], tn[:, :, 0]) * bl[:, 0:1] + Dual(cn[:, 1], tn[:, :, 1]) * bl[:, 1:2]
-                              + Dual(cn[:, 2], tn[:, :, 2]) * bl[:, 2:3])
-            ns = where(has[:, None], n_mat, ns)
-    V = (Dual(Vc[:, 0]) * bl[:, 0:1] + Dual(Vc[:, 1]) * bl[:, 1:2] + Dual(Vc[:, 2]) * bl[:, 2:3])
-    return SurfaceVertex(x, nf * flip, ns * flip, V, gphi, t1, t2, flip, bl)
+        turn = vec.cross(np.take(geom.faces.rot, prim, axis=0), n_lin)
+        for k in param_k:
+            dlin[k] += turn
+    ns = normalize(Dual(n_lin, dlin))
+    has = np.take(geom.has_dn, prim) & smooth
+    if param_k and has.any():
+        # exported ∂n/∂p (module docstring): along "material" and "eulerian", zero along the
+        # spatial directions (the geometry is fixed there; the labels move)
+        dcn = np.where(has[:, None, None], np.take(geom.d_corner_normals, prim, axis=0), 0.0)
+        dmat = np.einsum("kmc,mcd->kmd", dl, cn)
+        dn_p = np.einsum("mk,mkd->md", bary, dcn)
+        for k in param_k:
+            dmat[k] += dn_p
+        ns = where(has[:, None], normalize(Dual(n_lin, dmat)), ns)
+    return ns
