@@ -84,15 +84,20 @@ class Film:
     def samples(self, tile: Tile, stream: int = streams.IMAGE) -> np.ndarray:
         """Image positions (N,2) of the tile's samples; ``stream`` selects an independent set:
         sample ``k = j·nx + i`` of a cell is uniform in stratum ``(i, j)`` of the cell."""
-        ns = tile.k1 - tile.k0
-        cell = np.repeat(np.arange(tile.cell0, tile.cell1), ns)
-        cx, cy = cell % self.ew, cell // self.ew
+        ns, nc = tile.k1 - tile.k0, tile.cell1 - tile.cell0
+        cell = np.arange(tile.cell0, tile.cell1)
         nx, ny = self.grid
-        u = streams.uniforms(self.seed, stream, self.first_sample(tile), len(cell), 2)
-        k = np.tile(np.arange(tile.k0, tile.k1), tile.cell1 - tile.cell0)
-        u = (np.stack([k % nx, k // nx], axis=1) + u) / [nx, ny]
+        u = streams.uniforms(self.seed, stream, self.first_sample(tile), nc * ns, 2).reshape(nc, ns, 2)
+        k = np.arange(tile.k0, tile.k1)
+        out = np.empty((nc, ns, 2))
         # extended cell (cx, cy) covers image [cx-1, cx] x [cy-1, cy]
-        return np.stack([cx - 1.0 + u[:, 0], cy - 1.0 + u[:, 1]], axis=1)
+        np.add(u[..., 0], k % nx, out=out[..., 0])
+        out[..., 0] *= 1.0 / nx
+        out[..., 0] += (cell % self.ew - 1.0)[:, None]
+        np.add(u[..., 1], k // nx, out=out[..., 1])
+        out[..., 1] *= 1.0 / ny
+        out[..., 1] += (cell // self.ew - 1.0)[:, None]
+        return out.reshape(nc * ns, 2)
 
     @property
     def stride(self) -> int:
@@ -114,17 +119,69 @@ class Film:
         ``1 − f`` and ``f`` with slopes −1 and +1 (likewise in y), in the order
         (left, top), (right, top), (left, bottom), (right, bottom).
         """
-        c0x = np.floor(s[:, 0] - 0.5)                 # left pixel whose centre is ≤ s_x
-        c0y = np.floor(s[:, 1] - 0.5)
-        fx = (s[:, 0] - 0.5 - c0x)[:, None]
-        fy = (s[:, 1] - 0.5 - c0y)[:, None]
-        wx = np.concatenate([1 - fx, fx, 1 - fx, fx], axis=1)
-        wy = np.concatenate([1 - fy, 1 - fy, fy, fy], axis=1)
-        sx = np.array([-1.0, 1.0, -1.0, 1.0])
-        sy = np.array([-1.0, -1.0, 1.0, 1.0])
-        base = (c0y.astype(np.int64) + 2) * self.stride + (c0x.astype(np.int64) + 2)
-        idx = base[:, None] + np.array([0, 1, self.stride, self.stride + 1])
-        return idx, wx * wy, sx * wy, wx * sy
+        idx, w, (fx, fy, ex, ey) = self.taps(s)
+        gx = np.stack([-ey, ey, -fy, fy], axis=1)
+        gy = np.stack([-ex, -fx, ex, fx], axis=1)
+        return idx.T, w.T, gx, gy
+
+    def taps(self, s: np.ndarray):
+        """:meth:`footprint` by rows: ``idx`` (4,N), ``w`` (4,N) and the tent parts
+        ``(fx, fy, 1 − fx, 1 − fy)`` (N,) each, from which the slopes follow (long contiguous rows:
+        numpy is slow on short trailing axes)."""
+        sx = s[:, 0] - 0.5
+        sy = s[:, 1] - 0.5
+        c0x, c0y = np.floor(sx), np.floor(sy)     # left / top pixel whose centre is ≤ s
+        fx, fy = sx - c0x, sy - c0y
+        ex, ey = 1.0 - fx, 1.0 - fy
+        n, st = len(s), self.stride
+        idx = np.empty((4, n), np.int64)
+        np.add(c0y, 2.0, out=c0y)
+        c0y *= st
+        c0y += c0x
+        c0y += 2.0
+        idx[0] = c0y
+        np.add(idx[0], 1, out=idx[1])
+        np.add(idx[0], st, out=idx[2])
+        np.add(idx[0], st + 1, out=idx[3])
+        w = np.empty((4, n))
+        np.multiply(ex, ey, out=w[0])
+        np.multiply(fx, ey, out=w[1])
+        np.multiply(ex, fy, out=w[2])
+        np.multiply(fx, fy, out=w[3])
+        return idx, w, (fx, fy, ex, ey)
+
+    def splat_terms(self, s: np.ndarray, terms, offset: int, rows: int) -> np.ndarray:
+        """One accumulator ``(rows, 3·len(terms) + 1)`` for samples ``s``: every pass's
+        ``(gx, gy, h)`` (each (N,3) or None) splatted as ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``, and
+        the filter weight ``Σ_s h_j(s)`` in the last channel; row ``r`` is pixel ``r + offset`` of
+        :meth:`new_image`.  One bincount per channel over the four taps, whose weights are
+        summed first (the slopes are ``∓(1 − f)``, ``∓f`` of the other axis)."""
+        idx, w, (fx, fy, ex, ey) = self.taps(s)
+        if offset:
+            idx -= offset
+        flat = idx.ravel()
+        acc = np.empty((rows, 3 * len(terms) + 1))
+        v = np.empty_like(w)
+        t, u = np.empty(len(s)), np.empty(len(s))
+        for k, (gx, gy, h) in enumerate(terms):
+            for c in range(3):
+                np.multiply(w, h[:, c], out=v)
+                if gx is not None:
+                    np.multiply(ey, gx[:, c], out=t)       # ∂_x of the top taps: ∓(1 − fy)
+                    np.multiply(fy, gx[:, c], out=u)       # … of the bottom taps: ∓fy
+                    v[0] -= t
+                    v[1] += t
+                    v[2] -= u
+                    v[3] += u
+                    np.multiply(ex, gy[:, c], out=t)       # ∂_y of the left taps: ∓(1 − fx)
+                    np.multiply(fx, gy[:, c], out=u)
+                    v[0] -= t
+                    v[1] -= u
+                    v[2] += t
+                    v[3] += u
+                acc[:, 3 * k + c] = np.bincount(flat, weights=v.ravel(), minlength=rows)
+        acc[:, -1] = np.bincount(flat, weights=w.ravel(), minlength=rows)
+        return acc
 
     def splat(self, acc: np.ndarray, idx: np.ndarray, weight: np.ndarray, value: np.ndarray,
               offset: int = 0) -> None:

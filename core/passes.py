@@ -175,19 +175,10 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
 
 def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
     """One tile's accumulator ``(r0, r1, acc)``: every pass's ``(gx, gy, h)`` splatted with the
-    tent weights and their gradients, and the filter weight in the last channel."""
-    idx, w, fgx, fgy = film.footprint(s)
+    tent weights and their gradients, and the filter weight in the last channel
+    (:meth:`core.film.Film.splat_terms`)."""
     r0, r1 = film.tile_rows(tile)
-    acc = np.zeros(((r1 - r0) * film.stride, 3 * len(terms) + 1))
-    off = r0 * film.stride
-    for k, (gx, gy, h) in enumerate(terms):
-        view = acc[:, 3 * k:3 * k + 3]
-        film.splat(view, idx, w, h, off)
-        if gx is not None:
-            film.splat(view, idx, fgx, gx, off)
-            film.splat(view, idx, fgy, gy, off)
-    film.splat(acc[:, -1:], idx, w, np.ones((len(s), 1)), off)
-    return r0, r1, acc
+    return r0, r1, film.splat_terms(s, terms, r0 * film.stride, (r1 - r0) * film.stride)
 
 
 def accumulate(film: Film, tile_fn, channels: int, settings, on_tile=None) -> np.ndarray:

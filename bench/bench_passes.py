@@ -1,0 +1,191 @@
+"""The image passes against raw embreex, side by side in one run (issue 13).
+
+    python bench/bench_passes.py [--size 512] [--spp 16] [--repeat 3] [--baseline /path/to/checkout]
+
+Scene: :func:`bench_radiance.bench_scene` (a floor and a 20k-triangle UV sphere under a point
+light) with the sphere moving and growing, so every derivative is non-zero.  In one process,
+interleaved and repeated (medians quoted):
+
+* raw embreex on the radiance pass's own rays (camera rays + one shadow ray per lit hit, float32,
+  chunks of 65 536 on a thread pool) against the radiance pass, at 1 and 2 threads: the pass's
+  rays/s as a share of Embree's;
+* each gradient / motion pass (``grad_interior``, ``grad_pathwarp``, the motion passes) with its
+  radiance, as a multiple of the radiance pass alone at the same spp (1 thread);
+* 2 threads against 1 (radiance and interior);
+* memory in flight: the peak traced by ``tracemalloc`` over one render at several
+  ``tile_samples`` (1 thread); its slope is the bytes per image sample of a work item.
+
+``--baseline DIR`` also loads ``DIR/core`` (another checkout, e.g. main) as a second package and
+measures it in the same run, interleaved with this checkout's, for before/after figures.
+"""
+import argparse
+import importlib.util
+import os
+import statistics
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+sys.path.insert(0, HERE)
+
+from bench_radiance import bench_scene, raw_embree, raw_scene  # noqa: E402
+
+
+def load_core(root, name):
+    """``root/core`` imported as package ``name`` (its relative imports stay inside it)."""
+    init = os.path.join(root, "core", "__init__.py")
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[os.path.dirname(init)])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    for sub in ("scene", "state", "passes", "settings", "film"):
+        importlib.import_module(f"{name}.{sub}")
+    return mod
+
+
+def moving_scene(core, size):
+    """The bench scene rebuilt with ``core``'s own classes, the sphere moving and growing."""
+    ref = bench_scene(size)
+    S = sys.modules[core.__name__ + ".scene"]
+    cam = S.Camera(resolution_x=size, resolution_y=size, matrix_world=ref.camera.matrix_world)
+    meshes = []
+    for m in ref.meshes:
+        vel = np.zeros_like(m.vertices)
+        if m.name == "Sphere":
+            vel = (m.vertices - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0.0]
+        meshes.append(S.Mesh(m.name, m.vertices, m.triangles, material=m.material, velocity=vel))
+    mats = [S.Material(m.name, albedo=m.albedo) for m in ref.materials]
+    lights = [S.PointLight(l.name, l.position, l.power) for l in ref.point_lights]
+    return S.Scene(cam, meshes, mats, lights)
+
+
+class Subject:
+    """One checkout's core: its scene state and a timed render of a pass set."""
+
+    def __init__(self, core, size):
+        self.core = core
+        self.passes = sys.modules[core.__name__ + ".passes"]
+        self.Settings = sys.modules[core.__name__ + ".settings"].Settings
+        state_mod = sys.modules[core.__name__ + ".state"]
+        self.state = state_mod.SceneState(moving_scene(core, size))
+        self.sets = {"radiance": ("radiance",), "interior": ("grad_interior",),
+                     "pathwarp": ("grad_pathwarp",), "motion": tuple(self.passes.MOTION_PASSES)}
+
+    def render(self, which, spp, threads, tile_samples=None):
+        kw = {} if tile_samples is None else {"tile_samples": tile_samples}
+        st = self.Settings(spp=spp, seed=0, threads=threads, **kw)
+        t0 = time.perf_counter()
+        out = self.passes.render_passes(self.state, st, self.sets[which])
+        return time.perf_counter() - t0, out
+
+
+def pass_rays(subject, spp):
+    """The radiance pass's own rays in float32: camera rays and one shadow ray per hit that faces
+    the light (the pass traces exactly these, occluded or not)."""
+    st = subject.state
+    film_mod = sys.modules[subject.core.__name__ + ".film"]
+    cam, tr = st.camera, st.tracer
+    z = st.scene.point_lights[0].position
+    film = film_mod.Film(cam.width, cam.height, spp, 0)
+    oc, dc, os_, ds, ts = [], [], [], [], []
+    for tile in film.tiles:
+        s = film.samples(tile)
+        d = cam.ray_directions(s)
+        o = np.broadcast_to(cam.C, d.shape)
+        h = tr.intersect(o, d)
+        x = o[h.hit] + h.t[h.hit, None] * d[h.hit]
+        n = st.geom.face_normal[h.prim[h.hit]]
+        n = n * np.where(np.sum(n * d[h.hit], axis=1) > 0, -1.0, 1.0)[:, None]
+        to = z - x
+        r = np.linalg.norm(to, axis=1)
+        up = np.sum(to * n, axis=1) > 0
+        oc.append(o); dc.append(d)
+        os_.append(x[up] + 1e-4 * n[up]); ds.append(to[up] / r[up, None]); ts.append(r[up])
+    f = lambda xs: np.ascontiguousarray(np.concatenate(xs), np.float32)  # noqa: E731
+    return f(oc), f(dc), f(os_), f(ds), f(ts)
+
+
+def peak_bytes(subject, which, spp, tile_samples):
+    """Peak traced memory of one render (1 thread) above what was allocated before it."""
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    base = tracemalloc.get_traced_memory()[0]
+    subject.render(which, spp, 1, tile_samples)
+    peak = tracemalloc.get_traced_memory()[1] - base
+    tracemalloc.stop()
+    return peak
+
+
+def med(xs):
+    return statistics.median(xs)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", default=None, help="another checkout whose core/ is measured in the same run")
+    ap.add_argument("--skip-memory", action="store_true")
+    a = ap.parse_args()
+
+    subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
+    if a.baseline:
+        subjects["baseline"] = Subject(load_core(a.baseline, "core_base"), a.size)
+    this = subjects["this"]
+    rays = pass_rays(this, a.spp)
+    sc = raw_scene(this.state.geom)
+    n_rays = len(rays[0]) + len(rays[2])
+    load0 = os.getloadavg()
+    print(f"{a.size}x{a.size} px, {a.spp} spp: {len(rays[0]):,} camera + {len(rays[2]):,} shadow rays, "
+          f"{len(this.state.geom):,} triangles, {os.cpu_count()} cores, load average {load0[0]:.2f}")
+    for s in subjects.values():                      # warm up (face tables, BVH, caches)
+        for w in s.sets:
+            s.render(w, 1, 1)
+
+    t = {}                                           # (subject, what, threads) -> [seconds]
+    emb = {1: [], 2: []}
+    for r in range(a.repeat):
+        for threads in (1, 2):
+            emb[threads].append(raw_embree(sc, rays, threads))
+            for name, s in subjects.items():
+                for w in (("radiance", "interior") if threads == 2 else s.sets):
+                    t.setdefault((name, w, threads), []).append(s.render(w, a.spp, threads)[0])
+    load1 = os.getloadavg()
+
+    print(f"\nraw embreex on the pass's rays: 1 thread {med(emb[1]):.3f} s ({n_rays / med(emb[1]) / 1e6:.2f} Mrays/s), "
+          f"2 threads {med(emb[2]):.3f} s ({n_rays / med(emb[2]) / 1e6:.2f} Mrays/s)")
+    print(f"{'code':>9} {'threads':>7} {'radiance s':>10} {'Mrays/s':>8} {'of embreex':>10}   (goal ≥ 50 %)")
+    for name in subjects:
+        for threads in (1, 2):
+            tr = med(t[(name, "radiance", threads)])
+            print(f"{name:>9} {threads:>7} {tr:10.3f} {n_rays / tr / 1e6:8.2f} {med(emb[threads]) / tr:10.0%}")
+    print(f"\n{'code':>9} {'pass (1 thread)':>16} {'seconds':>8} {'× radiance':>10}   (goal ≤ 2×)")
+    for name, s in subjects.items():
+        tr = med(t[(name, "radiance", 1)])
+        for w in s.sets:
+            tw = med(t[(name, w, 1)])
+            print(f"{name:>9} {w:>16} {tw:8.3f} {tw / tr:10.2f}")
+    print(f"\n{'code':>9} {'pass':>10} {'2 threads / 1':>14}   (goal ≥ 1.8×)")
+    for name in subjects:
+        for w in ("radiance", "interior"):
+            print(f"{name:>9} {w:>10} {med(t[(name, w, 1)]) / med(t[(name, w, 2)]):14.2f}")
+    print(f"load average during the timings: {load0[0]:.2f} → {load1[0]:.2f} (2 cores; above ~0.5 others were running)")
+
+    if not a.skip_memory:
+        sizes = (8192, 16384, 32768, 65536)
+        print(f"\nmemory in flight (tracemalloc peak of one render, 1 thread, {a.spp} spp; goal ≤ 300 B/sample)")
+        for name, s in subjects.items():
+            for w in s.sets:
+                peaks = [peak_bytes(s, w, a.spp, ts) for ts in sizes]
+                slope = np.polyfit(sizes, peaks, 1)[0]
+                print(f"{name:>9} {w:>10}: " + ", ".join(f"{ts // 1024}k {p / 1e6:.1f} MB" for ts, p in zip(sizes, peaks))
+                      + f"  → {slope:.0f} B/sample")
+
+
+if __name__ == "__main__":
+    main()
