@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import vec
-from .dual import absolute, dot, matvec_rows, param, sqrt
+from .dual import Dual, lift, param
 from .scene import Camera
 
 
@@ -132,24 +132,59 @@ class PinholeCamera:
         return (param(self.C, self.dC, pk), param(self.R, self.dR, pk),
                 param(1.0, -self.dlog_pixsize, pk))
 
+    def _camera_dual(self, X, pk):
+        """``X − C`` (values, (M,3)) and its tangents (K,M,3), and the camera-space ``q`` with its
+        tangents: ``q̇ = Ẋ_c R + pk·(X_c Ṙ)``, ``Ẋ_c = Ẋ − pk·Ċ`` (the camera's motion along the
+        parameter tangents ``pk``)."""
+        X = lift(X)
+        Xc = X.v - self.C
+        K = len(pk) if pk is not None else (0 if X.d is None else len(X.d))
+        dXc = np.zeros((K,) + Xc.shape) if X.d is None else X.d - 0.0
+        if pk is not None and np.any(self.dC):
+            dXc -= np.multiply.outer(pk, self.dC)[:, None, :]
+        q = Xc @ self.R
+        dq = dXc @ self.R
+        if pk is not None and np.any(self.dR):
+            dq += np.multiply.outer(pk, Xc @ self.dR)
+        return Xc, dXc, q, dq
+
     def project_dual(self, X, pk):
-        """:meth:`project` on duals: ``s`` (N,2) following ``X`` and the camera's own motion."""
-        C, R, k = self.pose(pk)
-        q = matvec_rows(X - C, R)
-        z = -q[:, 2]
-        sx = (q[:, 0] / z) * k * self.fx + self.cx
-        sy = self.cy - (q[:, 1] / z) * k * self.fy
-        return sx, sy
+        """:meth:`project` on duals: ``s`` (N,2) following ``X`` and the camera's own motion.
+
+        With ``t = q_xy / z`` (``z = −q_z``): ``ṫ = (q̇_xy + t q̇_z)/z`` and ``s_x = c_x + f_x κ t_x``,
+        ``s_y = c_y − f_y κ t_y`` with the focal scale ``κ = 1`` at ``p0``, ``κ̇ = −d log pixsize``."""
+        _, _, q, dq = self._camera_dual(X, pk)
+        inv_z = -1.0 / q[:, 2]
+        tx, ty = q[:, 0] * inv_z, q[:, 1] * inv_z
+        dtx = (dq[:, :, 0] + tx * dq[:, :, 2]) * inv_z
+        dty = (dq[:, :, 1] + ty * dq[:, :, 2]) * inv_z
+        if pk is not None and self.dlog_pixsize != 0:
+            kd = -self.dlog_pixsize
+            dtx += np.multiply.outer(pk * kd, tx)
+            dty += np.multiply.outer(pk * kd, ty)
+        dtx *= self.fx
+        dty *= -self.fy
+        return Dual(self.cx + self.fx * tx, dtx), Dual(self.cy - self.fy * ty, dty)
 
     def dpi_dA_dual(self, X, n, pk):
-        """:meth:`dpi_dA` on duals (``n`` the face normal, dual as well)."""
-        C, R, k = self.pose(pk)
-        Xc = X - C
-        r2 = dot(Xc, Xc)
-        r = sqrt(r2)
-        cos_s = absolute(dot(Xc, n)) / r
-        cos_c = -dot(Xc, R[:, 2]) / r
-        return cos_s * k * k * (self.fx * self.fy) / (r2 * cos_c * cos_c * cos_c)
+        """:meth:`dpi_dA` on duals (``n`` the face normal, dual as well).
+
+        ``f_x f_y |cos θ_s| / (r² cos³ θ_c) = f_x f_y κ² |⟨X_c, n⟩| / b³`` with ``b = −⟨X_c, R_z⟩``
+        the depth (``cos θ_s = |⟨X_c, n⟩|/r``, ``cos θ_c = b/r``), so ``d log|dπ/dA| =
+        2κ̇ + ȧ/a − 3ḃ/b`` with ``a = ⟨X_c, n⟩``."""
+        n = lift(n)
+        Xc, dXc, q, dq = self._camera_dual(X, pk)
+        a = vec.dot(Xc, n.v)
+        da = np.einsum("kmi,mi->km", dXc, n.v)
+        if n.d is not None:
+            da += np.einsum("mi,kmi->km", Xc, n.d)
+        b = -q[:, 2]
+        db = -dq[:, :, 2]
+        f = (self.fx * self.fy) * np.abs(a) / (b * b * b)
+        dlog = da / a - 3.0 * db / b
+        if pk is not None and self.dlog_pixsize != 0:
+            dlog -= np.multiply.outer(pk * (2.0 * self.dlog_pixsize), np.ones(len(a)))
+        return Dual(f, dlog * f)
 
     @property
     def forward(self) -> np.ndarray:

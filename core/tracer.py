@@ -118,17 +118,23 @@ class Tracer:
             oq = o + np.asarray(tnear, np.float64)[:, None] * d
         if tfar is not None:
             dist = self._f32(np.minimum(np.asarray(tfar, np.float64) - (0 if tnear is None else tnear), 3.0e38))
-        prim = np.asarray(scene.run(self._f32(oq), self._f32(d), dists=dist)).astype(np.int64)
+        prim = np.asarray(scene.run(self._f32(oq), self._f32(d), dists=dist))
         if prims is not None:
-            prim = np.where(prim >= 0, prims[np.maximum(prim, 0)], -1)
+            prim = np.where(prim >= 0, np.take(prims, np.maximum(prim, 0)), -1)
+        prim = prim.astype(np.int64)
         t = np.full(n, np.inf)
-        h = prim >= 0
-        if h.any():
-            a = self.geom.vertices[self.geom.triangles[prim[h], 0]]
-            nf = self.geom.face_normal[prim[h]]
-            den = vec.dot(d[h], nf)
-            t_h = vec.dot(a - o[h], nf) / np.where(den == 0, 1e-300, den)
-            t[h] = np.maximum(t_h, 0.0)
+        h = np.flatnonzero(prim >= 0)
+        if len(h):
+            # float64 distance to the hit triangle's plane: t = ⟨a − o, n_f⟩ / ⟨d, n_f⟩
+            P = np.take(self.geom.faces.plane, np.take(prim, h), axis=0)
+            nf = P[:, 3:6]
+            dh = np.take(d, h, axis=0)
+            den = vec.dot(dh, nf)
+            den[den == 0] = 1e-300
+            ao = P[:, 0:3] - (o[0] if o.strides[0] == 0 else np.take(o, h, axis=0))
+            t_h = vec.dot(ao, nf)
+            t_h /= den
+            t[h] = np.maximum(t_h, 0.0, out=t_h)
         return Hits(prim, t)
 
     def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, which: str = "shadow") -> np.ndarray:
