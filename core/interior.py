@@ -14,6 +14,8 @@ Unbiased for the interior part only: moving silhouettes and shadow edges need th
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .divergence import tangential
@@ -30,11 +32,22 @@ class MaterialPaths:
     def __init__(self, state, verts, n):
         self.state, self.verts, self.n = state, verts, n
         self.svs = dual_vertices(state, verts, lambda i: KINDS)
-        self.C = contributions(state, verts, self.svs, PK)
         x1 = self.svs[0].x
         self.sx, self.sy = state.camera.project_dual(x1, PK)
-        self.dpi = state.camera.dpi_dA_dual(x1, self.svs[0].ng, PK)
         self.jdot = jacobian_rates(state, verts, self.svs)
+
+    @functools.cached_property
+    def C(self):
+        """``C_k`` on duals (:func:`core.paths.contributions`; built when a pass needs them)."""
+        return contributions(self.state, self.verts, self.svs, PK)
+
+    @property
+    def has_contributions(self) -> bool:
+        return "C" in self.__dict__
+
+    @functools.cached_property
+    def dpi(self):
+        return self.state.camera.dpi_dA_dual(self.svs[0].x, self.svs[0].ng, PK)
 
     def radiance(self) -> np.ndarray:
         return sum(to_samples(self.n, v, C.v) for v, C in zip(self.verts, self.C))

@@ -81,14 +81,17 @@ class TileWork:
         return tuple(np.zeros((self.n, 3)) for _ in range(k))
 
 
-def radiance_terms(w: TileWork) -> dict:
-    """``L`` per sample: the paths' radiance, the background where the camera ray missed."""
-    if w.dual and w.mp is not None:
-        L = w.mp.radiance()
-    elif w.has_hits:
-        L = paths.path_radiance(w.state, w.verts, w.n)
-    else:
-        L = np.zeros((w.n, 3))
+def radiance_terms(w: TileWork, L=None) -> dict:
+    """``L`` per sample: the paths' radiance (``L`` when a pass made it already, else the
+    material duals' values when they exist, else the traced values alone), the background where
+    the camera ray missed."""
+    if L is None:
+        if w.mp is not None and w.mp.has_contributions:
+            L = w.mp.radiance()
+        elif w.has_hits:
+            L = paths.path_radiance(w.state, w.verts, w.n)
+        else:
+            L = np.zeros((w.n, 3))
     L[w.miss] = w.state.lights.background(w.d[w.miss])
     return {"radiance": (None, None, L)}
 
@@ -108,15 +111,16 @@ def interior_terms(w: TileWork) -> dict:
 
 
 def pathwarp_terms(w: TileWork) -> dict:
+    L = None
     if w.has_hits:
-        gx, gy, h, warp = pathwarp.pathwarp_terms(w.state, w.verts, w.n)
+        gx, gy, h, warp, L = pathwarp.pathwarp_terms(w.state, w.verts, w.n)
     else:
         gx, gy, h = w.zeros()
         warp = w.zeros()
     if _background_moves(w.state) and len(w.miss):
         # directions carry no tangential velocity: the seed's form is the interior one
         gx[w.miss], gy[w.miss], h[w.miss] = interior.background_terms(w.state, w.d[w.miss])
-    return {"grad_pathwarp": (gx, gy, h), "divergence_gv": warp}
+    return {"grad_pathwarp": (gx, gy, h), "divergence_gv": warp}, L
 
 
 def motion_terms(w: TileWork, names) -> dict:
@@ -154,17 +158,20 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces,
                                         streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp))
         w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1)
-        terms = radiance_terms(w)
-        t = timer.add("radiance", t)
+        t = timer.add("radiance", t)         # tracing is the radiance pass's
+        terms, L = {}, None
         if "grad_interior" in wanted:
             terms.update(interior_terms(w))
             t = timer.add("grad_interior", t)
         if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-            terms.update(pathwarp_terms(w))
+            pw, L = pathwarp_terms(w)
+            terms.update(pw)
             t = timer.add("grad_pathwarp", t)
         if motion:
             terms.update(motion_terms(w, motion))
             t = timer.add("motion", t)
+        terms.update(radiance_terms(w, L))
+        t = timer.add("radiance", t)
         acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
         return acc

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dual import dot
+from . import vec
 from .lights import SeedSlots
 from .paths import contributions, dual_vertices, index_to, to_samples
 
@@ -58,8 +58,9 @@ def light_slots(n_vertices: int) -> SeedSlots:
 
 
 def pathwarp_terms(state, verts, n):
-    """``(gx, gy, h, warp)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
-    ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass)."""
+    """``(gx, gy, h, warp, L)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
+    ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass); ``L`` the
+    radiance of the paths."""
     nv = len(verts)
     seed = light_slots(nv)
     pk = np.zeros(seed.n); pk[0] = 1.0
@@ -68,30 +69,33 @@ def pathwarp_terms(state, verts, n):
     x1 = svs[0].x
     sx, sy = state.camera.project_dual(x1, pk)
     dpi = state.camera.dpi_dA_dual(x1, svs[0].ng, pk)
-    # ⟨v_i, t_j⟩ at every vertex, dual (they vary along the vertex's own t1, t2)
+    # ⟨v_i, t_j⟩ at every vertex, as (value, tangent along the vertex's own t_j): the face frame is
+    # in the face plane, so ⟨v, t⟩ = ⟨V, t⟩ (eq. 7 drops the normal part only)
     vt = []
-    for v, sv in zip(verts, svs):
-        n0 = state.geom.face_normal[v.sp.prim]
-        vel = sv.V - dot(sv.V, n0).col() * n0                  # eq. 7 (the face normal is constant)
-        vt.append((dot(vel, sv.t1), dot(vel, sv.t2)))
+    for i, sv in enumerate(svs):
+        vt.append([(vec.dot(sv.V.v, t), vec.dot(sv.V.d[1 + 2 * i + j], t)) for j, t in enumerate((sv.t1, sv.t2))])
     Gv, Gd, div_all = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
     for k, (v, Ck) in enumerate(zip(verts, C)):
         G = Ck * dpi[index_to(verts, k, 0)].col()
-        div = G.d[seed.div]                                          # the light vertices' ∇·(G v_y)
+        div = G.d[seed.div].copy()                                   # the light vertices' ∇·(G v_y)
         for i in range(k + 1):
             to_i = index_to(verts, k, i)
             for j in range(2):
-                div = div + (G * vt[i][j][to_i].col()).d[1 + 2 * i + j]   # ∂_{t_j}⟨G v_i, t_j⟩
-        Gv += to_samples(n, v, G.v)
-        Gd += to_samples(n, v, G.d[0])
-        div_all += to_samples(n, v, div)
+                # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩
+                w, dw = (vt[i][j][0], vt[i][j][1]) if k == 0 else (vt[i][j][0][to_i], vt[i][j][1][to_i])
+                div += G.d[1 + 2 * i + j] * w[:, None]
+                div += G.v * dw[:, None]
+        Gv[v.sample] = G.v if k == 0 else Gv[v.sample] + G.v
+        Gd[v.sample] = G.d[0] if k == 0 else Gd[v.sample] + G.d[0]
+        div_all[v.sample] = div if k == 0 else div_all[v.sample] + div
     v1 = verts[0]
     inv = to_samples(n, v1, (1.0 / dpi.v)[:, None])
-    w1, w2 = vt[0][0].v, vt[0][1].v
+    w1, w2 = vt[0][0][0], vt[0][1][0]
     warp_sx = to_samples(n, v1, (sx.d[1] * w1 + sx.d[2] * w2)[:, None])   # ∂s/∂t · v_1
     warp_sy = to_samples(n, v1, (sy.d[1] * w1 + sy.d[2] * w2)[:, None])
     Gi = Gv * inv
     warp = (warp_sx * Gi, warp_sy * Gi, div_all * inv)
     gx = (to_samples(n, v1, sx.d[0][:, None]) + warp_sx) * Gi
     gy = (to_samples(n, v1, sy.d[0][:, None]) + warp_sy) * Gi
-    return gx, gy, Gd * inv + warp[2], warp
+    L = sum(to_samples(n, v, Ck.v) for v, Ck in zip(verts, C))
+    return gx, gy, Gd * inv + warp[2], warp, L
