@@ -86,8 +86,9 @@ def radiance_terms(w: TileWork, L=None) -> dict:
     material duals' values when they exist, else the traced values alone), the background where
     the camera ray missed."""
     if L is None:
-        if w.mp is not None and w.mp.has_contributions:
-            L = w.mp.radiance()
+        mp = w.__dict__.get("mp")          # the material duals, if a pass built them
+        if mp is not None and mp.has_contributions:
+            L = mp.radiance()
         elif w.has_hits:
             L = paths.path_radiance(w.state, w.verts, w.n)
         else:
