@@ -67,13 +67,21 @@ class PinholeCamera:
 
     # ----------------------------------------------------------------- rays
     def ray_directions(self, s: np.ndarray) -> np.ndarray:
-        """Unit world-space directions through image points ``s`` (N,2)."""
-        q = np.empty((len(s), 3))
-        q[:, 0] = (s[:, 0] - self.cx) / self.fx
-        q[:, 1] = (self.cy - s[:, 1]) / self.fy
-        q[:, 2] = -1.0
-        d = q @ self.R.T
-        return d / vec.norm(d)[:, None]
+        """Unit world-space directions through image points ``s`` (N,2): ``R q / |q|`` with
+        ``q = ((s_x − c_x)/f_x, (c_y − s_y)/f_y, −1)``, by components (no (N,3) @ (3,3))."""
+        qx = (s[:, 0] - self.cx) * (1.0 / self.fx)
+        qy = (self.cy - s[:, 1]) * (1.0 / self.fy)
+        d = np.empty((len(s), 3))
+        R = self.R
+        for j in range(3):
+            o = d[:, j]
+            np.multiply(qx, R[j, 0], out=o)
+            o += qy * R[j, 1]
+            o -= R[j, 2]
+        inv = vec.norm(d)
+        np.divide(1.0, inv, out=inv)
+        d *= inv[:, None]
+        return d
 
     def clip_interval(self, d: np.ndarray):
         """``(tnear, tfar)`` (N,) along unit directions ``d`` of the clipping planes, which are
