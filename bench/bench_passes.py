@@ -131,6 +131,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--baseline", default=None, help="another checkout whose core/ is measured in the same run")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--memory-only", action="store_true")
     a = ap.parse_args()
 
     subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
@@ -147,6 +148,8 @@ def main():
         for w in s.sets:
             s.render(w, 1, 1)
 
+    if a.memory_only:
+        return memory(subjects, a.spp)
     t = {}                                           # (subject, what, threads) -> [seconds]
     emb = {1: [], 2: []}
     for r in range(a.repeat):
@@ -177,14 +180,18 @@ def main():
     print(f"load average during the timings: {load0[0]:.2f} → {load1[0]:.2f} (2 cores; above ~0.5 others were running)")
 
     if not a.skip_memory:
-        sizes = (8192, 16384, 32768, 65536)
-        print(f"\nmemory in flight (tracemalloc peak of one render, 1 thread, {a.spp} spp; goal ≤ 300 B/sample)")
-        for name, s in subjects.items():
-            for w in s.sets:
-                peaks = [peak_bytes(s, w, a.spp, ts) for ts in sizes]
-                slope = np.polyfit(sizes, peaks, 1)[0]
-                print(f"{name:>9} {w:>10}: " + ", ".join(f"{ts // 1024}k {p / 1e6:.1f} MB" for ts, p in zip(sizes, peaks))
-                      + f"  → {slope:.0f} B/sample")
+        memory(subjects, a.spp)
+
+
+def memory(subjects, spp):
+    sizes = (8192, 16384, 32768, 65536)
+    print(f"\nmemory in flight (tracemalloc peak of one render, 1 thread, {spp} spp; goal ≤ 300 B/sample)")
+    for name, s in subjects.items():
+        for w in s.sets:
+            peaks = [peak_bytes(s, w, spp, ts) for ts in sizes]
+            slope = np.polyfit(sizes, peaks, 1)[0]
+            print(f"{name:>9} {w:>10}: " + ", ".join(f"{ts // 1024}k {p / 1e6:.1f} MB" for ts, p in zip(sizes, peaks))
+                  + f"  → {slope:.0f} B/sample")
 
 
 if __name__ == "__main__":

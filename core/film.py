@@ -23,6 +23,9 @@ import numpy as np
 from . import streams
 from .settings import TILE_SAMPLES
 
+#: samples per splat chunk (the splat's temporaries: about 150 bytes a sample)
+SPLAT_CHUNK = 1 << 14
+
 
 @dataclass(frozen=True)
 class Tile:
@@ -155,12 +158,21 @@ class Film:
         ``(gx, gy, h)`` (each (N,3) or None) splatted as ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``, and
         the filter weight ``Σ_s h_j(s)`` in the last channel; row ``r`` is pixel ``r + offset`` of
         :meth:`new_image`.  One bincount per channel over the four taps, whose weights are
-        summed first (the slopes are ``∓(1 − f)``, ``∓f`` of the other axis)."""
+        summed first (the slopes are ``∓(1 − f)``, ``∓f`` of the other axis).  Samples go in
+        chunks of :data:`SPLAT_CHUNK`, so the temporaries stay in cache and do not grow with the
+        work item."""
+        acc = np.zeros((rows, 3 * len(terms) + 1))
+        for a in range(0, len(s), SPLAT_CHUNK):
+            b = min(a + SPLAT_CHUNK, len(s))
+            self._splat_chunk(acc, s[a:b], [tuple(None if x is None else x[a:b] for x in t) for t in terms], offset)
+        return acc
+
+    def _splat_chunk(self, acc, s, terms, offset):
+        rows = len(acc)
         idx, w, (fx, fy, ex, ey) = self.taps(s)
         if offset:
             idx -= offset
         flat = idx.ravel()
-        acc = np.empty((rows, 3 * len(terms) + 1))
         v = np.empty_like(w)
         t, u = np.empty(len(s)), np.empty(len(s))
         for k, (gx, gy, h) in enumerate(terms):
@@ -179,9 +191,8 @@ class Film:
                     v[1] -= u
                     v[2] += t
                     v[3] += u
-                acc[:, 3 * k + c] = np.bincount(flat, weights=v.ravel(), minlength=rows)
-        acc[:, -1] = np.bincount(flat, weights=w.ravel(), minlength=rows)
-        return acc
+                acc[:, 3 * k + c] += np.bincount(flat, weights=v.ravel(), minlength=rows)
+        acc[:, -1] += np.bincount(flat, weights=w.ravel(), minlength=rows)
 
     def splat(self, acc: np.ndarray, idx: np.ndarray, weight: np.ndarray, value: np.ndarray,
               offset: int = 0) -> None:

@@ -111,7 +111,7 @@ def interior_terms(w: TileWork) -> dict:
     return {"grad_interior": (gx, gy, h)}
 
 
-def pathwarp_terms(w: TileWork) -> dict:
+def pathwarp_terms(w: TileWork, warp_wanted: bool = True) -> dict:
     L = None
     if w.has_hits:
         gx, gy, h, warp, L = pathwarp.pathwarp_terms(w.state, w.verts, w.n)
@@ -121,7 +121,10 @@ def pathwarp_terms(w: TileWork) -> dict:
     if _background_moves(w.state) and len(w.miss):
         # directions carry no tangential velocity: the seed's form is the interior one
         gx[w.miss], gy[w.miss], h[w.miss] = interior.background_terms(w.state, w.d[w.miss])
-    return {"grad_pathwarp": (gx, gy, h), "divergence_gv": warp}, L
+    out = {"grad_pathwarp": (gx, gy, h)}
+    if warp_wanted:
+        out["divergence_gv"] = warp
+    return out, L
 
 
 def motion_terms(w: TileWork, names) -> dict:
@@ -154,7 +157,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
     def tile_fn(tile):
         t = time.perf_counter()
         s = film.samples(tile)
-        o = np.ascontiguousarray(np.broadcast_to(cam.C, (len(s), 3)))
+        o = np.broadcast_to(cam.C, (len(s), 3))     # one origin: the tracer copies it to float32 once
         d = cam.ray_directions(s)
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces,
                                         streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp))
@@ -165,7 +168,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
             terms.update(interior_terms(w))
             t = timer.add("grad_interior", t)
         if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-            pw, L = pathwarp_terms(w)
+            pw, L = pathwarp_terms(w, "divergence_gv" in wanted)
             terms.update(pw)
             t = timer.add("grad_pathwarp", t)
         if motion:
