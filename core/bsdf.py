@@ -322,12 +322,17 @@ class Closures:
         shadow rays decided that already: :meth:`core.lights.LightSet.sample`)."""
         M = len(self)
         wi = lift(wi)
-        total = Dual(np.zeros((M, 3)))
+        total = None
         for lobe, W in self.lobes:
             ns, wo = self._frame(lobe)
             c = lobe.eval_cos(ns, wo, _rows(wi, lobe.idx))
             c = W * (c.col() if c.ndim == 1 else c)
-            total = total + c if lobe.idx is None else _place(total, c, lobe.idx)
+            if lobe.idx is None:
+                total = c if total is None else total + c
+            else:
+                total = _place(Dual(np.zeros((M, 3))) if total is None else total, c, lobe.idx)
+        if total is None:
+            total = Dual(np.zeros((M, 3)))
         if not geometric:
             return total
         above = vec.dot(self.ng.v, np.broadcast_to(wi.v, self.ng.v.shape)) > 0

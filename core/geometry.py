@@ -43,7 +43,10 @@ class FaceTable:
       Eulerian motion, which keeps the normal part of ``V``);
     * ``rot`` (T,3): ``n_f × ṅ_f``, the face's rotation rate about its plane's tilt axes;
     * ``jdot`` (T,): ``J̇ = Σ_v ⟨V_v, ∇φ_v⟩`` (DESIGN §3-4);
-    * ``plane`` (T,12): ``[a, n_f, ∇φ_1, ∇φ_2]`` packed, so a hit gathers them in one take.
+    * ``plane`` (T,12): ``[a, n_f, ∇φ_1, ∇φ_2]`` packed, so a hit gathers them in one take;
+    * ``slide`` (T,12): what sliding along the frame changes, constant on a flat face:
+      ``[⟨∇φ_v, t1⟩, ⟨∇φ_v, t2⟩, (∇V) t1, (∇V) t2]`` with ``∇V = Σ_v V_v ∇φ_vᵀ`` (the labels'
+      and the velocity field's directional derivatives, :mod:`core.surface`).
     """
 
     gphi: np.ndarray
@@ -53,6 +56,7 @@ class FaceTable:
     rot: np.ndarray
     jdot: np.ndarray
     plane: np.ndarray
+    slide: np.ndarray
 
 
 class Geometry:
@@ -142,8 +146,10 @@ class Geometry:
         vn = np.einsum("tkd,td->tk", Vc, self.face_normal)
         ndot = -np.einsum("tk,tkd->td", vn, gphi)
         plane = np.concatenate([a, self.face_normal, gphi[:, 1], gphi[:, 2]], axis=1)
+        g1, g2 = np.einsum("tkd,td->tk", gphi, t1), np.einsum("tkd,td->tk", gphi, t2)
+        slide = np.concatenate([g1, g2, np.einsum("tk,tkd->td", g1, Vc), np.einsum("tk,tkd->td", g2, Vc)], axis=1)
         return FaceTable(gphi, t1, t2, ndot, vec.cross(self.face_normal, ndot),
-                         np.einsum("tkd,tkd->t", gphi, Vc), plane)
+                         np.einsum("tkd,tkd->t", gphi, Vc), plane, slide)
 
     def barycentric(self, prim: np.ndarray, X: np.ndarray):
         """Barycentric ``(b0, b1, b2)`` of points ``X`` (projected on the planes of triangles

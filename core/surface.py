@@ -84,8 +84,9 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     dx = np.zeros((K, M, 3))
     dn = np.zeros((K, M, 3))
     dl = np.zeros((K, M, 3))
+    dV = np.zeros((K, M, 3))
     param_k = []
-    ndot = None
+    ndot = slide = None
     for k, kind in enumerate(kinds):
         if kind in ("material", "eulerian"):
             param_k.append(k)
@@ -101,14 +102,18 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
                 np.multiply(vn[:, None], nf0, out=dx[k])
                 v = Vx - dx[k]
                 np.negative(np.einsum("mkd,md->mk", gphi, v), out=dl[k])
+                dV[k] = np.einsum("mk,mkd->md", dl[k], Vc)
         elif kind in ("t1", "t2"):
-            t = t1 if kind == "t1" else t2
-            dx[k] = t
-            dl[k] = np.einsum("mkd,md->mk", gphi, t)
+            if slide is None:
+                slide = np.take(ft.slide, prim, axis=0)
+            j = 0 if kind == "t1" else 3
+            dx[k] = t1 if kind == "t1" else t2
+            dl[k] = slide[:, j:j + 3]
+            dV[k] = slide[:, 6 + j:9 + j]
         elif kind != "none":                                  # "none": another vertex's direction
             raise ValueError(f"unknown tangent kind {kind!r}")
     bl = Dual(bary, dl)
-    V = Dual(Vx, np.einsum("kmc,mcd->kmd", dl, Vc))
+    V = Dual(Vx, dV)
     ng = Dual(nf0 * flip, dn * flip)
     smooth = np.take(geom.smooth, prim)
     if not smooth.any():
@@ -123,7 +128,7 @@ def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
     """The shading normal's dual (not yet flipped) at every point (used where ``smooth``)."""
     cn = np.take(geom.corner_normals, prim, axis=0)           # (M,3,3)
     n_lin = np.einsum("mk,mkd->md", bary, cn)
-    dlin = np.einsum("kmc,mcd->kmd", dl, cn)
+    dlin = np.matmul(dl[:, :, None, :], cn)[:, :, 0]
     if param_k:
         # Fallback: corner normals carried by the material (interpolated with the labels) and
         # turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
@@ -140,7 +145,7 @@ def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
         # exported ∂n/∂p (module docstring): along "material" and "eulerian", zero along the
         # spatial directions (the geometry is fixed there; the labels move)
         dcn = np.where(has[:, None, None], np.take(geom.d_corner_normals, prim, axis=0), 0.0)
-        dmat = np.einsum("kmc,mcd->kmd", dl, cn)
+        dmat = np.matmul(dl[:, :, None, :], cn)[:, :, 0]
         dn_p = np.einsum("mk,mkd->md", bary, dcn)
         for k in param_k:
             dmat[k] += dn_p
