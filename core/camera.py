@@ -147,21 +147,21 @@ class PinholeCamera:
         X = lift(X)
         Xc = X.v - self.C
         K = len(pk) if pk is not None else (0 if X.d is None else len(X.d))
-        dXc = np.zeros((K,) + Xc.shape) if X.d is None else X.d - 0.0
+        dXc = np.zeros((K,) + Xc.shape) if X.d is None else X.d
         if pk is not None and np.any(self.dC):
-            dXc -= np.multiply.outer(pk, self.dC)[:, None, :]
+            dXc = dXc - np.multiply.outer(pk, self.dC)[:, None, :]
         q = Xc @ self.R
         dq = dXc @ self.R
         if pk is not None and np.any(self.dR):
             dq += np.multiply.outer(pk, Xc @ self.dR)
         return Xc, dXc, q, dq
 
-    def project_dual(self, X, pk):
+    def project_dual(self, X, pk, _cd=None):
         """:meth:`project` on duals: ``s`` (N,2) following ``X`` and the camera's own motion.
 
         With ``t = q_xy / z`` (``z = −q_z``): ``ṫ = (q̇_xy + t q̇_z)/z`` and ``s_x = c_x + f_x κ t_x``,
         ``s_y = c_y − f_y κ t_y`` with the focal scale ``κ = 1`` at ``p0``, ``κ̇ = −d log pixsize``."""
-        _, _, q, dq = self._camera_dual(X, pk)
+        _, _, q, dq = self._camera_dual(X, pk) if _cd is None else _cd
         inv_z = -1.0 / q[:, 2]
         tx, ty = q[:, 0] * inv_z, q[:, 1] * inv_z
         dtx = (dq[:, :, 0] + tx * dq[:, :, 2]) * inv_z
@@ -174,14 +174,20 @@ class PinholeCamera:
         dty *= -self.fy
         return Dual(self.cx + self.fx * tx, dtx), Dual(self.cy - self.fy * ty, dty)
 
-    def dpi_dA_dual(self, X, n, pk):
+    def view_duals(self, X, n, pk):
+        """``(s_x, s_y, |dπ/dA|)`` on duals (:meth:`project_dual`, :meth:`dpi_dA_dual`) from one
+        camera-space transform of ``X``."""
+        cd = self._camera_dual(X, pk)
+        return self.project_dual(X, pk, cd) + (self.dpi_dA_dual(X, n, pk, cd),)
+
+    def dpi_dA_dual(self, X, n, pk, _cd=None):
         """:meth:`dpi_dA` on duals (``n`` the face normal, dual as well).
 
         ``f_x f_y |cos θ_s| / (r² cos³ θ_c) = f_x f_y κ² |⟨X_c, n⟩| / b³`` with ``b = −⟨X_c, R_z⟩``
         the depth (``cos θ_s = |⟨X_c, n⟩|/r``, ``cos θ_c = b/r``), so ``d log|dπ/dA| =
         2κ̇ + ȧ/a − 3ḃ/b`` with ``a = ⟨X_c, n⟩``."""
         n = lift(n)
-        Xc, dXc, q, dq = self._camera_dual(X, pk)
+        Xc, dXc, q, dq = self._camera_dual(X, pk) if _cd is None else _cd
         a = vec.dot(Xc, n.v)
         da = np.einsum("kmi,mi->km", dXc, n.v)
         if n.d is not None:

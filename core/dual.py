@@ -171,6 +171,8 @@ class Dual:
     def __getitem__(self, idx):
         rows = _rows(idx)
         if rows is not None:
+            if _is_identity(rows, len(self.v)):
+                return self                       # every row in order (nothing mutates a Dual)
             return Dual(np.take(self.v, rows, axis=0), None if self.d is None else np.take(self.d, rows, axis=1))
         if self.d is None:
             return Dual(self.v[idx])
@@ -191,6 +193,8 @@ class Dual:
 
     def scatter(self, idx: np.ndarray, n: int) -> "Dual":
         """Rows of ``self`` (S, …) summed into ``n`` rows at ``idx`` (repeated rows add up)."""
+        if _is_identity(idx, n) and len(self.v) == n:
+            return self
         if _distinct_increasing(idx):
             v = np.zeros((n,) + self.v.shape[1:])
             v[idx] = self.v
@@ -201,6 +205,12 @@ class Dual:
             return Dual(v, d)
         return Dual(scatter_rows(self.v, idx, n),
                     None if self.d is None else np.stack([scatter_rows(dk, idx, n) for dk in self.d]))
+
+
+def _is_identity(idx, n) -> bool:
+    """``idx`` is ``arange(n)``."""
+    return (len(idx) == n and (n == 0 or (idx[0] == 0 and idx[-1] == n - 1))
+            and _distinct_increasing(idx))
 
 
 def _distinct_increasing(idx) -> bool:

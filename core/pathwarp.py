@@ -67,8 +67,7 @@ def pathwarp_terms(state, verts, n):
     svs = dual_vertices(state, verts, kinds_for(nv))
     C = contributions(state, verts, svs, pk, seed)
     x1 = svs[0].x
-    sx, sy = state.camera.project_dual(x1, pk)
-    dpi = state.camera.dpi_dA_dual(x1, svs[0].ng, pk)
+    sx, sy, dpi = state.camera.view_duals(x1, svs[0].ng, pk)
     # ⟨v_i, t_j⟩ at every vertex, as (value, tangent along the vertex's own t_j): the face frame is
     # in the face plane, so ⟨v, t⟩ = ⟨V, t⟩ (eq. 7 drops the normal part only)
     vt = []
