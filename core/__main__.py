@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     r.add_argument("--max-bounces", type=int, default=0)
     r.add_argument("--estimators", default="FD", help="comma-separated: " + ",".join(_implemented()))
     r.add_argument("--tile-samples", type=int, default=None,
-                   help="image samples per work item (bounds memory per thread; default 65536)")
+                   help="image samples per work item (bounds memory per thread; default 16384)")
     r.add_argument("--out", default="out")
     d = sub.add_parser("demo", help="save an analytic scene (with fd states) as .npz")
     d.add_argument("path")

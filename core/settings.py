@@ -18,8 +18,9 @@ from typing import Callable, Optional
 
 from .errors import Cancelled, SceneError
 
-#: default work item: at most this many image samples are in flight per thread (memory bound)
-TILE_SAMPLES = 1 << 16
+#: default work item: at most this many image samples are in flight per thread (memory bound;
+#: 16k keeps a work item's arrays in cache: 10–15 % faster than 64k, bench/bench_passes.py)
+TILE_SAMPLES = 1 << 14
 
 
 def _no_progress(fraction: float, message: str) -> None:
