@@ -379,3 +379,27 @@ def test_pathwarp_equals_interior_with_light_vertices(bounces):
     gi, gp = P["grad_interior"], P["grad_pathwarp"]
     assert np.abs(gi).max() > 1e-3
     np.testing.assert_allclose(gp, gi, rtol=0, atol=1e-11 * np.abs(gi).max())
+
+
+def test_face_table_rates_match_finite_differences_of_the_moved_mesh(rng):
+    """The per-face quantities the material tangent uses (core.geometry.FaceTable), built once per
+    scene state: ṅ_f = −Σ_v ⟨n_f, V_v⟩ ∇φ_v and J̇ = Σ_v ⟨V_v, ∇φ_v⟩ against central differences
+    of the face normal and the area of the mesh moved by ±h V (float64 throughout: ∇φ is the
+    barycentric map of every hit, and ṅ_f, J̇ are first derivatives computed exactly)."""
+    v, f = icosphere(1)
+    v = v * [1.0, 1.6, 0.7] + [0.3, -0.2, 2.0]
+    V = rng.normal(size=v.shape)
+    def geom(X):
+        return Geometry(Scene(Camera(), [Mesh("Ball", X, f, velocity=V)], [Material()], []))
+    g = geom(v)
+    h = 1e-6
+    gp, gm = geom(v + h * V), geom(v - h * V)
+    np.testing.assert_allclose(g.faces.ndot, (gp.face_normal - gm.face_normal) / (2 * h), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(g.faces.jdot, (gp.area - gm.area) / (2 * h) / g.area, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(g.faces.rot, np.cross(g.face_normal, g.faces.ndot), atol=1e-15)
+    # barycentrics by ∇φ: points built from known labels come back to 1e-14
+    prim = rng.integers(0, len(g), 50)
+    b = rng.random((50, 3)); b /= b.sum(1, keepdims=True)
+    a0, b0, c0 = g.corners(prim)
+    X = b[:, :1] * a0 + b[:, 1:2] * b0 + b[:, 2:3] * c0 + 0.3 * g.face_normal[prim]   # off the plane
+    np.testing.assert_allclose(g.barycentric(prim, X), b, atol=1e-14)
