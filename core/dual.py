@@ -240,11 +240,15 @@ def parameter_mask(kinds) -> np.ndarray:
 
 
 def param(value, derivative, pk) -> "Dual":
-    """A scene quantity that depends on ``p`` only: tangent ``pk[k] · derivative``."""
+    """A scene quantity that depends on ``p`` only: tangent ``pk[k] · derivative``; a constant
+    (no tangents, so nothing downstream multiplies zeros) where the derivative is zero."""
     value = np.asarray(value, dtype=np.float64)
     if pk is None:
         return Dual(value)
-    return Dual(value, np.multiply.outer(pk, np.asarray(derivative, dtype=np.float64)))
+    derivative = np.asarray(derivative, dtype=np.float64)
+    if not derivative.any():
+        return Dual(value)
+    return Dual(value, np.multiply.outer(pk, derivative))
 
 
 def lift(x) -> Dual:

@@ -62,7 +62,7 @@ class MaterialPaths:
         for k, (v, C, jd) in enumerate(zip(self.verts, self.C, self.jdot)):
             S = jd if k == 0 else S[v.parent] + jd        # Σ_{i≤k} J̇_i along each path
             L += to_samples(n, v, C.v)
-            h += to_samples(n, v, C.d[0] + C.v * S[:, None])
+            h += to_samples(n, v, C.tangent(0) + C.v * S[:, None])
         dlog = to_samples(n, v1, (self.dpi.d[0] / self.dpi.v)[:, None])
         sdx = to_samples(n, v1, self.sx.d[0][:, None])
         sdy = to_samples(n, v1, self.sy.d[0][:, None])

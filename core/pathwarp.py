@@ -82,10 +82,11 @@ def pathwarp_terms(state, verts, n):
             for j in range(2):
                 # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩
                 w, dw = (vt[i][j][0], vt[i][j][1]) if k == 0 else (vt[i][j][0][to_i], vt[i][j][1][to_i])
-                div += G.d[1 + 2 * i + j] * w[:, None]
+                div += G.tangent(1 + 2 * i + j) * w[:, None]
                 div += G.v * dw[:, None]
         Gv[v.sample] = G.v if k == 0 else Gv[v.sample] + G.v
-        Gd[v.sample] = G.d[0] if k == 0 else Gd[v.sample] + G.d[0]
+        Gk = G.tangent(0)
+        Gd[v.sample] = Gk if k == 0 else Gd[v.sample] + Gk
         div_all[v.sample] = div if k == 0 else div_all[v.sample] + div
     v1 = verts[0]
     inv = to_samples(n, v1, (1.0 / dpi.v)[:, None])
