@@ -160,6 +160,7 @@ class Shading:
         self.emission = np.array([m.emission for m in mats])
         self.d_emission = np.array([m.d_emission for m in mats])
         self.albedo = np.array([m.albedo for m in mats])
+        self._emits = bool(np.any(self.emission) or np.any(self.d_emission))
         self.slots, self.warnings = [], []
         index = {}
         for mi, m in enumerate(mats):
@@ -197,14 +198,16 @@ class Shading:
 
     def emitted(self, prim: np.ndarray, pk=None) -> Dual:
         """``L_e`` (M,3): the radiance the surface emits (towards every direction, both sides)."""
-        m = self.geom.material[prim]
-        return param(self.emission[m], self.d_emission[m], pk)
+        if not self._emits:
+            return Dual(np.broadcast_to(0.0, (len(prim), 3)))      # no emitter: no gathers
+        m = np.take(self.geom.material, prim)
+        return param(np.take(self.emission, m, axis=0), np.take(self.d_emission, m, axis=0), pk)
 
     def closures(self, prim: np.ndarray, ns: Dual, ng: Dual, wo=None, pk=None, labels=None) -> Closures:
         """The BSDF at the points of triangles ``prim`` with oriented normals ``ns``, ``ng``,
         outgoing direction ``wo`` (dual; needed when :attr:`uses_wo`) and barycentric labels
         ``labels`` (dual (M,3); needed for textured materials)."""
-        mat = self.geom.material[prim]
+        mat = np.take(self.geom.material, prim)
         M = len(prim)
         lobes = []
         for s in self.slots:
