@@ -20,7 +20,7 @@ import numpy as np
 
 from .divergence import tangential
 from .dual import Dual
-from .paths import contributions, dual_vertices, jacobian_rates, to_samples
+from .paths import contributions, dual_vertices, index_to, jacobian_rates, to_samples
 
 KINDS = ("material",)
 PK = np.array([1.0])
@@ -31,10 +31,21 @@ class MaterialPaths:
 
     def __init__(self, state, verts, n):
         self.state, self.verts, self.n = state, verts, n
+        self._sxy = None
         self.svs = dual_vertices(state, verts, lambda i: KINDS)
-        x1 = self.svs[0].x
-        self.sx, self.sy = state.camera.project_dual(x1, PK)
         self.jdot = jacobian_rates(state, verts, self.svs)
+
+    @property
+    def sx(self):
+        """Image position (dual) of the camera hits along x (and :attr:`sy`): projected once."""
+        if self._sxy is None:
+            self._sxy = self.state.camera.project_dual(self.svs[0].x, PK)
+        return self._sxy[0]
+
+    @property
+    def sy(self):
+        self.sx
+        return self._sxy[1]
 
     @functools.cached_property
     def C(self):
@@ -47,26 +58,40 @@ class MaterialPaths:
 
     @functools.cached_property
     def dpi(self):
-        return self.state.camera.dpi_dA_dual(self.svs[0].x, self.svs[0].ng, PK)
+        """``|dπ/dA|`` (dual) at the camera hits; the projection comes from the same transform."""
+        sv = self.svs[0]
+        if self._sxy is not None:
+            return self.state.camera.dpi_dA_dual(sv.x, sv.ng, PK)
+        sx, sy, dpi = self.state.camera.view_duals(sv.x, sv.ng, PK)
+        self._sxy = (sx, sy)
+        return dpi
 
     def radiance(self) -> np.ndarray:
         return sum(to_samples(self.n, v, C.v) for v, C in zip(self.verts, self.C))
 
     def interior_terms(self):
         """``(gx, gy, h)`` per-sample values (N,3): the pixel contribution is
-        ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``."""
-        n, v1 = self.n, self.verts[0]
-        L = np.zeros((n, 3))
-        h = np.zeros((n, 3))
+        ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h``.  Summed per camera hit first (each path has one
+        vertex per depth), then placed on the samples once."""
+        verts, v1 = self.verts, self.verts[0]
+        dpi = self.dpi
+        L1 = np.zeros((len(v1.sample), 3))
+        h1 = np.zeros_like(L1)
         S = None
-        for k, (v, C, jd) in enumerate(zip(self.verts, self.C, self.jdot)):
+        for k, (v, C, jd) in enumerate(zip(verts, self.C, self.jdot)):
             S = jd if k == 0 else S[v.parent] + jd        # Σ_{i≤k} J̇_i along each path
-            L += to_samples(n, v, C.v)
-            h += to_samples(n, v, C.tangent(0) + C.v * S[:, None])
-        dlog = to_samples(n, v1, (self.dpi.d[0] / self.dpi.v)[:, None])
-        sdx = to_samples(n, v1, self.sx.d[0][:, None])
-        sdy = to_samples(n, v1, self.sy.d[0][:, None])
-        return sdx * L, sdy * L, h + L * dlog
+            hk = C.v * S[:, None]
+            hk += C.tangent(0)
+            if k == 0:
+                L1 += C.v
+                h1 += hk
+            else:
+                r = index_to(verts, k, 0)
+                L1[r] += C.v
+                h1[r] += hk
+        h1 += L1 * (dpi.d[0] / dpi.v)[:, None]
+        return (to_samples(self.n, v1, L1 * self.sx.d[0][:, None]),
+                to_samples(self.n, v1, L1 * self.sy.d[0][:, None]), to_samples(self.n, v1, h1))
 
     def motion_passes(self) -> dict:
         """``flow`` (px/p; R along columns, G along rows downward), ``velocity_world`` (∂H/∂p),
