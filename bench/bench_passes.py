@@ -29,6 +29,8 @@ import tracemalloc
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+#: image size of the memory measurement
+MEMORY_SIZE = 128
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
@@ -149,7 +151,7 @@ def main():
             s.render(w, 1, 1)
 
     if a.memory_only:
-        return memory(subjects, a.spp)
+        return memory(a)
     t = {}                                           # (subject, what, threads) -> [seconds]
     emb = {1: [], 2: []}
     for r in range(a.repeat):
@@ -180,14 +182,22 @@ def main():
     print(f"load average during the timings: {load0[0]:.2f} → {load1[0]:.2f} (2 cores; above ~0.5 others were running)")
 
     if not a.skip_memory:
-        memory(subjects, a.spp)
+        memory(a)
 
 
-def memory(subjects, spp):
+def memory(a):
+    """Peak traced memory over work-item sizes on a 128×128 image (its accumulators and output
+    images are small and fixed; the slope over the sizes is what a work item's samples cost)."""
+    subjects = {"this": Subject(sys.modules["core_this"], MEMORY_SIZE)}
+    if "core_base" in sys.modules:
+        subjects["baseline"] = Subject(sys.modules["core_base"], MEMORY_SIZE)
+    spp = a.spp
     sizes = (8192, 16384, 32768, 65536)
-    print(f"\nmemory in flight (tracemalloc peak of one render, 1 thread, {spp} spp; goal ≤ 300 B/sample)")
+    print(f"\nmemory in flight ({MEMORY_SIZE}x{MEMORY_SIZE} px, {spp} spp, tracemalloc peak of one render, 1 thread; "
+          f"goal ≤ 300 B/sample)")
     for name, s in subjects.items():
         for w in s.sets:
+            s.render(w, 1, 1)                        # per-state tables are built once, not measured
             peaks = [peak_bytes(s, w, spp, ts) for ts in sizes]
             slope = np.polyfit(sizes, peaks, 1)[0]
             print(f"{name:>9} {w:>10}: " + ", ".join(f"{ts // 1024}k {p / 1e6:.1f} MB" for ts, p in zip(sizes, peaks))
