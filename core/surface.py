@@ -92,6 +92,7 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
             param_k.append(k)
             if ndot is None:
                 ndot = np.take(ft.ndot, prim, axis=0)
+                ndot *= flip                                  # oriented like ng (below)
             dn[k] = ndot
             if kind == "material":
                 dx[k] = Vx
@@ -114,7 +115,7 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
             raise ValueError(f"unknown tangent kind {kind!r}")
     bl = Dual(bary, dl)
     V = Dual(Vx, dV)
-    ng = Dual(nf0 * flip, dn * flip)
+    ng = Dual(nf0 * flip, dn)
     smooth = np.take(geom.smooth, prim)
     if not smooth.any():
         ns = ng
