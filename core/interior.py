@@ -20,7 +20,7 @@ import numpy as np
 
 from .divergence import tangential
 from .dual import Dual
-from .paths import contributions, dual_vertices, index_to, jacobian_rates, to_samples
+from .paths import contributions, dual_vertices, index_to, to_samples
 
 KINDS = ("material",)
 PK = np.array([1.0])
@@ -33,7 +33,8 @@ class MaterialPaths:
         self.state, self.verts, self.n = state, verts, n
         self._sxy = None
         self.svs = dual_vertices(state, verts, lambda i: KINDS)
-        self.jdot = jacobian_rates(state, verts, self.svs)
+        jdot = state.geom.faces.jdot                 # J̇ = ∇_f·V per face (core.geometry.FaceTable)
+        self.jdot = [np.take(jdot, v.sp.prim) for v in verts]
 
     @property
     def sx(self):

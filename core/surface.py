@@ -25,25 +25,45 @@ corner normal turns with its face's plane (see :func:`surface_vertex`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import vec
 from .dual import Dual, normalize, where
 from .geometry import Geometry
 
-@dataclass
 class SurfaceVertex:
-    x: Dual            # (M,3) position
-    ng: Dual           # (M,3) geometric normal, facing the incoming ray
-    ns: Dual           # (M,3) shading normal, flipped like ng
-    V: Dual            # (M,3) velocity field V(x) = Σ b_v V_v (dual along t1/t2)
-    gphi: np.ndarray   # (M,3,3) ∇φ_v at p0
-    t1: np.ndarray     # (M,3) face frame at p0
-    t2: np.ndarray
-    flip: np.ndarray   # (M,1) ±1: orientation towards the viewer
-    labels: Dual = None  # (M,3) barycentric labels of the material point there (textures)
+    """A batch of path vertices on duals.
+
+    ``x`` (M,3) position, ``ng`` geometric normal facing the incoming ray, ``ns`` shading normal
+    flipped like ``ng``, ``V`` the velocity field ``Σ b_v V_v`` (dual along t1/t2), ``gphi``
+    (M,3,3) ``∇φ_v`` at p0, ``t1``, ``t2`` (M,3) the face frame at p0, ``flip`` (M,1) ±1 the
+    orientation towards the viewer, ``labels`` (M,3) the barycentric labels of the material
+    point there (textures).  ``gphi``, ``t1`` and ``t2`` may be given as None with the
+    ``faces`` table and ``prim``: they are then gathered on first use (most passes never read
+    them)."""
+
+    __slots__ = ("x", "ng", "ns", "V", "_gphi", "_t1", "_t2", "flip", "labels", "_faces", "_prim")
+
+    def __init__(self, x, ng, ns, V, gphi, t1, t2, flip, labels=None, faces=None, prim=None):
+        self.x, self.ng, self.ns, self.V, self.flip, self.labels = x, ng, ns, V, flip, labels
+        self._gphi, self._t1, self._t2, self._faces, self._prim = gphi, t1, t2, faces, prim
+
+    def _lazy(self, name, table):
+        if getattr(self, name) is None and self._faces is not None:
+            setattr(self, name, np.take(getattr(self._faces, table), self._prim, axis=0))
+        return getattr(self, name)
+
+    @property
+    def gphi(self):
+        return self._lazy("_gphi", "gphi")
+
+    @property
+    def t1(self):
+        return self._lazy("_t1", "t1")
+
+    @property
+    def t2(self):
+        return self._lazy("_t2", "t2")
 
 
 def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming: np.ndarray,
@@ -71,22 +91,21 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     X = np.take(geom.vertices, tri, axis=0)                   # (M,3 corners,3)
     Vc = np.take(geom.velocity, tri, axis=0)
     ft = geom.faces
-    gphi = np.take(ft.gphi, prim, axis=0)
-    t1, t2 = np.take(ft.t1, prim, axis=0), np.take(ft.t2, prim, axis=0)
     nf0 = np.take(geom.face_normal, prim, axis=0)
     flip = np.where(vec.dot(nf0, incoming) > 0, -1.0, 1.0)[:, None]
     x = np.einsum("mk,mkd->md", bary, X)
     Vx = np.einsum("mk,mkd->md", bary, Vc)
     if kinds is None:
         ns = geom.shading_normal(prim, bary)
-        return SurfaceVertex(Dual(x), Dual(nf0 * flip), Dual(ns * flip), Dual(Vx), gphi, t1, t2, flip, Dual(bary))
+        return SurfaceVertex(Dual(x), Dual(nf0 * flip), Dual(ns * flip), Dual(Vx), None, None, None, flip, Dual(bary),
+                             ft, prim)
     K = len(kinds)
     dx = np.zeros((K, M, 3))
     dn = np.zeros((K, M, 3))
     dl = np.zeros((K, M, 3))
     dV = np.zeros((K, M, 3))
     param_k = []
-    ndot = slide = None
+    ndot = slide = gphi = None
     for k, kind in enumerate(kinds):
         if kind in ("material", "eulerian"):
             param_k.append(k)
@@ -102,13 +121,15 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
                 vn = vec.dot(Vx, nf0)
                 np.multiply(vn[:, None], nf0, out=dx[k])
                 v = Vx - dx[k]
+                if gphi is None:
+                    gphi = np.take(ft.gphi, prim, axis=0)
                 np.negative(np.einsum("mkd,md->mk", gphi, v), out=dl[k])
                 dV[k] = np.einsum("mk,mkd->md", dl[k], Vc)
         elif kind in ("t1", "t2"):
             if slide is None:
                 slide = np.take(ft.slide, prim, axis=0)
             j = 0 if kind == "t1" else 3
-            dx[k] = t1 if kind == "t1" else t2
+            dx[k] = np.take(ft.t1 if kind == "t1" else ft.t2, prim, axis=0)
             dl[k] = slide[:, j:j + 3]
             dV[k] = slide[:, 6 + j:9 + j]
         elif kind != "none":                                  # "none": another vertex's direction
@@ -122,7 +143,7 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     else:
         ns = _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) * flip
         ns = where(smooth[:, None], ns, ng)
-    return SurfaceVertex(Dual(x, dx), ng, ns, V, gphi, t1, t2, flip, bl)
+    return SurfaceVertex(Dual(x, dx), ng, ns, V, gphi, None, None, flip, bl, ft, prim)
 
 
 def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
