@@ -73,29 +73,37 @@ def pathwarp_terms(state, verts, n):
     vt = []
     for i, sv in enumerate(svs):
         vt.append([(vec.dot(sv.V.v, t), vec.dot(sv.V.d[1 + 2 * i + j], t)) for j, t in enumerate((sv.t1, sv.t2))])
-    Gv, Gd, div_all = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-    for k, (v, Ck) in enumerate(zip(verts, C)):
-        G = Ck * dpi[index_to(verts, k, 0)].col()
-        div = G.d[seed.div].copy()                                   # the light vertices' ∇·(G v_y)
+    del svs, x1                                   # free the vertices' duals before the sums
+    # sums over the path prefixes, per camera hit (each path has one vertex per depth)
+    v1 = verts[0]
+    M1 = len(v1.sample)
+    L1, Gv, Gd, div_all = (np.zeros((M1, 3)) for _ in range(4))
+    for k, v in enumerate(verts):
+        Ck, C[k] = C[k], None
+        r = None if k == 0 else index_to(verts, k, 0)
+        G = Ck * (dpi if k == 0 else dpi[r]).col()
+        div = G.tangent(seed.div).copy()                             # the light vertices' ∇·(G v_y)
         for i in range(k + 1):
-            to_i = index_to(verts, k, i)
+            to_i = None if k == i else index_to(verts, k, i)
             for j in range(2):
                 # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩
-                w, dw = (vt[i][j][0], vt[i][j][1]) if k == 0 else (vt[i][j][0][to_i], vt[i][j][1][to_i])
+                w, dw = vt[i][j] if to_i is None else (vt[i][j][0][to_i], vt[i][j][1][to_i])
                 div += G.tangent(1 + 2 * i + j) * w[:, None]
                 div += G.v * dw[:, None]
-        Gv[v.sample] = G.v if k == 0 else Gv[v.sample] + G.v
-        Gk = G.tangent(0)
-        Gd[v.sample] = Gk if k == 0 else Gd[v.sample] + Gk
-        div_all[v.sample] = div if k == 0 else div_all[v.sample] + div
-    v1 = verts[0]
-    inv = to_samples(n, v1, (1.0 / dpi.v)[:, None])
+        for acc, val in ((L1, Ck.v), (Gv, G.v), (Gd, G.tangent(0)), (div_all, div)):
+            if r is None:
+                acc += val
+            else:
+                acc[r] += val
+        del G, Ck, div
+    inv = (1.0 / dpi.v)[:, None]
     w1, w2 = vt[0][0][0], vt[0][1][0]
-    warp_sx = to_samples(n, v1, (sx.d[1] * w1 + sx.d[2] * w2)[:, None])   # ∂s/∂t · v_1
-    warp_sy = to_samples(n, v1, (sy.d[1] * w1 + sy.d[2] * w2)[:, None])
+    wsx = (sx.d[1] * w1 + sx.d[2] * w2)[:, None]        # ∂s/∂t · v_1
+    wsy = (sy.d[1] * w1 + sy.d[2] * w2)[:, None]
     Gi = Gv * inv
-    warp = (warp_sx * Gi, warp_sy * Gi, div_all * inv)
-    gx = (to_samples(n, v1, sx.d[0][:, None]) + warp_sx) * Gi
-    gy = (to_samples(n, v1, sy.d[0][:, None]) + warp_sy) * Gi
-    L = sum(to_samples(n, v, Ck.v) for v, Ck in zip(verts, C))
-    return gx, gy, Gd * inv + warp[2], warp, L
+    div_all *= inv
+    Gd *= inv
+    Gd += div_all
+    out = [(sx.d[0][:, None] + wsx) * Gi, (sy.d[0][:, None] + wsy) * Gi, Gd, wsx * Gi, wsy * Gi, div_all, L1]
+    gx, gy, h, wx, wy, wh, L = (to_samples(n, v1, a) for a in out)
+    return gx, gy, h, (wx, wy, wh), L

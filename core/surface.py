@@ -102,8 +102,10 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     K = len(kinds)
     dx = np.zeros((K, M, 3))
     dn = np.zeros((K, M, 3))
-    dl = np.zeros((K, M, 3))
-    dV = np.zeros((K, M, 3))
+    # the labels and the velocity field move only along the Eulerian and the sliding kinds
+    slides = any(k not in ("material", "none") for k in kinds)
+    dl = np.zeros((K, M, 3)) if slides else None
+    dV = np.zeros((K, M, 3)) if slides else None
     param_k = []
     ndot = slide = gphi = None
     for k, kind in enumerate(kinds):
@@ -150,7 +152,7 @@ def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
     """The shading normal's dual (not yet flipped) at every point (used where ``smooth``)."""
     cn = np.take(geom.corner_normals, prim, axis=0)           # (M,3,3)
     n_lin = np.einsum("mk,mkd->md", bary, cn)
-    dlin = np.matmul(dl[:, :, None, :], cn)[:, :, 0]
+    dlin = np.zeros((len(kinds),) + n_lin.shape) if dl is None else np.matmul(dl[:, :, None, :], cn)[:, :, 0]
     if param_k:
         # Fallback: corner normals carried by the material (interpolated with the labels) and
         # turned by the face's minimal rotation n_f(p0) → n_f(p), to first order
@@ -167,7 +169,7 @@ def _shading_normal(geom, prim, bary, dl, smooth, nf0, param_k, kinds) -> Dual:
         # exported ∂n/∂p (module docstring): along "material" and "eulerian", zero along the
         # spatial directions (the geometry is fixed there; the labels move)
         dcn = np.where(has[:, None, None], np.take(geom.d_corner_normals, prim, axis=0), 0.0)
-        dmat = np.matmul(dl[:, :, None, :], cn)[:, :, 0]
+        dmat = np.zeros((len(kinds),) + n_lin.shape) if dl is None else np.matmul(dl[:, :, None, :], cn)[:, :, 0]
         dn_p = np.einsum("mk,mkd->md", bary, dcn)
         for k in param_k:
             dmat[k] += dn_p
