@@ -26,7 +26,8 @@ from .state import SceneState, StageTimer
 #: nominal thread-seconds per image sample (radiance, direct light; this machine class), used
 #: only for the cost estimate a run announces before it starts
 SECONDS_PER_SAMPLE = 1.0e-6
-#: nominal bytes in flight per image sample of a work item (dual passes; measured ≈ 1.2 KB)
+#: nominal bytes in flight per image sample of a work item (bench/bench_passes.py: 0.4 KB the
+#: radiance pass, 0.75 KB interior, 1.3 KB the seed's route)
 BYTES_PER_SAMPLE = 1200
 
 
