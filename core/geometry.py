@@ -123,6 +123,7 @@ class Geometry:
         self.uv = np.concatenate(uv) if uv else np.zeros((0, 3, 2))   # per-corner UVs (0 without)
         self.has_uv = np.concatenate([np.full(len(t), m.uv is not None) for t, m in zip(tris, scene.meshes)]) \
             if tris else np.zeros(0, bool)
+        self._any_smooth = bool(self.smooth.any())
         a, b, c = self.corners()
         cr = np.cross(b - a, c - a)
         self.area = 0.5 * np.linalg.norm(cr, axis=1)
@@ -165,6 +166,10 @@ class Geometry:
         return out
 
     def shading_normal(self, prim: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """The interpolated corner normals, normalised; on flat triangles (all corners the face
+        normal) that is the face normal, taken as it is."""
+        if not self._any_smooth:
+            return np.take(self.face_normal, prim, axis=0)
         n = np.einsum("nk,nkd->nd", bary, np.take(self.corner_normals, prim, axis=0))
         n /= vec.norm(n)[:, None]
         return n

@@ -126,15 +126,20 @@ class Tracer:
         h = np.flatnonzero(prim >= 0)
         if len(h):
             # float64 distance to the hit triangle's plane: t = ⟨a − o, n_f⟩ / ⟨d, n_f⟩
-            P = np.take(self.geom.faces.plane, np.take(prim, h), axis=0)
+            every = len(h) == n
+            P = np.take(self.geom.faces.plane, prim if every else np.take(prim, h), axis=0)
             nf = P[:, 3:6]
-            dh = np.take(d, h, axis=0)
+            dh = d if every else np.take(d, h, axis=0)
             den = vec.dot(dh, nf)
             den[den == 0] = 1e-300
-            ao = P[:, 0:3] - (o[0] if o.strides[0] == 0 else np.take(o, h, axis=0))
+            ao = P[:, 0:3] - (o[0] if o.strides[0] == 0 else (o if every else np.take(o, h, axis=0)))
             t_h = vec.dot(ao, nf)
             t_h /= den
-            t[h] = np.maximum(t_h, 0.0, out=t_h)
+            np.maximum(t_h, 0.0, out=t_h)
+            if every:
+                t = t_h
+            else:
+                t[h] = t_h
         return Hits(prim, t)
 
     def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, which: str = "shadow") -> np.ndarray:
