@@ -114,7 +114,7 @@ def interior_terms(w: TileWork) -> dict:
 def pathwarp_terms(w: TileWork, warp_wanted: bool = True) -> dict:
     L = None
     if w.has_hits:
-        gx, gy, h, warp, L = pathwarp.pathwarp_terms(w.state, w.verts, w.n)
+        gx, gy, h, warp, L = pathwarp.pathwarp_terms(w.state, w.verts, w.n, warp_wanted)
     else:
         gx, gy, h = w.zeros()
         warp = w.zeros()

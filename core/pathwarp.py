@@ -57,10 +57,10 @@ def light_slots(n_vertices: int) -> SeedSlots:
     return SeedSlots(eulerian=0, slide=(n - 3, n - 2), div=n - 1, n=n)
 
 
-def pathwarp_terms(state, verts, n):
+def pathwarp_terms(state, verts, n, warp: bool = True):
     """``(gx, gy, h, warp, L)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
-    ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass); ``L`` the
-    radiance of the paths."""
+    ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass; None unless
+    ``warp``); ``L`` the radiance of the paths."""
     nv = len(verts)
     seed = light_slots(nv)
     pk = np.zeros(seed.n); pk[0] = 1.0
@@ -104,6 +104,6 @@ def pathwarp_terms(state, verts, n):
     div_all *= inv
     Gd *= inv
     Gd += div_all
-    out = [(sx.d[0][:, None] + wsx) * Gi, (sy.d[0][:, None] + wsy) * Gi, Gd, wsx * Gi, wsy * Gi, div_all, L1]
-    gx, gy, h, wx, wy, wh, L = (to_samples(n, v1, a) for a in out)
-    return gx, gy, h, (wx, wy, wh), L
+    out = [(sx.d[0][:, None] + wsx) * Gi, (sy.d[0][:, None] + wsy) * Gi, Gd, L1]
+    gx, gy, h, L = (to_samples(n, v1, a) for a in out)
+    return gx, gy, h, (tuple(to_samples(n, v1, a) for a in (wsx * Gi, wsy * Gi, div_all)) if warp else None), L
