@@ -22,6 +22,15 @@ from .divergence import tangential
 from .dual import Dual
 from .paths import contributions, dual_vertices, index_to, to_samples
 
+def on_samples(n, vert, values):
+    """:func:`core.paths.to_samples` that hands back ``values`` itself (a fresh array of the
+    caller's) when the vertices are exactly the ``n`` samples in order (every camera ray hit)."""
+    s = vert.sample
+    if len(s) == n and (n == 0 or (s[0] == 0 and s[-1] == n - 1)):
+        return values
+    return to_samples(n, vert, values)
+
+
 KINDS = ("material",)
 PK = np.array([1.0])
 
@@ -91,8 +100,8 @@ class MaterialPaths:
                 L1[r] += C.v
                 h1[r] += hk
         h1 += L1 * (dpi.d[0] / dpi.v)[:, None]
-        return (to_samples(self.n, v1, L1 * self.sx.d[0][:, None]),
-                to_samples(self.n, v1, L1 * self.sy.d[0][:, None]), to_samples(self.n, v1, h1))
+        return (on_samples(self.n, v1, L1 * self.sx.d[0][:, None]),
+                on_samples(self.n, v1, L1 * self.sy.d[0][:, None]), on_samples(self.n, v1, h1))
 
     def motion_passes(self) -> dict:
         """``flow`` (px/p; R along columns, G along rows downward), ``velocity_world`` (∂H/∂p),

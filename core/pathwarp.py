@@ -36,8 +36,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import vec
+from .interior import on_samples
 from .lights import SeedSlots
-from .paths import contributions, dual_vertices, index_to, to_samples
+from .paths import contributions, dual_vertices, index_to
 
 
 def kinds_for(n_vertices: int):
@@ -105,5 +106,5 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
     Gd *= inv
     Gd += div_all
     out = [(sx.d[0][:, None] + wsx) * Gi, (sy.d[0][:, None] + wsy) * Gi, Gd, L1]
-    gx, gy, h, L = (to_samples(n, v1, a) for a in out)
-    return gx, gy, h, (tuple(to_samples(n, v1, a) for a in (wsx * Gi, wsy * Gi, div_all)) if warp else None), L
+    gx, gy, h, L = (on_samples(n, v1, a) for a in out)
+    return gx, gy, h, (tuple(on_samples(n, v1, a) for a in (wsx * Gi, wsy * Gi, div_all)) if warp else None), L
