@@ -40,7 +40,7 @@ import numpy as np
 
 from . import microfacet as mf
 from . import vec
-from .dual import Dual, arccos, dot, exp, lift, log, maximum, normalize, positive_part, sqrt, where
+from .dual import _is_identity, Dual, arccos, dot, exp, lift, log, maximum, normalize, positive_part, sqrt, where
 
 INV_PI = 1.0 / np.pi
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -285,6 +285,8 @@ class Closures:
         idx = np.asarray(idx)
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
+        if _is_identity(idx, len(self)):
+            return self                           # every point in order (closures are not mutated)
         lobes = []
         for lobe, W in self.lobes:
             if lobe.idx is None:
