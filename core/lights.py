@@ -264,7 +264,8 @@ def _seed_vertex(y: Dual, n0: np.ndarray, seed: SeedSlots):
     """The seed's form of an analytic light vertex: its Eulerian tangent reduced to the normal
     part (``n0``, values), slides along a frame of its tangent plane.  Returns
     ``(y, v, (t1, t2), v_n)``."""
-    d = np.array(y.d, copy=True)
+    # a light that does not move is a constant (no tangents): it still slides
+    d = np.zeros((seed.n,) + y.v.shape) if y.d is None else np.array(y.d, copy=True)
     DE = d[seed.eulerian]
     vn = vec.dot(DE, n0)
     v = DE - vn[:, None] * n0
@@ -1503,10 +1504,15 @@ def _with_jacobian(c: Dual, lv: LightVertex, pk, seed) -> Dual:
     or, on the seed's route, ``∇_y·(c v_y) = Σ_j ⟨v_y, t_j⟩ ∂_{t_j} c + c ∇·v_y`` into the
     ``div`` slot with ``∇·v_y = J̇ − κ v_n`` (the area change of normal motion on a curved
     light, ``κ v_n``, goes to ∂/∂p: the seed's formula is for flat faces)."""
-    if c.d is None or pk is None:
+    if pk is None:
         return c
-    d = np.array(c.d, copy=True)
     jd = lv.jdot[:, None]
+    if c.d is None:                           # a constant contribution (dual.param): J̇ may still move it
+        if not (np.any(jd) or (lv.kappa_vn is not None and np.any(lv.kappa_vn))):
+            return c
+        d = np.zeros((len(pk),) + c.v.shape)
+    else:
+        d = np.array(c.d, copy=True)
     if seed is None:
         d += np.asarray(pk, float)[:, None, None] * (c.v * jd)[None]
         return Dual(c.v, d)
