@@ -26,6 +26,11 @@ def main(argv=None) -> int:
     r.add_argument("--estimators", default="FD", help="comma-separated: " + ",".join(_implemented()))
     r.add_argument("--tile-samples", type=int, default=None,
                    help="image samples per work item (bounds memory per thread; default 16384)")
+    r.add_argument("--sample-split", default="SPP", choices=("SPP", "AUTO"), type=str.upper,
+                   help="counts not given: SPP = --spp; AUTO = a pilot splits them when TOTAL is asked")
+    r.add_argument("--image-spp", type=int, default=None, help="samples per pixel of the radiance and image passes")
+    r.add_argument("--primary-spp", type=int, default=None, help="edge samples per pixel of silhouette length")
+    r.add_argument("--shadow-spp", type=int, default=None, help="edge samples per pixel of shadow-edge length")
     r.add_argument("--out", default="out")
     d = sub.add_parser("demo", help="save an analytic scene (with fd states) as .npz")
     d.add_argument("path")
@@ -63,6 +68,8 @@ def main(argv=None) -> int:
                 print(f"note: {a.scene} has no fd states; FD left out", file=sys.stderr)
                 est = tuple(e for e in est if e != "FD")
             extra = {} if a.tile_samples is None else {"tile_samples": a.tile_samples}
+            extra.update(sample_split=a.sample_split, image_spp=a.image_spp, primary_spp=a.primary_spp,
+                         shadow_spp=a.shadow_spp)
             res = compute(scene, estimators=est, spp=a.spp, seed=a.seed, max_bounces=a.max_bounces,
                           threads=a.threads, **extra)
             run = {}

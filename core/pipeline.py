@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as est
+from . import samples
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
@@ -51,6 +52,23 @@ def light_warnings(scene: Scene, names) -> list:
     return out
 
 
+def samples_of_passes(passes, settings: Settings) -> dict:
+    """Which sample count made each pass: image samples per pixel, edge samples per pixel of edge
+    length (``grad_boundary``: ``{"primary", "shadow"}``), or both for ``grad_total``."""
+    edges = {"primary": settings.primary, "shadow": settings.shadow}
+    out = {}
+    for p in passes:
+        if p == "grad_fd":
+            out[p] = int(settings.spp)
+        elif p == "grad_boundary":
+            out[p] = dict(edges)
+        elif p == "grad_total":
+            out[p] = dict(image=settings.image, **edges)
+        else:
+            out[p] = int(settings.image)
+    return out
+
+
 def check_estimators(names) -> tuple:
     """The asked estimator names in table order; :class:`SceneError` for unknown ones."""
     names = [str(n).strip().upper() for n in names]
@@ -64,7 +82,7 @@ def cost_estimate(scene: Scene, names, settings: Settings) -> dict:
     """What a run will cost before it starts: image samples, work items, memory in flight and a
     rough estimate of seconds (nominal rates; the report gives the measured ones)."""
     cam = scene.camera
-    samples = (int(cam.resolution_x) + 2) * (int(cam.resolution_y) + 2) * int(settings.spp)
+    samples = (int(cam.resolution_x) + 2) * (int(cam.resolution_y) + 2) * int(settings.image)
     plan = est.closure(names)
     weight = 1.0 + sum(e.cost for e in plan if e.image_passes) + sum(e.cost for e in plan if e.run)
     threads = settings.threads or 1
@@ -79,7 +97,10 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     """Render ``radiance`` and the requested gradient estimators of ``scene``.
 
     ``settings`` (or its fields as keywords: ``spp``, ``seed``, ``max_bounces``, ``threads``,
-    ``progress``, ``cancel`` …).  ``progress(fraction, message)`` is called between stages and
+    ``image_spp``, ``primary_spp``, ``shadow_spp``, ``sample_split``, ``progress``, ``cancel`` …).
+    The sample counts left unset are resolved first (:func:`core.samples.resolve`: ``spp``, or a
+    pilot's choice under ``sample_split="AUTO"``); the report's ``samples`` section says which
+    count each pass used.  ``progress(fraction, message)`` is called between stages and
     work items; ``cancel()`` returning True stops the job with :class:`core.errors.Cancelled`.
     """
     settings = settings_of(settings, **fields)
@@ -107,7 +128,6 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
         image += list(MOTION_PASSES) + list(bounce_passes(settings.max_bounces))
     if not image:
         left_out.append("velocity, flow and divergence passes: no PATHWARP, INTERIOR or TOTAL asked")
-    cost = cost_estimate(scene, names, settings)
     weights = {"image": 1.0 + sum(e.cost for e in plan if e.image_passes)}
     weights.update({e.name: e.cost for e in plan if e.run})
     total_w = sum(weights.values())
@@ -123,21 +143,29 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     wall = {}
     t0 = time.perf_counter()
     step = "radiance" if not image else "image passes"
-    on_tile = stage("image", f"{', '.join(['radiance'] + sorted(set(image)))} "
-                             f"({cost['image_samples']:,} samples, about {cost['estimated_seconds']:.3g} s)")
     state = SceneState(scene, timer)
     warnings += state.warnings
+    if settings.sample_split == "AUTO":
+        progress(0.0, "sample counts")
+    t_p = time.perf_counter()
+    settings, counts = samples.resolve(state, settings, names, image, moves)
+    if "pilot" in counts:
+        wall["pilot"] = time.perf_counter() - t_p
+    cost = cost_estimate(scene, names, settings)
+    on_tile = stage("image", f"{', '.join(['radiance'] + sorted(set(image)))} "
+                             f"({cost['image_samples']:,} samples, about {cost['estimated_seconds']:.3g} s)")
+    image_settings = settings.with_(spp=settings.image)
     if image and not moves_anything:
         left_out.append("dual (derivative) work: the parameter moves nothing, every gradient is exactly 0")
         H, W = state.camera.height, state.camera.width
-        images = render_passes(state, settings, ("radiance",), on_tile)
+        images = render_passes(state, image_settings, ("radiance",), on_tile)
         images.update({k: np.zeros((H, W, 3)) for k in image})
     else:
         if image and not moves["meshes"] and not moves["camera"]:
             left_out.append("geometric terms: no mesh and no camera moves, so ṡ, J̇ and d log|dπ/dA|"
                             " are exactly 0 and the gradient is the shading term alone")
-        images = render_passes(state, settings, image, on_tile)
-    wall[step] = time.perf_counter() - t0
+        images = render_passes(state, image_settings, image, on_tile)
+    wall[step] = time.perf_counter() - t0 - wall.get("pilot", 0.0)
     made_by = {p: [step] for p in images}
 
     job = est.Job(scene, state, settings, moves, dict(images), left_out, warnings)
@@ -172,7 +200,8 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     res.report = {
         "settings": {"estimators": list(names), "spp": int(settings.spp), "seed": int(settings.seed),
                      "max_bounces": int(settings.max_bounces), "threads": settings.threads,
-                     "primary_spp": settings.primary, "shadow_spp": settings.shadow,
+                     "image_spp": settings.image, "primary_spp": settings.primary, "shadow_spp": settings.shadow,
+                     "sample_split": settings.sample_split,
                      "tile_samples": int(settings.tile_samples),
                      "fd_step": None if scene.fd_states is None else scene.fd_states.h},
         "p0": scene.p0,
@@ -184,6 +213,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
         "warnings": warnings,
         "left_out": left_out,
         "lights": state.lights.summary(),
+        "samples": dict(counts, passes=samples_of_passes(res.passes, settings)),
         **job.sections,
         "exporter": scene.info,
     }

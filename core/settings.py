@@ -5,11 +5,13 @@ item size that bounds memory, and the two callbacks a long job needs (``progress
 ``cancel``).  Every core entry point takes one; :meth:`Settings.checked` validates it and names
 the bad field.
 
-Sample counts (DESIGN §5, issue 13): ``spp`` are image samples per pixel for the radiance and
+Sample counts (DESIGN §5, issue 13, :mod:`core.samples`): ``spp`` are the run's samples per
+pixel (``fd`` renders at ``spp``); ``image_spp`` the image samples per pixel of the radiance and
 every pass made from the same samples (interior, path warp, motion passes); the edge-sampled
 boundary terms have their own densities, in samples per pixel of edge length in the image
-(``primary_spp`` for primary silhouettes, ``shadow_spp`` for shadow edges); ``None`` means "as
-``spp``".
+(``primary_spp`` for primary silhouettes, ``shadow_spp`` for shadow edges).  ``None`` means "as
+``spp``" under ``sample_split = "SPP"`` and "chosen by a pilot" under ``"AUTO"``
+(:func:`core.samples.resolve`, which the pipeline calls before rendering).
 """
 from __future__ import annotations
 
@@ -21,6 +23,8 @@ from .errors import Cancelled, SceneError
 #: default work item: at most this many image samples are in flight per thread (memory bound;
 #: 16k keeps a work item's arrays in cache: 10–15 % faster than 64k, bench/bench_passes.py)
 TILE_SAMPLES = 1 << 14
+#: how unset sample counts are chosen (:mod:`core.samples`)
+SAMPLE_SPLITS = ("SPP", "AUTO")
 
 
 def _no_progress(fraction: float, message: str) -> None:
@@ -33,8 +37,10 @@ class Settings:
     seed: int = 0
     max_bounces: int = 0
     threads: Optional[int] = None           # None = all cores
-    primary_spp: Optional[int] = None       # edge samples per px of primary silhouette (None = spp)
-    shadow_spp: Optional[int] = None        # edge samples per px of shadow edge (None = spp)
+    image_spp: Optional[int] = None         # image samples per px of radiance + image passes (None = spp / auto)
+    primary_spp: Optional[int] = None       # edge samples per px of primary silhouette (None = spp / auto)
+    shadow_spp: Optional[int] = None        # edge samples per px of shadow edge (None = spp / auto)
+    sample_split: str = "SPP"               # "SPP": unset counts are spp; "AUTO": chosen by a pilot
     tile_samples: int = TILE_SAMPLES        # image samples per work item: bounds peak memory
     progress: Callable[[float, str], None] = field(default=_no_progress, compare=False, repr=False)
     cancel: Optional[Callable[[], bool]] = field(default=None, compare=False, repr=False)
@@ -49,12 +55,18 @@ class Settings:
         count("seed", self.seed, 0)
         count("max_bounces", self.max_bounces, 0)
         count("tile_samples", self.tile_samples, 1)
-        for name in ("primary_spp", "shadow_spp"):
+        if self.sample_split not in SAMPLE_SPLITS:
+            raise SceneError(f"sample_split must be one of {list(SAMPLE_SPLITS)}, got {self.sample_split!r}")
+        for name in ("image_spp", "primary_spp", "shadow_spp"):
             if getattr(self, name) is not None:
                 count(name, getattr(self, name), 1)
         if self.threads is not None:
             count("threads", self.threads, 1)
         return self
+
+    @property
+    def image(self) -> int:
+        return self.spp if self.image_spp is None else self.image_spp
 
     @property
     def primary(self) -> int:

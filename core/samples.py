@@ -1,0 +1,163 @@
+"""How many samples each independent part of a run gets (issue 13 "Separate sample counts").
+
+A run's gradient images are sums of independent Monte Carlo estimates with their own sample
+counts (:class:`core.settings.Settings`):
+
+* the image passes (radiance, ``grad_interior``, ``grad_pathwarp``, the motion passes): image
+  samples per pixel, ``image_spp``;
+* the primary silhouettes of ``grad_boundary``: edge samples per pixel of silhouette length in
+  the image, ``primary_spp`` (DESIGN §8);
+* its shadow edges: ``shadow_spp`` per pixel of shadow-edge length.
+
+``fd`` always renders at ``spp``.  A count left unset (None) is ``spp`` under
+``sample_split = "SPP"``; under ``"AUTO"`` a run that asks ``TOTAL`` (interior + boundary, the
+sum whose error the split trades) has its unset counts chosen by a short pilot; a run without
+``TOTAL`` but with ``BOUNDARY`` and no image gradient renders its radiance (a preview no asked
+gradient depends on) at ``spp / 8``.
+
+**The split.**  Part ``i`` at count ``n_i`` has variance ``σ_i²/n_i`` (summed over pixels) and
+costs ``c_i n_i`` seconds, so the sum has ``V = Σ σ_i²/n_i`` at ``T = Σ c_i n_i``.  ``V·T`` — the
+inverse of the efficiency, what an equal-time or equal-error comparison measures — is smallest
+(Cauchy–Schwarz) for ``n_i ∝ σ_i / √c_i``, Mitsuba's ``sppc``/``sppp``/``sppi`` split chosen
+from measurements.  The scale is the one whose variance equals every count at ``spp``,
+``Σ σ_i²/spp``:
+
+    n_i = spp · (σ_i/√c_i) · (Σ_j σ_j √c_j) / (Σ_j σ_j²),
+
+so ``T / T_spp = (Σ σ_j √c_j)² / (Σ σ_j² · Σ c_j) ≤ 1`` — the same error, sooner (the issue
+measured interior at 4 spp + boundary at 32 spp at the error of everything at 32 spp in 0.23 of
+the time on the black square).  Counts are rounded to powers of two (a choice that does not flip
+with timing noise; square-ish film strata) and clamped to ``[1, 4·spp]``.
+
+**The pilot.**  Each part is rendered twice at ``p = max(1, spp // 16)`` with seeds independent
+of the run's: ``σ_i² = p · Σ_pixels (a − b)² / 2`` (the pixel variances of one render, times its
+count) and ``c_i`` the faster render's seconds over ``p`` (the first may build per-state
+tables).  It costs about ``2p/spp ≤ 1/8`` of a run at ``spp`` and is skipped below
+``PILOT_MIN_SPP``.  Stratified parts converge faster than ``1/n`` (the edge samples as
+``N^-1.13`` in RMSE), so a 1-spp pilot overstates their variance at ``n``: the split then leans
+towards them, on the safe side of the error.  The pilot's seconds are measured, so the chosen
+counts can differ between runs on a busy machine; the report records them (set them explicitly
+to reproduce a run).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .settings import Settings
+
+#: below this spp the pilot would cost too large a share of the run: every count is spp
+PILOT_MIN_SPP = 8
+#: pilot seeds are the run's plus this (independent of the run's samples)
+PILOT_SEED_OFFSET = 7_777_777
+#: the radiance-only preview of a BOUNDARY run under AUTO, as a fraction of spp
+PREVIEW_FRACTION = 8
+#: no count above this multiple of spp
+MAX_FACTOR = 4
+
+
+def _quiet(fraction, message):
+    pass
+
+
+def pow2(x: float, hi: int) -> int:
+    """``x`` rounded to a power of two (in log scale), in ``[1, hi]``."""
+    if not np.isfinite(x) or x <= 1:
+        return 1
+    return int(min(hi, 2 ** int(np.round(np.log2(x)))))
+
+
+def split(spp: int, sigma2: dict, cost: dict) -> dict:
+    """Counts ``{part: n_i}`` for per-sample variances ``sigma2`` and seconds per count ``cost``
+    (the formula of the module docstring); parts with no variance get 1."""
+    s = {k: float(np.sqrt(max(v, 0.0))) for k, v in sigma2.items()}
+    c = {k: max(float(cost[k]), 1e-12) for k in sigma2}
+    var = sum(v * v for v in s.values())
+    if var <= 0:
+        return {k: int(spp) for k in sigma2}
+    scale = spp * sum(s[k] * np.sqrt(c[k]) for k in s) / var
+    return {k: pow2(scale * s[k] / np.sqrt(c[k]), MAX_FACTOR * int(spp)) for k in s}
+
+
+def predicted(spp: int, counts: dict, sigma2: dict, cost: dict) -> dict:
+    """Variance and seconds of ``counts`` relative to every count at ``spp``."""
+    v_spp = sum(sigma2.values()) / spp
+    t_spp = sum(cost.values()) * spp
+    v = sum(sigma2[k] / counts[k] for k in sigma2)
+    t = sum(cost[k] * counts[k] for k in sigma2)
+    return {"variance_ratio": v / v_spp if v_spp > 0 else 1.0, "time_ratio": t / t_spp if t_spp > 0 else 1.0}
+
+
+def _pilot(state, settings: Settings, parts: dict, p: int) -> tuple:
+    """``(sigma2, cost)`` of each part of ``parts`` (name → render(settings) → image)."""
+    sigma2, cost = {}, {}
+    for name, render in parts.items():
+        imgs, secs = [], []
+        for k in range(2):
+            st = settings.with_(seed=settings.seed + PILOT_SEED_OFFSET + k, spp=p, image_spp=p,
+                                primary_spp=p, shadow_spp=p, progress=_quiet, cancel=settings.cancel)
+            t0 = time.perf_counter()
+            imgs.append(np.asarray(render(st), dtype=np.float64))
+            secs.append(time.perf_counter() - t0)
+            settings.check_cancel()
+        sigma2[name] = p * float(np.sum((imgs[0] - imgs[1]) ** 2)) / 2.0
+        cost[name] = min(secs) / p
+    return sigma2, cost
+
+
+def resolve(state, settings: Settings, names, image_passes, moves) -> tuple:
+    """``(settings, section)``: ``settings`` with every count set (``image_spp``,
+    ``primary_spp``, ``shadow_spp``), and the report's ``samples`` section saying what was
+    chosen and why.  ``names``: the asked estimators; ``image_passes``: what the image driver
+    will render besides the radiance; ``moves``: :func:`core.scene.what_moves`."""
+    spp = int(settings.spp)
+    given = {"image": settings.image_spp, "primary": settings.primary_spp, "shadow": settings.shadow_spp}
+    counts = {k: (spp if v is None else int(v)) for k, v in given.items()}
+    section = {"split": settings.sample_split, "given": {f"{k}_spp": v for k, v in given.items()}}
+    free = [k for k, v in given.items() if v is None]
+    if settings.sample_split == "AUTO" and free:
+        names = set(names)
+        if "TOTAL" in names:
+            if not any(bool(v) for v in moves.values()):
+                section["why"] = "the parameter moves nothing (every gradient is 0): every count is spp"
+            elif spp < PILOT_MIN_SPP:
+                section["why"] = f"spp {spp} < {PILOT_MIN_SPP}: a pilot would cost too large a share; every count is spp"
+            else:
+                counts, section = _auto_total(state, settings, image_passes, moves, counts, free, section)
+        elif "BOUNDARY" in names and not image_passes and "image" in free:
+            counts["image"] = max(1, spp // PREVIEW_FRACTION)
+            section["why"] = (f"no asked gradient depends on the image samples (BOUNDARY without TOTAL):"
+                              f" the radiance is a preview at spp/{PREVIEW_FRACTION}")
+        else:
+            section["why"] = "no TOTAL asked: the parts' errors are not summed, every unset count is spp"
+    resolved = settings.with_(image_spp=counts["image"], primary_spp=counts["primary"], shadow_spp=counts["shadow"])
+    section.update({"image_spp": counts["image"], "primary_spp": counts["primary"],
+                    "shadow_spp": counts["shadow"], "fd_spp": spp})
+    return resolved, section
+
+
+def _auto_total(state, settings, image_passes, moves, counts, free, section):
+    from . import boundary          # the boundary term's two parts, each at its own count
+    from .passes import render_passes
+    spp = int(settings.spp)
+    parts = {}
+    if "image" in free:
+        wanted = tuple(image_passes) or ("radiance",)
+        parts["image"] = lambda st: render_passes(state, st, wanted)["grad_interior"]
+    if "primary" in free and (moves["meshes"] or moves["camera"]):
+        parts["primary"] = lambda st: boundary.primary_boundary(state, st, {})
+    if "shadow" in free and state.lights.delta_lights():
+        parts["shadow"] = lambda st: boundary.shadow_boundary(state, st, {})
+    p = max(1, spp // 16)
+    t0 = time.perf_counter()
+    sigma2, cost = _pilot(state, settings, parts, p)
+    chosen = split(spp, sigma2, cost) if parts else {}
+    counts = dict(counts, **chosen)
+    section["pilot"] = {"spp": p, "seconds": time.perf_counter() - t0,
+                        "sigma2": sigma2, "seconds_per_count": cost,
+                        **(predicted(spp, chosen, sigma2, cost) if parts else {})}
+    skipped = [k for k in free if k not in parts]
+    section["why"] = ("pilot: counts ∝ σ/√c at the variance of every count at spp (minimum error × time)"
+                      + (f"; {', '.join(skipped)} not run by this scene (spp)" if skipped else ""))
+    return counts, section

@@ -1,0 +1,119 @@
+"""Separate sample counts for the image passes and each boundary term (issue 13, core.samples)."""
+import itertools
+
+import numpy as np
+import pytest
+
+from core import samples
+from core.analytic import moving_square, shadow_square
+from core.errors import SceneError
+from core.pipeline import compute
+from core.settings import Settings
+
+
+def _rel(g, ref):
+    return float(np.sqrt(np.mean((g - ref) ** 2) / np.mean(ref ** 2)))
+
+
+def test_split_minimises_variance_times_time_at_the_variance_of_spp():
+    """n_i ∝ σ_i/√c_i scaled to the variance of every count at spp: against every power-of-two
+    split of three parts, none has a smaller V·T by more than the rounding allows, its V is that
+    of spp (up to rounding) and its T at most spp's."""
+    rng = np.random.default_rng(4)
+    spp = 32
+    for _ in range(20):
+        sigma2 = dict(zip("abc", rng.uniform(0.01, 10.0, 3) ** 2))
+        cost = dict(zip("abc", rng.uniform(0.1, 10.0, 3)))
+        n = samples.split(spp, sigma2, cost)
+        VT = lambda m: sum(sigma2[k] / m[k] for k in m) * sum(cost[k] * m[k] for k in m)   # noqa: E731
+        grid = [dict(zip("abc", c)) for c in itertools.product([2 ** j for j in range(8)], repeat=3)]
+        pr = samples.predicted(spp, n, sigma2, cost)
+        if any(v in (1, samples.MAX_FACTOR * spp) for v in n.values()):
+            continue                                        # clamped: not the unconstrained optimum
+        # rounding to powers of two moves each count by at most √2, V·T at most (Kantorovich)
+        # (√2 + 1/√2)²/4 = 1.125 times the continuous optimum, which no grid point beats
+        assert VT(n) <= 1.125 * min(VT(m) for m in grid) * (1 + 1e-12)
+        assert 2 ** -0.5 <= pr["variance_ratio"] <= 2 ** 0.5
+        assert pr["time_ratio"] <= 2 ** 0.5
+    # all the variance in one part: it gets spp, the others one sample
+    assert samples.split(32, {"image": 0.0, "primary": 5.0, "shadow": 0.0},
+                         {"image": 1.0, "primary": 1.0, "shadow": 1.0}) == {"image": 1, "primary": 32, "shadow": 1}
+    # equal parts: every count spp
+    assert samples.split(16, {"a": 2.0, "b": 2.0}, {"a": 3.0, "b": 3.0}) == {"a": 16, "b": 16}
+
+
+def test_counts_reach_the_parts_they_name():
+    """``image_spp`` is the radiance's (and the interior's) count, ``primary_spp`` the
+    silhouettes': a run at spp 16 with image_spp 4 and primary_spp 64 makes exactly the images of
+    runs at spp 4 (image passes) and spp 64 (boundary); fd stays at spp."""
+    sc = moving_square("occluder", 24, 18).scene(fd_step=0.01)
+    r = compute(sc, estimators=("FD", "TOTAL", "BOUNDARY", "INTERIOR"), spp=16, seed=2, image_spp=4, primary_spp=64)
+    a = compute(sc, estimators=("FD", "INTERIOR"), spp=4, seed=2)
+    b = compute(sc, estimators=("BOUNDARY",), spp=64, seed=2)
+    f = compute(sc, estimators=("FD",), spp=16, seed=2)
+    np.testing.assert_array_equal(r.passes["radiance"], a.passes["radiance"])
+    np.testing.assert_array_equal(r.passes["grad_interior"], a.passes["grad_interior"])
+    np.testing.assert_array_equal(r.passes["grad_boundary"], b.passes["grad_boundary"])
+    np.testing.assert_array_equal(r.passes["grad_fd"], f.passes["grad_fd"])
+    assert np.abs(r.passes["grad_boundary"]).max() > 0
+    s = r.report["samples"]
+    assert (s["image_spp"], s["primary_spp"], s["shadow_spp"], s["fd_spp"]) == (4, 64, 16, 16)
+    assert s["passes"]["radiance"] == 4 and s["passes"]["grad_interior"] == 4 and s["passes"]["grad_fd"] == 16
+    assert s["passes"]["grad_boundary"] == {"primary": 64, "shadow": 16}
+    assert s["passes"]["grad_total"] == {"image": 4, "primary": 64, "shadow": 16}
+    assert r.report["settings"]["image_spp"] == 4 and r.report["settings"]["sample_split"] == "SPP"
+
+
+@pytest.mark.parametrize("name, where", [("occluder", "primary"), ("shadow", "shadow")])
+def test_auto_puts_the_samples_where_the_error_is(name, where):
+    """On the black square (all the error in the silhouettes) and the shadow of an occluder (all
+    in the shadow edges) the pilot gives the image passes few samples and the boundary part spp;
+    the error of grad_total against the exact gradient stays that of every count at spp (within
+    10 %) and the report records the pilot and the counts."""
+    a = shadow_square(32, 24) if name == "shadow" else moving_square(name, 32, 24)
+    exact = a.exact()
+    spp = 32
+    errs = {}
+    for split in ("SPP", "AUTO"):
+        e = []
+        for seed in range(3):
+            r = compute(a.scene(), estimators=("TOTAL",), spp=spp, seed=seed, sample_split=split)
+            e.append(_rel(r.passes["grad_total"], exact))
+        errs[split] = float(np.sqrt(np.mean(np.square(e))))
+        if split == "AUTO":
+            s = r.report["samples"]
+    assert s["split"] == "AUTO" and s["pilot"]["spp"] == spp // 16
+    assert s["image_spp"] <= spp // 8 and s[f"{where}_spp"] >= spp // 2
+    assert s["pilot"]["time_ratio"] < 1.0           # the image passes at fewer samples, the boundary at spp
+    assert s["passes"]["radiance"] == s["image_spp"]
+    assert errs["AUTO"] <= 1.1 * errs["SPP"]
+
+
+def test_auto_keeps_the_image_samples_where_the_interior_is_the_error():
+    """An emitting square moving in x over black: the error is the interior term's; the pilot
+    keeps the image passes at spp (or more)."""
+    a = moving_square("x", 32, 24)
+    r = compute(a.scene(), estimators=("TOTAL",), spp=16, seed=1, sample_split="AUTO")
+    assert r.report["samples"]["image_spp"] >= 16
+
+
+def test_auto_without_total_and_given_counts():
+    """AUTO splits only what a sum needs: INTERIOR alone keeps spp; BOUNDARY alone renders its
+    radiance (a preview) at spp/8; a count that is set is kept; below the pilot's minimum spp
+    every count is spp."""
+    sc = moving_square("occluder", 16, 12).scene()
+    s = compute(sc, estimators=("INTERIOR",), spp=16, sample_split="AUTO").report["samples"]
+    assert (s["image_spp"], s["primary_spp"]) == (16, 16) and "no TOTAL" in s["why"]
+    s = compute(sc, estimators=("BOUNDARY",), spp=16, sample_split="AUTO").report["samples"]
+    assert (s["image_spp"], s["primary_spp"]) == (2, 16)
+    s = compute(sc, estimators=("TOTAL",), spp=16, image_spp=8, sample_split="AUTO").report["samples"]
+    assert s["image_spp"] == 8 and s["pilot"]["spp"] == 1 and "image" not in s["pilot"]["sigma2"]
+    s = compute(sc, estimators=("TOTAL",), spp=4, sample_split="AUTO").report["samples"]
+    assert (s["image_spp"], s["primary_spp"], s["shadow_spp"]) == (4, 4, 4) and "pilot" not in s
+
+
+def test_bad_counts_are_named():
+    for kw, name in ((dict(image_spp=0), "image_spp"), (dict(shadow_spp=2.5), "shadow_spp"),
+                     (dict(sample_split="HALF"), "sample_split")):
+        with pytest.raises(SceneError, match=name):
+            Settings(**kw).checked()
