@@ -164,6 +164,23 @@ def summary(settings) -> str:
     return text + (f"\nwritten to {out}" if out else "")
 
 
+def samples_line(rep: dict) -> str:
+    """Which sample count each part of the run used (the report's ``samples`` section,
+    :mod:`..core.samples`): '' when the report has none."""
+    s = _dict(rep.get("samples"))
+    passes = _dict(s.get("passes"))
+    n = {k: number(s.get(k)) for k in ("image_spp", "primary_spp", "shadow_spp", "fd_spp")}
+    if n["image_spp"] is None:
+        return ""
+    parts = [f"image {n['image_spp']:.0f}"]
+    if ("grad_boundary" in passes or "grad_total" in passes) and None not in (n["primary_spp"], n["shadow_spp"]):
+        parts += [f"silhouettes {n['primary_spp']:.0f}", f"shadow edges {n['shadow_spp']:.0f}"]
+    if "grad_fd" in passes and n["fd_spp"] is not None:
+        parts.append(f"fd {n['fd_spp']:.0f}")
+    how = "auto pilot" if isinstance(s.get("pilot"), dict) else str(s.get("split", "")).lower()
+    return f"samples: {', '.join(parts)}" + (f" ({how})" if how else "")
+
+
 def fmt(x) -> str:
     """Compact number for a panel cell."""
     if x is None:

@@ -49,6 +49,7 @@ class Prepared:
     threads: int | None
     out_dir: str
     extra: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)    # Settings' sample counts (core.samples)
 
 
 def prepare(context, s, cancel=None) -> Prepared:
@@ -65,13 +66,21 @@ def prepare(context, s, cancel=None) -> Prepared:
                          "version": bpy.app.version_string,
                          "settings": dict(settings_dict(s), threads_used=threads, output_dir_used=out),
                          "seconds": seconds}}
-    return Prepared(scene, asked, int(s.spp), int(s.seed), int(s.max_bounces), threads, out, extra)
+    return Prepared(scene, asked, int(s.spp), int(s.seed), int(s.max_bounces), threads, out, extra,
+                    sample_counts(s))
+
+
+def sample_counts(s) -> dict:
+    """``scene.path_warp``'s sample counts as :class:`core.settings.Settings` fields (0 = None:
+    chosen by the split)."""
+    return {"sample_split": str(s.sample_split),
+            **{k: (int(getattr(s, k)) or None) for k in ("image_spp", "primary_spp", "shadow_spp")}}
 
 
 def core_compute(prep: Prepared, progress=None, cancel=None):
     """Any thread (no bpy): ``core.pipeline.compute`` on the exported Scene."""
     return pipeline.compute(prep.scene, estimators=prep.estimators, spp=prep.spp, seed=prep.seed,
-                            max_bounces=prep.max_bounces, threads=prep.threads,
+                            max_bounces=prep.max_bounces, threads=prep.threads, **prep.counts,
                             progress=progress, cancel=cancel)
 
 

@@ -51,6 +51,8 @@ def settings_dict(s) -> dict:
             "data_path": s.data_path, "array_index": s.array_index, "p0": s.p0,
             "fd_step": s.fd_step, "velocity_step": s.velocity_step,
             "velocity_side": getattr(s, "velocity_side", "CENTRED"), "spp": s.spp,
+            "sample_split": s.sample_split, "image_spp": s.image_spp, "primary_spp": s.primary_spp,
+            "shadow_spp": s.shadow_spp,
             "max_bounces": s.max_bounces, "seed": s.seed, "threads": s.threads,
             "estimators": sorted(s.estimators), "output_dir": s.output_dir}
 

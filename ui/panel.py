@@ -120,6 +120,11 @@ class VIEW3D_PT_path_warp(bpy.types.Panel):
         col.prop(s, "velocity_side")
         col = layout.column()
         col.prop(s, "spp")
+        col.prop(s, "sample_split")
+        sub = col.column(align=True)
+        sub.prop(s, "image_spp")
+        sub.prop(s, "primary_spp")
+        sub.prop(s, "shadow_spp")
         col.prop(s, "max_bounces")
         col.prop(s, "seed")
         col.prop(s, "threads")
@@ -169,6 +174,9 @@ class VIEW3D_PT_path_warp_results(_Sub, bpy.types.Panel):
     def draw(self, context):
         s = context.scene.path_warp
         draw_stats_table(self.layout, s, s.display_pass)
+        line = report.samples_line(report.report(s))
+        if line:
+            self.layout.label(text=line)
         t = report.timings(s)
         if t:
             box = self.layout.box()

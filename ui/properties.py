@@ -3,7 +3,10 @@
 
 The names are an interface (scripts depend on them): ``parameter``, ``target``, ``data_path``,
 ``array_index``, ``p0``, ``fd_step``, ``spp``, ``max_bounces``, ``seed``, ``estimators``,
-``output_dir``.  ``velocity_step`` (0 = automatic), ``velocity_side`` (centred / left / right
+``output_dir``.  The sample counts (issue 13, :mod:`..core.samples`): ``sample_split`` (AUTO:
+a pilot chooses the counts left at 0 when TOTAL is asked; SPP: they are ``spp``), ``image_spp``
+(radiance and the image passes), ``primary_spp`` (primary silhouettes), ``shadow_spp`` (shadow
+edges), 0 = chosen by the split.  ``velocity_step`` (0 = automatic), ``velocity_side`` (centred / left / right
 derivative, issue 10 §4) and ``threads`` (0 = the add-on preference, whose own 0 means all
 cores) are extras.
 
@@ -108,6 +111,22 @@ class PathWarpSettings(bpy.types.PropertyGroup):
                ("LEFT", "Left", "One-sided differences towards smaller p (p0 - h/2, p0 - h), Richardson"),
                ("RIGHT", "Right", "One-sided differences towards larger p (p0 + h/2, p0 + h), Richardson")))
     spp: IntProperty(name="Samples", default=16, min=0, soft_min=1, description="Samples per pixel")
+    sample_split: EnumProperty(
+        name="Sample Split", default="AUTO",
+        description="How the sample counts left at 0 are chosen",
+        items=(("AUTO", "Auto", "With Total asked, a short pilot splits the samples between the image passes "
+                                "and the boundary terms where the error is (the same error as all at Samples, "
+                                "sooner); the report says what it chose"),
+               ("SPP", "Samples", "Every count left at 0 is Samples")))
+    image_spp: IntProperty(name="Image Samples", default=0, min=0,
+                           description="Samples per pixel of the radiance and the image passes (Interior, "
+                                       "Path Warp, motion passes); 0 = by the split")
+    primary_spp: IntProperty(name="Silhouette Samples", default=0, min=0,
+                             description="Edge samples per pixel of silhouette length (Boundary's primary "
+                                         "silhouettes); 0 = by the split")
+    shadow_spp: IntProperty(name="Shadow Edge Samples", default=0, min=0,
+                            description="Edge samples per pixel of shadow-edge length (Boundary's shadow "
+                                        "edges); 0 = by the split")
     max_bounces: IntProperty(name="Max Bounces", default=0, min=0,
                              description="As in Cycles: 0 = direct light only")
     seed: IntProperty(name="Seed", default=0, min=0)
