@@ -147,7 +147,7 @@ def _auto_total(state, settings, image_passes, moves, counts, free, section):
         parts["image"] = lambda st: render_passes(state, st, wanted)["grad_interior"]
     if "primary" in free and (moves["meshes"] or moves["camera"]):
         parts["primary"] = lambda st: boundary.primary_boundary(state, st, {})
-    if "shadow" in free and state.lights.delta_lights():
+    if "shadow" in free:             # zero (so one sample) where no shadow edge moves
         parts["shadow"] = lambda st: boundary.shadow_boundary(state, st, {})
     p = max(1, spp // 16)
     t0 = time.perf_counter()
