@@ -13,6 +13,9 @@ fastest run is the one least disturbed by others):
 * each gradient / motion pass (``grad_interior``, ``grad_pathwarp``, the motion passes) with its
   radiance, as a multiple of the radiance pass alone at the same spp (1 thread);
 * 2 threads against 1 (radiance and interior);
+* ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
+  sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
+  ``compute`` of the radiance alone (1 thread);
 * memory in flight: the peak traced by ``tracemalloc`` over one render at several
   ``tile_samples`` (1 thread); its slope is the bytes per image sample of a work item.
 
@@ -135,8 +138,11 @@ def main():
     ap.add_argument("--baseline", default=None, help="another checkout whose core/ is measured in the same run")
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--memory-only", action="store_true")
+    ap.add_argument("--total", action="store_true", help="only the TOTAL / radiance timings of pipeline.compute")
     a = ap.parse_args()
 
+    if a.total:
+        return total(a)
     subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
     if a.baseline:
         subjects["baseline"] = Subject(load_core(a.baseline, "core_base"), a.size)
@@ -184,6 +190,28 @@ def main():
 
     if not a.skip_memory:
         memory(a)
+
+
+def total(a):
+    """``TOTAL`` through the pipeline (every count at spp, and AUTO) against the radiance alone."""
+    core = load_core(os.path.join(HERE, ".."), "core_this")
+    pipeline = importlib.import_module(f"{core.__name__}.pipeline")
+    scene = moving_scene(core, a.size)
+    runs = {"radiance": dict(estimators=()), "TOTAL (SPP)": dict(estimators=("TOTAL",)),
+            "TOTAL (AUTO)": dict(estimators=("TOTAL",), sample_split="AUTO")}
+    pipeline.compute(scene, spp=1, threads=1, estimators=("TOTAL",))       # warm-up
+    t, counts = {k: [] for k in runs}, {}
+    for _ in range(a.repeat):
+        for k, kw in runs.items():
+            t0 = time.perf_counter()
+            r = pipeline.compute(scene, spp=a.spp, seed=0, threads=1, **kw)
+            t[k].append(time.perf_counter() - t0)
+            s = r.report["samples"]
+            counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
+    print(f"{a.size}x{a.size} px, {a.spp} spp, 1 thread, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")
+    for k in runs:
+        print(f"{k:>14}: {best(t[k]):7.3f} s  {best(t[k]) / best(t['radiance']):5.2f}× radiance   "
+              f"counts image / silhouettes / shadow edges {counts[k]}")
 
 
 def memory(a):
