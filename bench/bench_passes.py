@@ -16,6 +16,9 @@ fastest run is the one least disturbed by others):
 * ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
   sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
   ``compute`` of the radiance alone (1 thread);
+* ``--clock cpu``: the timings in the process's CPU seconds (on a machine other jobs load, CPU
+  seconds of a 1-thread run are far steadier than wall seconds; the 2-thread figures are then
+  not speed-ups);
 * memory in flight: the peak traced by ``tracemalloc`` over one render at several
   ``tile_samples`` (1 thread); its slope is the bytes per image sample of a work item.
 
@@ -83,9 +86,9 @@ class Subject:
     def render(self, which, spp, threads, tile_samples=None):
         kw = {} if tile_samples is None else {"tile_samples": tile_samples}
         st = self.Settings(spp=spp, seed=0, threads=threads, **kw)
-        t0 = time.perf_counter()
+        t0 = CLOCK[0]()
         out = self.passes.render_passes(self.state, st, self.sets[which])
-        return time.perf_counter() - t0, out
+        return CLOCK[0]() - t0, out
 
 
 def pass_rays(subject, spp):
@@ -125,6 +128,10 @@ def peak_bytes(subject, which, spp, tile_samples):
     return peak
 
 
+#: the clock of every timing (``--clock``)
+CLOCK = [time.perf_counter]
+
+
 def best(xs):
     """The figure quoted for repeated timings: the best (least disturbed) run."""
     return min(xs)
@@ -138,8 +145,13 @@ def main():
     ap.add_argument("--baseline", default=None, help="another checkout whose core/ is measured in the same run")
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--memory-only", action="store_true")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="cpu: the process's CPU seconds (all threads) instead of wall seconds; robust "
+                         "to other jobs at 1 thread, meaningless for the 2-thread speed-up")
     ap.add_argument("--total", action="store_true", help="only the TOTAL / radiance timings of pipeline.compute")
     a = ap.parse_args()
+    CLOCK[0] = time.process_time if a.clock == "cpu" else time.perf_counter
+    print(f"clock: {a.clock} seconds")
 
     if a.total:
         return total(a)
@@ -163,7 +175,9 @@ def main():
     emb = {1: [], 2: []}
     for r in range(a.repeat):
         for threads in (1, 2):
-            emb[threads].append(raw_embree(sc, rays, threads))
+            c0 = CLOCK[0]()
+            wall = raw_embree(sc, rays, threads)
+            emb[threads].append(wall if CLOCK[0] is time.perf_counter else CLOCK[0]() - c0)
             for name, s in subjects.items():
                 for w in (("radiance", "interior") if threads == 2 else s.sets):
                     t.setdefault((name, w, threads), []).append(s.render(w, a.spp, threads)[0])
@@ -203,9 +217,9 @@ def total(a):
     t, counts = {k: [] for k in runs}, {}
     for _ in range(a.repeat):
         for k, kw in runs.items():
-            t0 = time.perf_counter()
+            t0 = CLOCK[0]()
             r = pipeline.compute(scene, spp=a.spp, seed=0, threads=1, **kw)
-            t[k].append(time.perf_counter() - t0)
+            t[k].append(CLOCK[0]() - t0)
             s = r.report["samples"]
             counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
     print(f"{a.size}x{a.size} px, {a.spp} spp, 1 thread, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")

@@ -5,7 +5,7 @@
 
 For each analytic scene (exact reference, :mod:`core.analytic`), spp and split ("SPP", "AUTO"),
 interleaved: the relative RMSE of ``grad_total`` over ``--seeds`` seeds (RMS), the best wall
-seconds of one run (the pilot included), the counts AUTO chose, and the efficiency ratio
+seconds (or CPU seconds, ``--clock cpu``) of one run (the pilot included), the counts AUTO chose, and the efficiency ratio
 ``(err² · s)_SPP / (err² · s)_AUTO`` (> 1: AUTO reaches the same error sooner).  Best-of timings
 because the machine is shared.
 """
@@ -36,10 +36,13 @@ def main():
     ap.add_argument("--spp", default="8,32")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="cpu: process CPU seconds (steadier on a loaded machine at 1 thread)")
     ap.add_argument("--scenes", default="square_occluder,shadow_square,square_x,square_camera")
     a = ap.parse_args()
+    clock = time.process_time if a.clock == "cpu" else time.perf_counter
     w, h = a.size, a.size * 3 // 4
-    print(f"{w}x{h} px, {a.threads} thread(s), {a.seeds} seeds; load average {os.getloadavg()[0]:.2f}")
+    print(f"{w}x{h} px, {a.threads} thread(s), {a.seeds} seeds, {a.clock} seconds; load average {os.getloadavg()[0]:.2f}")
     print(f"{'scene':18s} {'spp':>4s} {'split':5s} {'rel RMSE':>9s} {'best s':>7s}  counts (image / silhouettes / shadow edges)")
     for name in a.scenes.split(","):
         sc = make(name, w, h)
@@ -50,10 +53,10 @@ def main():
             counts = {}
             for seed in range(a.seeds):
                 for split in ("SPP", "AUTO"):           # interleaved
-                    t = time.perf_counter()
+                    t = clock()
                     r = compute(sc.scene(), estimators=("TOTAL",), spp=spp, seed=seed, sample_split=split,
                                 threads=a.threads)
-                    res[split][1].append(time.perf_counter() - t)
+                    res[split][1].append(clock() - t)
                     res[split][0].append(np.sqrt(np.mean((r.passes["grad_total"] - exact) ** 2)) / ref_norm)
                     s = r.report["samples"]
                     counts[split] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])

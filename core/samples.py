@@ -48,7 +48,9 @@ import numpy as np
 from .settings import Settings
 
 #: below this spp the pilot would cost too large a share of the run: every count is spp
-PILOT_MIN_SPP = 8
+#: (bench/bench_samples.py at 8 spp: the pilot's two 1-spp renders and their fixed costs lost
+#: 30–43 % where the interior term is the error, more than the split won elsewhere)
+PILOT_MIN_SPP = 16
 #: pilot seeds are the run's plus this (independent of the run's samples)
 PILOT_SEED_OFFSET = 7_777_777
 #: the radiance-only preview of a BOUNDARY run under AUTO, as a fraction of spp
