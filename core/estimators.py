@@ -15,6 +15,7 @@ PATHWARP    grad_pathwarp    interior only (the seed's estimator; biased at movi
 INTERIOR    grad_interior    interior only
 BOUNDARY    grad_boundary    primary silhouettes + shadow edges of point and sun lights
 TOTAL       grad_total       interior + whatever BOUNDARY covers
+WARP        grad_warp        interior + primary silhouettes as an area integral (a constructed warp)
 ==========  ===============  ==================================================================
 """
 from __future__ import annotations
@@ -99,6 +100,12 @@ TABLE = (
     Estimator("TOTAL", "grad_total", "Total", "Interior + boundary",
               "interior + whatever BOUNDARY covers", uses=("INTERIOR", "BOUNDARY"), run=_run_total,
               cost=3.0, shown=5),
+    Estimator("WARP", "grad_warp", "Warp",
+              "Interior + the primary boundary term as an area integral ∫∇·(g V) of a constructed warp V "
+              "(continuous, the boundary's relative velocity on every silhouette; no edge sampling)",
+              "interior + primary silhouettes (not shadow edges: primary visibility only)",
+              image_passes=("grad_warp", "warp_field"), extra_passes=("warp_field",), motion=True,
+              cost=2.0, shown=0),
 )
 BY_NAME = {e.name: e for e in TABLE}
 NAMES = tuple(e.name for e in TABLE)

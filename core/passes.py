@@ -11,7 +11,8 @@ depends on the seed and the tile size only (not on the thread count).
 
 Pass names (the headless interface): ``radiance``, ``grad_interior`` (:mod:`core.interior`),
 ``grad_pathwarp`` and ``divergence_gv`` (:mod:`core.pathwarp`), ``flow``, ``velocity_world``,
-``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``.  The plain radiance image
+``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``, ``grad_warp`` and
+``warp_field`` (:mod:`core.warp`).  The plain radiance image
 is the pass set ``{"radiance"}`` (:func:`render_radiance`).
 """
 from __future__ import annotations
@@ -22,18 +23,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import interior, paths, pathwarp, streams
+from . import interior, paths, pathwarp, streams, warp
 from .film import Film
 from .parallel import ordered_map
 from .settings import settings_of
 from .state import SceneState
 
-GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv")
+GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field")
 MOTION_PASSES = ("flow", "velocity_world", "velocity_path", "divergence")
 ALL_PASSES = ("radiance",) + GRADIENT_PASSES + MOTION_PASSES
 #: the timer stage each pass's own work is counted under (shared work: "radiance", "splat")
 STAGE_OF = {"radiance": "radiance", "grad_interior": "grad_interior", "grad_pathwarp": "grad_pathwarp",
-            "divergence_gv": "grad_pathwarp", **{p: "motion" for p in MOTION_PASSES}}
+            "divergence_gv": "grad_pathwarp", "grad_warp": "grad_warp", "warp_field": "grad_warp",
+            **{p: "motion" for p in MOTION_PASSES}}
+WARP_PASSES = ("grad_warp", "warp_field")
 
 
 def bounce_passes(max_bounces: int):
@@ -59,6 +62,7 @@ class TileWork:
     hits: object
     verts: list
     dual: bool               # some pass needs the material tangent
+    rand: object = None      # the batch's random numbers (core.streams.PathStreams)
 
     @property
     def n(self) -> int:
@@ -127,6 +131,24 @@ def pathwarp_terms(w: TileWork, warp_wanted: bool = True) -> dict:
     return out, L
 
 
+def warp_pass_terms(w: TileWork, band, names, terms: dict, max_bounces: int) -> dict:
+    """``grad_warp`` (the interior term plus the area form of the primary boundary term,
+    :mod:`core.warp`) and ``warp_field`` (``ṡ + W`` in px per unit p, as ``flow``)."""
+    idx, bgx, bgy, bh, W = warp.warp_terms(w.state, band, w.s, w.d, w.rand, max_bounces)
+    out = {}
+    if "grad_warp" in names:
+        gx, gy, h = (np.array(a, copy=True) for a in (terms.get("grad_interior") or interior_terms(w)["grad_interior"]))
+        gx[idx] += bgx
+        gy[idx] += bgy
+        h[idx] += bh
+        out["grad_warp"] = (gx, gy, h)
+    if "warp_field" in names:
+        v = np.array(terms["flow"][2] if "flow" in terms else motion_terms(w, ["flow"])["flow"][2], copy=True)
+        v[idx, :2] += W
+        out["warp_field"] = (None, None, v)
+    return out
+
+
 def motion_terms(w: TileWork, names) -> dict:
     values = w.mp.motion_passes() if w.mp is not None else {}
     cam = w.state.camera
@@ -153,15 +175,21 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
     film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples)
     nch = 3 * len(wanted) + 1
     cam, timer, seed = state.camera, state.timer, settings.seed
+    warped = [p for p in wanted if p in WARP_PASSES]
+    band = None
+    if warped:
+        t = time.perf_counter()
+        band = warp.WarpEdges(state)
+        timer.add("grad_warp", t)
 
     def tile_fn(tile):
         t = time.perf_counter()
         s = film.samples(tile)
         o = np.broadcast_to(cam.C, (len(s), 3))     # one origin: the tracer copies it to float32 once
         d = cam.ray_directions(s)
-        hits, verts = paths.trace_paths(state, o, d, settings.max_bounces,
-                                        streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp))
-        w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1)
+        rand = streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp)
+        hits, verts = paths.trace_paths(state, o, d, settings.max_bounces, rand)
+        w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1, rand=rand)
         t = timer.add("radiance", t)         # tracing is the radiance pass's
         terms, L = {}, None
         if "grad_interior" in wanted:
@@ -176,6 +204,9 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
             t = timer.add("motion", t)
         terms.update(radiance_terms(w, L))
         t = timer.add("radiance", t)
+        if warped:                           # reads the radiance of the samples it re-traces
+            terms.update(warp_pass_terms(w, band, warped, terms, settings.max_bounces))
+            t = timer.add("grad_warp", t)
         acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
         return acc

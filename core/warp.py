@@ -1,0 +1,322 @@
+"""WARP: the primary boundary term as an area integral ``∫ ∇·(f W) ds`` of a constructed warp
+(DESIGN §3, §5; the seed's eq. 4 with the velocity its preface asks for; Bangaru et al. 2020,
+warped-area sampling, written in material form).
+
+**The identity.**  In the image, pixel ``j`` measures ``I_j = ∫ f ds`` with ``f = h_j(s) L(s)``.
+``f`` is smooth on pieces ``Ω_r`` (what one face, or the background, shows) and jumps across
+their borders: silhouettes, and the mesh's own edges where the shading jumps (creases, material
+changes).  The interior term (:mod:`core.interior`) follows each piece's material with its
+image velocity ``ṡ``; what it leaves out is, on every border, the border's velocity relative to
+the material of the piece it bounds, ``⟨u_Γ − ṡ_r, n_r⟩`` (``n_r`` the outward normal of
+``Ω_r``): zero where the border is a mesh edge of that piece's own surface, the silhouette's
+motion over the surface it hides on the other side (DESIGN §5's ``⟨u_e − u_b, n_B⟩``).  For any
+field ``W`` that is continuous (Lipschitz) on the closure of every piece and meets the
+**boundary condition** ``⟨W, n_r⟩ = ⟨u_Γ − ṡ_r, n_r⟩`` on its border, the divergence theorem on
+each piece gives
+
+    Σ_r ∫_{Ω_r} ∇·(f W) ds = Σ_r ∮_{∂Ω_r} f ⟨u_Γ − ṡ_r, n_r⟩ dl = the boundary term,
+
+with ``∇·(f W) = L ⟨∇h_j, W⟩ + h_j (⟨∇L, W⟩ + L ∇·W)`` taken pointwise inside the pieces (``h_j``
+vanishes on the border of the extended image).  So ``grad_warp = interior + ∫ ∇·(f W)``, every
+term an ordinary image sample: no edge sampling.  The seed took ``W`` = the path velocity, which
+is zero relative to the material, so it met the boundary condition only where the border is the
+material's own edge; ``warp_field`` shows ``ṡ + W``: the flow of the material, bent near each
+moving silhouette to the silhouette's own image velocity.
+
+**The construction.**  Candidate borders are projected mesh edges: silhouettes seen from the
+camera (boundary edges and front/back transitions) and creases (faces not coplanar, or of
+different materials), of meshes the camera sees, cut at a near plane.  At a sample ``s`` every
+candidate ``e`` within ``ρ`` (:data:`RADIUS_PX`) in the image has its closest point ``b_e(s)``
+(image parameter ``τ_e``) at distance ``d_e`` and a weight ``κ_e = (ρ/d_e − 1)²`` (C¹, zero
+from ``ρ`` on, ``~ρ²/d²`` as ``d → 0``).  With ``u_e(τ)`` the image velocity of the edge's own
+material point at ``τ`` (perspective-correct along the edge) and ``ṡ(s)`` that of the sample's
+own material,
+
+    W(s) = Σ_e κ_e (u_e(b_e(s)) − ṡ(s)) / (w_0 + Σ_e κ_e),     w_0 = 1.
+
+Every term is continuous in ``s`` (closest points and distances are), so ``W`` is continuous on
+each piece, zero beyond ``ρ`` of every candidate, and as ``s`` approaches a border point ``b`` of
+edge ``e`` it tends to ``u_e(b) − ṡ_r(b)``: the boundary condition, whichever side ``s`` is on
+(on the occluder's side ``u_e(b) = ṡ_r(b)``: the edge is its own material, and ``W → 0``; on a
+crease likewise).  No visibility is needed: an edge hidden behind a surface only adds a smooth
+bump to ``W`` there, whose ``∫ ∇·(f W)`` is zero (noise, no bias); the auxiliary rays of warped-
+area sampling are replaced by the closest points of the candidates, found in an image grid of
+cell ``ρ``.  Random auxiliary directions (Bangaru et al., Mitsuba 2's ``reparameterize_ray``)
+make ``W`` a ratio of Monte Carlo sums that is discontinuous in ``s`` wherever an auxiliary ray
+crosses an edge, which is why those estimators are only consistent; here every realisation is a
+valid warp, so the estimate is unbiased.  ``∇·W`` is analytic: ``∇κ_e = κ'(d_e) (s − b_e)/d_e``,
+``∇u_e = (du_e/dτ) ∇τ_e`` (``du_e/dτ`` on duals along the edge), and ``∇·ṡ = J̇ + D/Dp
+log|dπ/dA|`` (the rate of the image area of the material at ``s``; for the background,
+directions at unit distance, as :func:`core.interior.background_terms`).  ``∇L`` comes from one
+dual pass with the camera vertex sliding along its face frame (``t1``, ``t2``, later vertices
+fixed in area measure, as the seed's route, :mod:`core.pathwarp`), mapped to the image by the
+inverse of ``∂s/∂t``; the background's by a central difference in the image (zero for a
+constant world).  Only samples within ``ρ`` of a candidate do any of this work: they are traced
+again with their own random numbers, so they are the same paths as the radiance's.
+
+**Unbiased** for primary visibility (``max_bounces = 0``) when every jump of ``f`` is on a
+candidate edge or farther than ``ρ`` from all of them.  **Biased** where that fails:
+
+* shadow edges of the lights (hard or soft), texture edges and the terminator's shadow within
+  ``ρ`` of a candidate: there ``⟨W, n⟩ ≠ 0`` on a jump the construction does not know, and the
+  error is ``−∫ [f] ⟨W, n⟩ dl`` along it (moving shadow edges are not in ``grad_warp`` at all:
+  it is primary visibility only);
+* visibility between bounces (``max_bounces > 0``): the ``∇L`` of a bounce is taken with its
+  visibility held (as :mod:`core.pathwarp` does), so occlusion changes along the slide are
+  missed;
+* the curve where a clipping plane cuts a surface, and edges cut at the near plane.
+Where two candidates meet or cross (a corner, a T-junction, a crease ending on a silhouette)
+``W`` is bounded but has no single limit: a set of measure zero on the borders, no bias, but
+``|∇·W| ~ 1/d`` there (noise).  Thin features are not missed (every edge is a candidate), but
+a dense mesh puts many candidates in each cell: the cost grows with the number of edges within
+``ρ`` of each sample.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import vec
+from .dual import Dual, matvec_rows
+from .lights import SeedSlots
+from .paths import contributions, dual_vertices, jacobian_rates, to_samples, trace_paths
+
+#: band radius ρ in pixels: the warp is zero farther than this from every candidate edge
+RADIUS_PX = 2.0
+#: the weight of "no border" (W → 0 away from the candidates)
+W0 = 1.0
+#: near plane of an edge, relative to its larger depth (as core.boundary)
+NEAR_REL = 1e-6
+#: faces whose unit normals differ by less than this (1 − cos) are coplanar: no crease
+COPLANAR = 1e-9
+#: smallest distance to an edge, px (the weight is finite; s lies on an edge with probability 0)
+D_MIN = 1e-9
+#: image step of the background's central difference, px
+BG_STEP = 1e-3
+
+#: the dual pass's tangents: 0 material (D/Dp: ṡ, D log|dπ/dA|), 1-2 the camera vertex sliding
+#: along its face frame, 3-5 the light vertices' slots (held, :class:`core.lights.SeedSlots`)
+SLOTS = SeedSlots(eulerian=0, slide=(3, 4), div=5, n=6)
+PK = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def _kinds(i):
+    return ("material", "t1", "t2", "none", "none", "none") if i == 0 else ("material",) + ("none",) * 5
+
+
+class WarpEdges:
+    """The candidate borders of one scene state, projected, in an image grid of cell ``ρ``."""
+
+    def __init__(self, state, radius: float = RADIUS_PX):
+        self.radius = rho = float(radius)
+        self.cam = cam = state.camera
+        geom, e = state.geom, state.edges
+        n = geom.face_normal
+        two = e.f1 >= 0
+        f1 = np.where(two, e.f1, e.f0)
+        facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < n @ cam.C if len(n) else np.zeros(0, bool)
+        sil = ~two | (facing[e.f0] != facing[f1])
+        crease = two & ((vec.dot(n[e.f0], n[f1]) < 1.0 - COPLANAR) | (geom.material[e.f0] != geom.material[f1]))
+        keep = np.flatnonzero((sil | crease) & geom.visible_camera[e.f0])
+        A, B = geom.vertices[e.a[keep]], geom.vertices[e.b[keep]]
+        VA, VB = geom.velocity[e.a[keep]], geom.velocity[e.b[keep]]
+        zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
+        near = np.maximum(NEAR_REL * np.maximum(zA, zB), cam.cam.clip_start)
+        front = (zA > near) | (zB > near)
+        dz = np.where(zB != zA, zB - zA, 1.0)
+        fa = np.where(zA < near, (near - zA) / dz, 0.0)[:, None]
+        fb = np.where(zB < near, (near - zA) / dz, 1.0)[:, None]
+        self.A, self.B = A + fa * (B - A), A + fb * (B - A)
+        self.VA, self.VB = VA + fa * (VB - VA), VA + fb * (VB - VA)
+        self.sA, self.zA = cam.project(self.A)
+        self.sB, self.zB = cam.project(self.B)
+        W, H = cam.width, cam.height
+        lo = np.minimum(self.sA, self.sB) - rho
+        hi = np.maximum(self.sA, self.sB) + rho
+        front &= np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
+        front &= (hi[:, 0] > -1) & (lo[:, 0] < W + 1) & (hi[:, 1] > -1) & (lo[:, 1] < H + 1)
+        self.n_candidates = int(front.sum())
+        # the grid over the extended image [-1, W+1] × [-1, H+1]
+        self.nx, self.ny = int(np.ceil((W + 2) / rho)), int(np.ceil((H + 2) / rho))
+        sel = np.flatnonzero(front)
+        ix0 = np.clip(np.floor((lo[sel, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
+        ix1 = np.clip(np.floor((hi[sel, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
+        iy0 = np.clip(np.floor((lo[sel, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
+        iy1 = np.clip(np.floor((hi[sel, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
+        wx, wy = ix1 - ix0 + 1, iy1 - iy0 + 1
+        cnt = wx * wy
+        rep = np.repeat(np.arange(len(sel)), cnt)
+        local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        cx = ix0[rep] + local % wx[rep]
+        cy = iy0[rep] + local // wx[rep]
+        # keep the cells whose centre is within ρ + half a diagonal of the segment
+        centre = np.column_stack([(cx + 0.5) * rho - 1, (cy + 0.5) * rho - 1])
+        _, d = _closest(centre, self.sA[sel[rep]], self.sB[sel[rep]])
+        near_cell = d <= rho * (1 + np.sqrt(0.5))
+        cell = (cy * self.nx + cx)[near_cell]
+        edge = sel[rep][near_cell]
+        order = np.argsort(cell, kind="stable")
+        self.cell_edge = edge[order]
+        self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
+
+    def pairs(self, s: np.ndarray):
+        """``(sample, edge, τ, s − b, d)`` of every (sample, candidate) pair closer than ρ."""
+        rho = self.radius
+        cx = np.clip(np.floor((s[:, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
+        cy = np.clip(np.floor((s[:, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
+        c = cy * self.nx + cx
+        start, cnt = self.cell_start[c], self.cell_start[c + 1] - self.cell_start[c]
+        smp = np.repeat(np.arange(len(s)), cnt)
+        k = self.cell_edge[np.repeat(start, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        tau, dv = _closest(s[smp], self.sA[k], self.sB[k], vector=True)
+        d = np.linalg.norm(dv, axis=1)
+        m = d < rho
+        return smp[m], k[m], tau[m], dv[m], np.maximum(d[m], D_MIN)
+
+    def edge_velocity(self, k, tau):
+        """``u_e`` (M,2) at image parameters ``τ`` of edges ``k`` and ``du_e/dτ`` (M,2)."""
+        zA, zB = self.zA[k], self.zB[k]
+        den = tau * zA + (1 - tau) * zB
+        t = tau * zA / den
+        dt = zA * zB / (den * den)
+        dX, dV = self.B[k] - self.A[k], self.VB[k] - self.VA[k]
+        X = Dual(self.A[k] + t[:, None] * dX, (dt[:, None] * dX)[None])
+        V = Dual(self.VA[k] + t[:, None] * dV, (dt[:, None] * dV)[None])
+        u = image_velocity_dual(self.cam, X, V)
+        return np.column_stack([u[0].v, u[1].v]), np.column_stack([u[0].d[0], u[1].d[0]])
+
+
+def _closest(p, a, b, vector=False):
+    """Image parameter ``τ`` of the closest point of segments ``a → b`` to points ``p`` and the
+    distance (or the vector ``p − b(τ)``)."""
+    e = b - a
+    ee = np.sum(e * e, axis=1)
+    tau = np.clip(np.sum((p - a) * e, axis=1) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+    dv = p - a - tau[:, None] * e
+    return (tau, dv) if vector else (tau, np.linalg.norm(dv, axis=1))
+
+
+def image_velocity_dual(cam, X: Dual, V: Dual):
+    """:meth:`core.camera.PinholeCamera.image_velocity` on duals (X, V (M,3) with any tangents):
+    ``(u_x, u_y)``."""
+    Xc = X - cam.C
+    q = matvec_rows(Xc, cam.R)
+    qd = matvec_rows(Xc, cam.dR) + matvec_rows(V - cam.dC, cam.R)
+    z, zd = -q[:, 2], -qd[:, 2]
+    tx, ty = q[:, 0] / z, q[:, 1] / z
+    txd = qd[:, 0] / z - tx * zd / z
+    tyd = qd[:, 1] / z - ty * zd / z
+    k = -cam.dlog_pixsize
+    return (txd + tx * k) * cam.fx, (tyd + ty * k) * (-cam.fy)
+
+
+class _Rows:
+    """The random numbers of some rows of a batch's :class:`core.streams.PathStreams`."""
+
+    def __init__(self, rand, rows):
+        self.rand, self.rows = rand, rows
+
+    def bounce(self, depth):
+        return self.rand.bounce(depth)[self.rows]
+
+    def light(self, depth, width=3):
+        return self.rand.light(depth, width)[self.rows]
+
+
+def warp_weights(band: WarpEdges, s: np.ndarray):
+    """The construction's sums at the samples ``s`` within ρ of a candidate: ``(idx, S, K, KU,
+    GK, GKU, KDU)`` with ``S = w_0 + Σκ``, ``K = Σκ``, ``KU = Σκ u_e`` (·,2), ``GK = Σ∇κ``
+    (·,2), ``GKU = Σ⟨∇κ, u_e⟩``, ``KDU = Σ κ ⟨du_e/dτ, ∇τ⟩`` (the samples' rows ``idx``)."""
+    rho = band.radius
+    smp, k, tau, dv, d = band.pairs(s)
+    idx, inv = np.unique(smp, return_inverse=True)
+    m = len(idx)
+    r = rho / d - 1.0
+    kap = r * r
+    gk = (-2.0 * r * rho / (d * d) / d)[:, None] * dv            # κ'(d) (s − b)/d
+    u, du = band.edge_velocity(k, tau)
+    e = band.sB[k] - band.sA[k]
+    ee = np.sum(e * e, axis=1)
+    inside = (tau > 0) & (tau < 1) & (ee > 0)
+    gtau = np.where(inside[:, None], e / np.where(ee > 0, ee, 1.0)[:, None], 0.0)
+
+    def total(w):
+        return np.bincount(inv, weights=w, minlength=m)
+    K = total(kap)
+    KU = np.column_stack([total(kap * u[:, 0]), total(kap * u[:, 1])])
+    GK = np.column_stack([total(gk[:, 0]), total(gk[:, 1])])
+    GKU = total(np.sum(gk * u, axis=1))
+    KDU = total(kap * np.sum(du * gtau, axis=1))
+    return idx, W0 + K, K, KU, GK, GKU, KDU
+
+
+def warp_terms(state, band: WarpEdges, s: np.ndarray, d: np.ndarray, rand, max_bounces: int):
+    """The area form of the primary boundary term at image samples ``s`` (camera-ray directions
+    ``d``, the batch's random numbers ``rand``): ``(idx, gx, gy, h, W)`` for the samples ``idx``
+    within ρ of a candidate (others contribute nothing); the pixel contribution is
+    ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` and ``W`` (·,2) is the warp in px per unit p."""
+    idx, S, K, KU, GK, GKU, KDU = warp_weights(band, s)
+    m = len(idx)
+    cam = state.camera
+    L = np.zeros((m, 3))
+    dL = np.zeros((m, 2, 3))                # ∇_s L: rows ∂/∂s_x, ∂/∂s_y
+    sdot = np.zeros((m, 2))
+    div_sdot = np.zeros(m)
+    if m:
+        dd = d[idx]
+        o = np.ascontiguousarray(np.broadcast_to(cam.C, (m, 3)))
+        hits, verts = trace_paths(state, o, dd, max_bounces, _Rows(rand, idx))
+        if len(verts[0].sample):
+            v1 = verts[0]
+            svs = dual_vertices(state, verts, _kinds)
+            C = contributions(state, verts, svs, PK, SLOTS)
+            x1 = svs[0].x
+            sx, sy = cam.project_dual(x1, PK)
+            dpi = cam.dpi_dA_dual(x1, svs[0].ng, PK)
+            jd = jacobian_rates(state, verts[:1], svs[:1])[0]
+            Lt = np.zeros((m, 2, 3))
+            for v, Ck in zip(verts, C):
+                L += to_samples(m, v, Ck.v)
+                Lt[:, 0] += to_samples(m, v, Ck.d[1])
+                Lt[:, 1] += to_samples(m, v, Ck.d[2])
+            # ∇_s L = J^{-T} ∇_t L, J = ∂s/∂t (px per unit length along t1, t2)
+            a, b, c, e = sx.d[1], sx.d[2], sy.d[1], sy.d[2]
+            det = a * e - b * c
+            det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+            i = v1.sample
+            dL[i, 0] = (e[:, None] * Lt[i, 0] - c[:, None] * Lt[i, 1]) / det[:, None]
+            dL[i, 1] = (-b[:, None] * Lt[i, 0] + a[:, None] * Lt[i, 1]) / det[:, None]
+            sdot[i] = np.column_stack([sx.d[0], sy.d[0]])
+            div_sdot[i] = jd + dpi.d[0] / dpi.v
+        miss = np.flatnonzero(~hits.hit)
+        if len(miss):
+            L[miss], dL[miss], sdot[miss], div_sdot[miss] = _background(state, s[idx[miss]], dd[miss])
+    # W = A − β ṡ with A = Σκ u / S, β = Σκ / S; ∇·W = ∇·A − β ∇·ṡ − ⟨ṡ, ∇β⟩
+    A = KU / S[:, None]
+    beta = K / S
+    divA = (GKU - np.sum(A * GK, axis=1) + KDU) / S
+    gbeta = W0 * GK / (S * S)[:, None]
+    Wv = A - beta[:, None] * sdot
+    divW = divA - beta * div_sdot - np.sum(sdot * gbeta, axis=1)
+    gx = Wv[:, 0:1] * L
+    gy = Wv[:, 1:2] * L
+    h = Wv[:, 0:1] * dL[:, 0] + Wv[:, 1:2] * dL[:, 1] + divW[:, None] * L
+    return idx, gx, gy, h, Wv
+
+
+def _background(state, s, d):
+    """``(L, ∇_s L, ṡ, ∇·ṡ)`` of the background seen along ``d`` through image points ``s``:
+    directions at unit distance moving with the camera centre (:func:`core.interior.background_terms`)."""
+    cam, lights = state.camera, state.lights
+    n = len(d)
+    L = lights.background(d)
+    dL = np.zeros((n, 2, 3))
+    if len(lights.world) and lights.world.env is not None:
+        for k in range(2):
+            step = np.zeros(2)
+            step[k] = BG_STEP
+            dL[:, k] = (lights.background(cam.ray_directions(s + step))
+                        - lights.background(cam.ray_directions(s - step))) / (2 * BG_STEP)
+    X = Dual(cam.C + d, np.broadcast_to(cam.dC, d.shape)[None])
+    sx, sy = cam.project_dual(X, PK[:1])
+    dpi = cam.dpi_dA_dual(X, Dual(-d), PK[:1])
+    return L, dL, np.column_stack([sx.d[0], sy.d[0]]), dpi.d[0] / dpi.v
