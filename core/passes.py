@@ -134,7 +134,8 @@ def pathwarp_terms(w: TileWork, warp_wanted: bool = True) -> dict:
 def warp_pass_terms(w: TileWork, band, names, terms: dict, max_bounces: int) -> dict:
     """``grad_warp`` (the interior term plus the area form of the primary boundary term,
     :mod:`core.warp`) and ``warp_field`` (``ṡ + W`` in px per unit p, as ``flow``)."""
-    idx, bgx, bgy, bh, W = warp.warp_terms(w.state, band, w.s, w.d, w.rand, max_bounces)
+    idx, bgx, bgy, bh, W = warp.warp_terms(w.state, band, w.s, w.d, w.rand, max_bounces, w.hits.prim,
+                                            terms["radiance"][2])
     out = {}
     if "grad_warp" in names:
         gx, gy, h = (np.array(a, copy=True) for a in (terms.get("grad_interior") or interior_terms(w)["grad_interior"]))

@@ -109,13 +109,18 @@ class WarpEdges:
     def __init__(self, state, radius: float = RADIUS_PX):
         self.radius = rho = float(radius)
         self.cam = cam = state.camera
-        geom, e = state.geom, state.edges
+        self.geom = geom = state.geom
+        self.face_offset = state.tracer.face_offset
+        e = state.edges
         n = geom.face_normal
         two = e.f1 >= 0
         f1 = np.where(two, e.f1, e.f0)
         facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < n @ cam.C if len(n) else np.zeros(0, bool)
         sil = ~two | (facing[e.f0] != facing[f1])
-        crease = two & ((vec.dot(n[e.f0], n[f1]) < 1.0 - COPLANAR) | (geom.material[e.f0] != geom.material[f1]))
+        # where the shading jumps: faces not coplanar unless both are smooth (their shading normals
+        # are continuous across the edge), or another material
+        bend = (vec.dot(n[e.f0], n[f1]) < 1.0 - COPLANAR) & ~(geom.smooth[e.f0] & geom.smooth[f1])
+        crease = two & (bend | (geom.material[e.f0] != geom.material[f1]) | (geom.smooth[e.f0] != geom.smooth[f1]))
         keep = np.flatnonzero((sil | crease) & geom.visible_camera[e.f0])
         A, B = geom.vertices[e.a[keep]], geom.vertices[e.b[keep]]
         VA, VB = geom.velocity[e.a[keep]], geom.velocity[e.b[keep]]
@@ -158,8 +163,13 @@ class WarpEdges:
         self.cell_edge = edge[order]
         self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
 
-    def pairs(self, s: np.ndarray):
-        """``(sample, edge, τ, s − b, d)`` of every (sample, candidate) pair closer than ρ."""
+    def pairs(self, s: np.ndarray, prim=None):
+        """``(sample, edge, τ, s − b, d)`` of every (sample, candidate) pair closer than ρ.  With
+        ``prim`` (the face each sample sees, −1 for none), an edge wholly behind the plane of a
+        sample's flat face is left out for that face: it is no border of what the face shows.
+        The rule depends on the face's plane only, so it is the same on every face of a piece
+        of coplanar flat faces (bounded by creases), and the warp stays continuous on each
+        piece; smooth faces are not pruned (their pieces span faces of different planes)."""
         rho = self.radius
         cx = np.clip(np.floor((s[:, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
         cy = np.clip(np.floor((s[:, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
@@ -170,7 +180,22 @@ class WarpEdges:
         tau, dv = _closest(s[smp], self.sA[k], self.sB[k], vector=True)
         d = np.linalg.norm(dv, axis=1)
         m = d < rho
-        return smp[m], k[m], tau[m], dv[m], np.maximum(d[m], D_MIN)
+        smp, k, tau, dv, d = smp[m], k[m], tau[m], dv[m], d[m]
+        if prim is not None and self.geom is not None:
+            f = prim[smp]
+            g = self.geom
+            j = np.flatnonzero(f >= 0)
+            j = j[~g.smooth[f[j]]]
+            fj = f[j]
+            a = g.vertices[g.triangles[fj, 0]]
+            nf = g.face_normal[fj]
+            side = np.sign(vec.dot(self.cam.C - a, nf))
+            tol = self.face_offset[fj]
+            behind = (vec.dot(self.A[k[j]] - a, nf) * side < -tol) & (vec.dot(self.B[k[j]] - a, nf) * side < -tol)
+            keep = np.ones(len(smp), bool)
+            keep[j[behind]] = False
+            smp, k, tau, dv, d = smp[keep], k[keep], tau[keep], dv[keep], d[keep]
+        return smp, k, tau, dv, np.maximum(d, D_MIN)
 
     def edge_velocity(self, k, tau):
         """``u_e`` (M,2) at image parameters ``τ`` of edges ``k`` and ``du_e/dτ`` (M,2)."""
@@ -222,12 +247,12 @@ class _Rows:
         return self.rand.light(depth, width)[self.rows]
 
 
-def warp_weights(band: WarpEdges, s: np.ndarray):
+def warp_weights(band: WarpEdges, s: np.ndarray, prim=None):
     """The construction's sums at the samples ``s`` within ρ of a candidate: ``(idx, S, K, KU,
     GK, GKU, KDU)`` with ``S = w_0 + Σκ``, ``K = Σκ``, ``KU = Σκ u_e`` (·,2), ``GK = Σ∇κ``
     (·,2), ``GKU = Σ⟨∇κ, u_e⟩``, ``KDU = Σ κ ⟨du_e/dτ, ∇τ⟩`` (the samples' rows ``idx``)."""
     rho = band.radius
-    smp, k, tau, dv, d = band.pairs(s)
+    smp, k, tau, dv, d = band.pairs(s, prim)
     idx, inv = np.unique(smp, return_inverse=True)
     m = len(idx)
     r = rho / d - 1.0
@@ -249,12 +274,23 @@ def warp_weights(band: WarpEdges, s: np.ndarray):
     return idx, W0 + K, K, KU, GK, GKU, KDU
 
 
-def warp_terms(state, band: WarpEdges, s: np.ndarray, d: np.ndarray, rand, max_bounces: int):
+def warp_terms(state, band: WarpEdges, s: np.ndarray, d: np.ndarray, rand, max_bounces: int, prim=None,
+               radiance=None):
     """The area form of the primary boundary term at image samples ``s`` (camera-ray directions
-    ``d``, the batch's random numbers ``rand``): ``(idx, gx, gy, h, W)`` for the samples ``idx``
+    ``d``, the batch's random numbers ``rand``, the faces they see ``prim``): ``(idx, gx, gy, h, W)`` for the samples ``idx``
     within ρ of a candidate (others contribute nothing); the pixel contribution is
-    ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` and ``W`` (·,2) is the warp in px per unit p."""
-    idx, S, K, KU, GK, GKU, KDU = warp_weights(band, s)
+    ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` and ``W`` (·,2) is the warp in px per unit p.
+
+    With ``radiance`` (the samples' ``L`` from the same random numbers), samples whose ``L`` is
+    exactly zero are skipped: there ``∇L`` is zero too (a black or unlit surface, a blocked
+    shadow ray: the estimate and its derivative vanish together), so ``∇·(f W) = 0`` whatever
+    ``W`` is.  ``W`` is then not reported for them (``warp_field`` shows the flow there)."""
+    if radiance is not None:
+        some = np.flatnonzero(np.any(radiance != 0, axis=1))
+        idx, gx, gy, h, Wv = warp_terms(state, band, s[some], d[some], _Rows(rand, some), max_bounces,
+                                        None if prim is None else prim[some])
+        return some[idx], gx, gy, h, Wv
+    idx, S, K, KU, GK, GKU, KDU = warp_weights(band, s, prim)
     m = len(idx)
     cam = state.camera
     L = np.zeros((m, 3))
