@@ -42,7 +42,7 @@ class Result:
 def light_warnings(scene: Scene, names) -> list:
     """What the gradients leave out about the scene's lights (the radiance has them all)."""
     out = []
-    gradient = {"PATHWARP", "INTERIOR", "TOTAL", "BOUNDARY"} & set(names)
+    gradient = {"PATHWARP", "INTERIOR", "TOTAL", "BOUNDARY", "WARP"} & set(names)
     if not gradient:
         return out
     hard = [l.name for l in scene.spot_lights if l.spot_blend == 0 and (l.d_spot_size != 0 or np.any(l.d_matrix != 0))]
@@ -115,7 +115,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     timer = StageTimer()
     warnings = list(scene.info.get("warnings", []))
     left_out = []
-    if settings.max_bounces > 0 and {"PATHWARP", "INTERIOR", "TOTAL"} & set(names):
+    if settings.max_bounces > 0 and {"PATHWARP", "INTERIOR", "TOTAL", "WARP"} & set(names):
         warnings.append("with max_bounces > 0, visibility changes between bounces are in no estimator but fd")
     warnings += light_warnings(scene, names)
     if "FD" not in names:
@@ -181,6 +181,10 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     if {"PATHWARP", "INTERIOR"} & set(names):
         warnings.append("grad_pathwarp and grad_interior hold the interior term only: moving silhouettes"
                         " and shadow edges (the boundary term, the seed's missing velocity) are not in them")
+    if "WARP" in names and (state.lights.delta_lights() or state.lights.sized_lights()):
+        warnings.append("grad_warp holds the interior term and moving primary silhouettes (area form, core.warp);"
+                        " moving shadow edges and penumbrae are not in it, and within its band radius of a"
+                        " silhouette they bias it (fd shows the gap)")
 
     keep = ["radiance"] + [p for p in images if p in MOTION_PASSES or p.startswith("velocity_path_b")]
     for e in plan:
