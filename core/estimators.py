@@ -15,7 +15,8 @@ PATHWARP    grad_pathwarp    interior only (the seed's estimator; biased at movi
 INTERIOR    grad_interior    interior only
 BOUNDARY    grad_boundary    primary silhouettes + shadow edges of point and sun lights
 TOTAL       grad_total       interior + whatever BOUNDARY covers
-WARP        grad_warp        interior + primary silhouettes as an area integral (a constructed warp)
+WARP        grad_warp        interior + primary silhouettes + hard shadows on flat faces, as an area
+                             integral with a constructed warp (no edge sampling)
 ==========  ===============  ==================================================================
 """
 from __future__ import annotations
@@ -101,9 +102,10 @@ TABLE = (
               "interior + whatever BOUNDARY covers", uses=("INTERIOR", "BOUNDARY"), run=_run_total,
               cost=3.0, shown=5),
     Estimator("WARP", "grad_warp", "Warp",
-              "Interior + the primary boundary term as an area integral ∫∇·(g V) of a constructed warp V "
-              "(continuous, the boundary's relative velocity on every silhouette; no edge sampling)",
-              "interior + primary silhouettes (not shadow edges: primary visibility only)",
+              "Interior + the boundary term as an area integral ∫∇·(g V) of a constructed warp V "
+              "(continuous, the boundary's relative velocity on every silhouette and hard shadow edge; "
+              "no edge sampling)",
+              "interior + primary silhouettes + hard shadow edges of point, spot and sun lights on flat faces",
               image_passes=("grad_warp", "warp_field"), extra_passes=("warp_field",), motion=True,
               cost=2.0, shown=0),
 )

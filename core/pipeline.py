@@ -181,10 +181,12 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     if {"PATHWARP", "INTERIOR"} & set(names):
         warnings.append("grad_pathwarp and grad_interior hold the interior term only: moving silhouettes"
                         " and shadow edges (the boundary term, the seed's missing velocity) are not in them")
-    if "WARP" in names and (state.lights.delta_lights() or state.lights.sized_lights()):
-        warnings.append("grad_warp holds the interior term and moving primary silhouettes (area form, core.warp);"
-                        " moving shadow edges and penumbrae are not in it, and within its band radius of a"
-                        " silhouette they bias it (fd shows the gap)")
+    if "WARP" in names and state.lights.sized_lights():
+        warnings.append(f"lights with a size ({', '.join(state.lights.sized_lights())}): their penumbrae are not in"
+                        " grad_warp (its area form covers primary silhouettes and the hard shadows of point, spot"
+                        " and sun lights on flat faces); within its band of a silhouette they bias it (fd shows the gap)")
+    if "WARP" in names and state.lights.delta_lights() and state.geom.smooth.any():
+        warnings.append("grad_warp: shadow edges on smooth-shaded faces are not in its area form (flat faces only)")
 
     keep = ["radiance"] + [p for p in images if p in MOTION_PASSES or p.startswith("velocity_path_b")]
     for e in plan:

@@ -23,53 +23,64 @@ is zero relative to the material, so it met the boundary condition only where th
 material's own edge; ``warp_field`` shows ``ṡ + W``: the flow of the material, bent near each
 moving silhouette to the silhouette's own image velocity.
 
-**The construction.**  Candidate borders are projected mesh edges: silhouettes seen from the
-camera (boundary edges and front/back transitions) and creases (faces not coplanar, or of
-different materials), of meshes the camera sees, cut at a near plane.  At a sample ``s`` every
-candidate ``e`` within ``ρ`` (:data:`RADIUS_PX`) in the image has its closest point ``b_e(s)``
-(image parameter ``τ_e``) at distance ``d_e`` and a weight ``κ_e = (ρ/d_e − 1)²`` (C¹, zero
-from ``ρ`` on, ``~ρ²/d²`` as ``d → 0``).  With ``u_e(τ)`` the image velocity of the edge's own
-material point at ``τ`` (perspective-correct along the edge) and ``ṡ(s)`` that of the sample's
-own material,
+**The construction.**  Candidate borders are segments in the image: projected mesh edges —
+silhouettes seen from the camera (boundary edges and front/back transitions) and creases (faces
+not coplanar unless both are smooth, different materials, a smooth face beside a flat one) of
+meshes the camera sees, cut at a near plane — and, for every point, spot and sun light, the
+hard shadow edges cast on the plane of each flat receiving face (:class:`ShadowEdges`).  At a
+sample ``s`` every candidate ``e`` within ``ρ`` (:data:`RADIUS_PX`) in the image has its closest
+point ``b_e(s)`` (image parameter ``τ_e``) at distance ``d_e`` and a weight ``κ_e = (ρ/d_e − 1)²``
+(C¹, zero from ``ρ`` on, ``~ρ²/d²`` as ``d → 0``).  With ``u_e(τ)`` the image velocity of the
+border's own point at ``τ`` (the edge's material point, perspective-correct along the edge; for
+a shadow edge the shadow point, moving with the light, the casting edge and the receiver's
+plane) and ``ṡ(s)`` that of the sample's own material,
 
     W(s) = Σ_e κ_e (u_e(b_e(s)) − ṡ(s)) / (w_0 + Σ_e κ_e),     w_0 = 1.
 
 Every term is continuous in ``s`` (closest points and distances are), so ``W`` is continuous on
 each piece, zero beyond ``ρ`` of every candidate, and as ``s`` approaches a border point ``b`` of
-edge ``e`` it tends to ``u_e(b) − ṡ_r(b)``: the boundary condition, whichever side ``s`` is on
-(on the occluder's side ``u_e(b) = ṡ_r(b)``: the edge is its own material, and ``W → 0``; on a
-crease likewise).  No visibility is needed: an edge hidden behind a surface only adds a smooth
-bump to ``W`` there, whose ``∫ ∇·(f W)`` is zero (noise, no bias); the auxiliary rays of warped-
-area sampling are replaced by the closest points of the candidates, found in an image grid of
-cell ``ρ``.  Random auxiliary directions (Bangaru et al., Mitsuba 2's ``reparameterize_ray``)
-make ``W`` a ratio of Monte Carlo sums that is discontinuous in ``s`` wherever an auxiliary ray
-crosses an edge, which is why those estimators are only consistent; here every realisation is a
-valid warp, so the estimate is unbiased.  ``∇·W`` is analytic: ``∇κ_e = κ'(d_e) (s − b_e)/d_e``,
-``∇u_e = (du_e/dτ) ∇τ_e`` (``du_e/dτ`` on duals along the edge), and ``∇·ṡ = J̇ + D/Dp
+candidate ``e`` it tends to ``u_e(b) − ṡ_r(b)``: the boundary condition, whichever side ``s`` is
+on (on the occluder's side ``u_e(b) = ṡ_r(b)``: the edge is its own material, and ``W → 0``; on
+a crease likewise).  No visibility is needed: a candidate that is no border there (an edge
+hidden behind a surface, a shadow edge another caster hides) only adds a smooth bump to ``W``,
+whose ``∫ ∇·(f W)`` is zero (noise, no bias).  Candidate sets may differ between pieces, never
+within one: for a sample on a flat face, edges wholly behind the face's plane are left out and
+shadow edges are those on its plane (rules of the plane alone, the same on every face of a
+coplanar piece).  So the auxiliary rays of warped-area sampling are replaced by the closest
+points of the candidates (silhouettes and creases binned in an image grid of cell ``ρ``).
+Random auxiliary directions (Bangaru et al., Mitsuba 2's ``reparameterize_ray``) make ``W`` a
+ratio of Monte Carlo sums that is discontinuous in ``s`` wherever an auxiliary ray crosses an
+edge, which is why those estimators are only consistent; here every realisation is a valid warp,
+so the estimate is unbiased.  ``∇·W`` is analytic: ``∇κ_e = κ'(d_e) (s − b_e)/d_e``,
+``∇u_e = (du_e/dτ) ∇τ_e`` (``du_e/dτ`` on duals along the segment), and ``∇·ṡ = J̇ + D/Dp
 log|dπ/dA|`` (the rate of the image area of the material at ``s``; for the background,
 directions at unit distance, as :func:`core.interior.background_terms`).  ``∇L`` comes from one
 dual pass with the camera vertex sliding along its face frame (``t1``, ``t2``, later vertices
 fixed in area measure, as the seed's route, :mod:`core.pathwarp`), mapped to the image by the
 inverse of ``∂s/∂t``; the background's by a central difference in the image (zero for a
-constant world).  Only samples within ``ρ`` of a candidate do any of this work: they are traced
-again with their own random numbers, so they are the same paths as the radiance's.
+constant world).  Only samples within ``ρ`` of a candidate, and whose radiance is not exactly
+zero, do any of this work: they are traced again with their own random numbers, so they are
+the same paths as the radiance's.
 
-**Unbiased** for primary visibility (``max_bounces = 0``) when every jump of ``f`` is on a
-candidate edge or farther than ``ρ`` from all of them.  **Biased** where that fails:
+**Unbiased** for primary visibility and hard shadows (``max_bounces = 0``; point, spot and sun
+lights of zero size) on flat receivers, when every jump of ``f`` is on a candidate or farther
+than ``ρ`` from all of them.  **Biased** where that fails:
 
-* shadow edges of the lights (hard or soft), texture edges and the terminator's shadow within
-  ``ρ`` of a candidate: there ``⟨W, n⟩ ≠ 0`` on a jump the construction does not know, and the
-  error is ``−∫ [f] ⟨W, n⟩ dl`` along it (moving shadow edges are not in ``grad_warp`` at all:
-  it is primary visibility only);
+* penumbrae of lights with a size, shadow edges on smooth-shaded receivers, texture edges, the
+  terminator offset's shadow, a spot cone's hard edge: a jump the construction does not know.
+  Where it moves its own boundary term is missing (as in ``total`` for penumbrae); and within
+  ``ρ`` of a candidate, even if it does not move, ``⟨W, n⟩ ≠ 0`` on it adds ``−∫ [f] ⟨W, n⟩ dl``;
 * visibility between bounces (``max_bounces > 0``): the ``∇L`` of a bounce is taken with its
   visibility held (as :mod:`core.pathwarp` does), so occlusion changes along the slide are
-  missed;
-* the curve where a clipping plane cuts a surface, and edges cut at the near plane.
+  missed, and the borders seen by bounces are not candidates;
+* the curve where a clipping plane cuts a surface, and edges cut at the near plane;
+* a shadow caster that crosses a receiver's plane (part of its edge in front of the plane, part
+  behind) casts no candidate on that plane.
 Where two candidates meet or cross (a corner, a T-junction, a crease ending on a silhouette)
 ``W`` is bounded but has no single limit: a set of measure zero on the borders, no bias, but
 ``|∇·W| ~ 1/d`` there (noise).  Thin features are not missed (every edge is a candidate), but
-a dense mesh puts many candidates in each cell: the cost grows with the number of edges within
-``ρ`` of each sample.
+a dense mesh puts many candidates in each cell, and every flat receiving face pairs with every
+shadow-casting silhouette seen from each light: the cost grows with both.
 """
 from __future__ import annotations
 
@@ -162,6 +173,23 @@ class WarpEdges:
         order = np.argsort(cell, kind="stable")
         self.cell_edge = edge[order]
         self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
+        self.shadows = [ShadowEdges(state, fam, light) for fam, _, light in state.lights.delta_lights()]
+        self.shadows = [sh for sh in self.shadows if len(sh)]
+        if self.shadows:
+            self.dnormal = face_normal_rates(geom)
+
+    def shadow_pairs(self, s, prim):
+        """The shadow-edge candidates' ``(sample, τ, s − b, d, u, du/dτ, ∇τ)`` closer than ρ, for
+        the samples on flat faces (:class:`ShadowEdges`)."""
+        rho = self.radius
+        out = []
+        for sh in self.shadows:
+            r = sh.pairs(self, s, prim, rho)
+            if r is not None:
+                out.append(r)
+        if not out:
+            return None
+        return tuple(np.concatenate([o[k] for o in out]) for k in range(7))
 
     def pairs(self, s: np.ndarray, prim=None):
         """``(sample, edge, τ, s − b, d)`` of every (sample, candidate) pair closer than ρ.  With
@@ -210,6 +238,164 @@ class WarpEdges:
         return np.column_stack([u[0].v, u[1].v]), np.column_stack([u[0].d[0], u[1].d[0]])
 
 
+def _grad_tau(sa, sb, tau):
+    """``∇_s τ`` of the closest point's parameter on segments ``sa → sb`` (0 where clamped)."""
+    e = sb - sa
+    ee = np.sum(e * e, axis=1)
+    inside = (tau > 0) & (tau < 1) & (ee > 0)
+    return np.where(inside[:, None], e / np.where(ee > 0, ee, 1.0)[:, None], 0.0)
+
+
+def face_normal_rates(geom) -> np.ndarray:
+    """``ṅ_f`` (T,3): the rate of every face's unit normal as its corners move with ``V``."""
+    a, b, c = geom.corners()
+    tri = geom.triangles
+    va, vb, vc = (geom.velocity[tri[:, i]] for i in range(3))
+    cr = np.cross(b - a, c - a)
+    dcr = np.cross(vb - va, c - a) + np.cross(b - a, vc - va)
+    ln = np.maximum(np.linalg.norm(cr, axis=1, keepdims=True), 1e-300)
+    n = cr / ln
+    return (dcr - np.sum(n * dcr, axis=1, keepdims=True) * n) / ln
+
+
+class ShadowEdges:
+    """The hard shadow edges of one point (or spot) or sun light as warp candidates.
+
+    A silhouette edge ``A B`` seen from the light (of a shadow caster) casts, on the plane
+    ``(a, n)`` of a flat receiving face, the segment of the points ``x = z + λ (e − z)``,
+    ``λ = ⟨a − z, n⟩ / ⟨e − z, n⟩`` (a sun: ``x = e + μ ω``, ``μ = ⟨a − e, n⟩ / ⟨ω, n⟩``); its
+    image is a segment, and the border it may be (where the edge is lit and the receiver seen)
+    moves over the receiver's material with ``ẋ − V_R(x)``: in the image, ``u_x − ṡ_R``, with
+    ``ẋ`` following the light, the edge's material point and the receiver's plane.  As for the
+    silhouettes, every candidate is kept whether or not that border is really there (a shadow
+    edge that another caster hides, or on a part of the plane outside the face, adds a smooth
+    bump), so the warp stays continuous; candidates depend on the receiving face's plane only
+    (the same on every face of a coplanar piece).  A segment is a candidate for a plane only if
+    both its ends are beyond the edge from the light (``λ ≥ 1``, ``μ ≥ 0``) and finite.  Smooth
+    receiving faces are left out: their shadow curves are not straight, and per-face planes
+    would make the warp jump between faces."""
+
+    def __init__(self, state, fam, light):
+        from .edges import silhouettes
+        from .lights import PointLights
+        geom = state.geom
+        self.point = isinstance(fam, PointLights)
+        if self.point:
+            self.z, self.dz = np.asarray(light.position, float), np.asarray(light.d_position, float)
+            e = silhouettes(geom, state.edges, point=self.z)
+        else:
+            self.w, self.dw = np.asarray(light.direction, float), np.asarray(light.d_direction, float)
+            e = silhouettes(geom, state.edges, direction=self.w)
+        e = e.take(geom.casts_shadow[e.f0])
+        self.A, self.B = geom.vertices[e.a], geom.vertices[e.b]
+        self.VA, self.VB = geom.velocity[e.a], geom.velocity[e.b]
+
+    def __len__(self):
+        return len(self.A)
+
+    def _project(self, E, a, n):
+        """Shadow points of world points ``E`` on the planes ``(a, n)`` and their ``λ`` (``μ``)."""
+        if self.point:
+            den = vec.dot(E - self.z, n)
+            lam = vec.dot(a - self.z, n) / np.where(den != 0, den, np.nan)
+            return self.z + lam[:, None] * (E - self.z), lam
+        den = vec.dot(self.w[None], n)
+        mu = vec.dot(a - E, n) / np.where(den != 0, den, np.nan)
+        return E + mu[:, None] * self.w, mu
+
+    def pairs(self, band, s, prim, rho):
+        geom, cam = band.geom, band.cam
+        on = np.flatnonzero(prim >= 0)
+        on = on[~geom.smooth[prim[on]]]
+        if not len(on):
+            return None
+        faces, inv = np.unique(prim[on], return_inverse=True)
+        F, E = len(faces), len(self)
+        # every (face, edge): its shadow segment on the face's plane, in the image
+        fi, ei = np.repeat(np.arange(F), E), np.tile(np.arange(E), F)
+        f = faces[fi]
+        a = geom.vertices[geom.triangles[f, 0]]
+        n = geom.face_normal[f]
+        xA, lA = self._project(self.A[ei], a, n)
+        xB, lB = self._project(self.B[ei], a, n)
+        lo = (1.0 - 1e-9) if self.point else -1e-9
+        ok = np.isfinite(lA) & np.isfinite(lB) & (lA >= lo) & (lB >= lo)
+        sA, zA = cam.project(np.where(ok[:, None], xA, a))
+        sB, zB = cam.project(np.where(ok[:, None], xB, a))
+        ok &= (zA > 0) & (zB > 0)
+        # the face's samples' image box, widened by ρ, must meet the segment's box
+        bx0 = np.full((F, 2), np.inf)
+        bx1 = np.full((F, 2), -np.inf)
+        np.minimum.at(bx0, inv, s[on])
+        np.maximum.at(bx1, inv, s[on])
+        lo_s, hi_s = np.minimum(sA, sB), np.maximum(sA, sB)
+        ok &= np.all((hi_s > bx0[fi] - rho) & (lo_s < bx1[fi] + rho), axis=1)
+        seg = np.flatnonzero(ok)
+        if not len(seg):
+            return None
+        # (sample, segment of its face) pairs
+        seg_face = fi[seg]
+        order = np.argsort(seg_face, kind="stable")
+        seg = seg[order]
+        start = np.searchsorted(seg_face[order], np.arange(F + 1))
+        cnt = start[inv + 1] - start[inv]
+        smp = np.repeat(on, cnt)
+        k = seg[np.repeat(start[inv], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        inbox = np.all((s[smp] > lo_s[k] - rho) & (s[smp] < hi_s[k] + rho), axis=1)
+        smp, k = smp[inbox], k[inbox]
+        tau, dv = _closest(s[smp], sA[k], sB[k], vector=True)
+        d = np.linalg.norm(dv, axis=1)
+        m = d < rho
+        smp, k, tau, dv, d = smp[m], k[m], tau[m], dv[m], d[m]
+        if not len(smp):
+            return None
+        u, du = self.velocity(band, k, ei, f, xA, xB, zA, zB, tau)
+        return smp, tau, dv, np.maximum(d, D_MIN), u, du, _grad_tau(sA[k], sB[k], tau)
+
+    def velocity(self, band, k, ei, f, xA, xB, zA, zB, tau):
+        """``u_x − 0`` (M,2): the image velocity of the shadow point at image parameter ``τ`` of
+        segments ``k`` (the receiver's own velocity is taken off by ``− ṡ(s)`` in the warp), and
+        its ``τ``-derivative, on duals along the segment."""
+        geom, cam = band.geom, band.cam
+        e_, f_ = ei[k], f[k]
+        zA, zB = zA[k], zB[k]
+        den = tau * zA + (1 - tau) * zB
+        ts = Dual(tau * zA / den, (zA * zB / (den * den))[None])     # along the shadow segment
+        if self.point:
+            lA = vec.norm(xA[k] - self.z) / vec.norm(self.A[e_] - self.z)
+            lB = vec.norm(xB[k] - self.z) / vec.norm(self.B[e_] - self.z)
+            te = ts * lB / ((1 - ts) * lA + ts * lB)                 # the edge point casting it
+        else:
+            te = ts                                                   # a parallel projection
+        A, B, VA, VB = self.A[e_], self.B[e_], self.VA[e_], self.VB[e_]
+        e = Dual(A) + te.col() * (B - A)
+        de = Dual(VA) + te.col() * (VB - VA)
+        tri = geom.triangles[f_]
+        a, da = geom.vertices[tri[:, 0]], geom.velocity[tri[:, 0]]
+        n, dn = geom.face_normal[f_], band.dnormal[f_]
+        if self.point:
+            r = e - self.z
+            den = _dot(r, n)
+            lam = (vec.dot(a - self.z, n)) / den
+            dlam = ((vec.dot(da - self.dz, n) + vec.dot(a - self.z, dn)) - lam * (_dot(de - self.dz, n) + _dot(r, dn))) / den
+            x = r * lam.col() + self.z
+            dx = r * dlam.col() + (de - self.dz) * lam.col() + self.dz
+        else:
+            den = float(0) + vec.dot(np.broadcast_to(self.w, n.shape), n)
+            mu = _dot(Dual(a) - e, n) / den
+            dmu = (_dot(Dual(da) - de, n) + _dot(Dual(a) - e, dn)
+                   - mu * (vec.dot(np.broadcast_to(self.dw, n.shape), n) + vec.dot(np.broadcast_to(self.w, n.shape), dn))) / den
+            x = e + mu.col() * self.w
+            dx = de + dmu.col() * self.w + mu.col() * self.dw
+        ux, uy = image_velocity_dual(cam, x, dx)
+        return np.column_stack([ux.v, uy.v]), np.column_stack([ux.d[0], uy.d[0]])
+
+
+def _dot(a: Dual, b: np.ndarray) -> Dual:
+    """``⟨a, b⟩`` (M,) of a dual (M,3) and a plain (M,3)."""
+    return Dual(vec.dot(a.v, b), None if a.d is None else np.einsum("kmi,mi->km", a.d, b))
+
+
 def _closest(p, a, b, vector=False):
     """Image parameter ``τ`` of the closest point of segments ``a → b`` to points ``p`` and the
     distance (or the vector ``p − b(τ)``)."""
@@ -253,16 +439,18 @@ def warp_weights(band: WarpEdges, s: np.ndarray, prim=None):
     (·,2), ``GKU = Σ⟨∇κ, u_e⟩``, ``KDU = Σ κ ⟨du_e/dτ, ∇τ⟩`` (the samples' rows ``idx``)."""
     rho = band.radius
     smp, k, tau, dv, d = band.pairs(s, prim)
+    u, du = band.edge_velocity(k, tau)
+    gtau = _grad_tau(band.sA[k], band.sB[k], tau)
+    if band.shadows and prim is not None:
+        sh = band.shadow_pairs(s, prim)
+        if sh is not None:
+            smp, dv, d, u, du, gtau = (np.concatenate([a, b]) for a, b in
+                                       zip((smp, dv, d, u, du, gtau), (sh[0], sh[2], sh[3], sh[4], sh[5], sh[6])))
     idx, inv = np.unique(smp, return_inverse=True)
     m = len(idx)
     r = rho / d - 1.0
     kap = r * r
     gk = (-2.0 * r * rho / (d * d) / d)[:, None] * dv            # κ'(d) (s − b)/d
-    u, du = band.edge_velocity(k, tau)
-    e = band.sB[k] - band.sA[k]
-    ee = np.sum(e * e, axis=1)
-    inside = (tau > 0) & (tau < 1) & (ee > 0)
-    gtau = np.where(inside[:, None], e / np.where(ee > 0, ee, 1.0)[:, None], 0.0)
 
     def total(w):
         return np.bincount(inv, weights=w, minlength=m)

@@ -42,6 +42,23 @@ def test_warp_converges_to_the_exact_gradient(name, capsys):
     assert abs(biases[-1]) < 0.005, biases
 
 
+@pytest.mark.parametrize("name", ["shadow_square", "sun_shadow_square"])
+def test_warp_converges_to_the_exact_gradient_of_a_moving_shadow(name, capsys):
+    """Only the shadow of an occluder out of view moves over a lit floor: the shadow edges are
+    the warp's only candidates that matter."""
+    a = ANALYTIC_SCENES[name]()
+    exact = a.exact()
+    errs = []
+    for spp in SPPS:
+        g = compute(a.scene(), estimators=("WARP",), spp=spp, seed=4).passes["grad_warp"]
+        errs.append(_rel(g, exact))
+        bias = float(np.mean(g - exact) / np.sqrt(np.mean(exact ** 2)))
+        with capsys.disabled():
+            print(f"\n{name:24s} spp {spp:3d}: rel. error {errs[-1]:.4f}, rel. bias {bias:+.4f}", end="")
+    assert errs[-1] < 0.1 and errs[2] < errs[0] / 4, errs
+    assert abs(bias) < 0.005
+
+
 def test_warp_is_the_interior_term_where_nothing_moves_relative_to_anything():
     """An emitter translating parallel to the image over black: every edge moves with its own
     material and the background is black, so the warp adds exactly nothing."""
@@ -172,9 +189,8 @@ def test_error_report_has_the_warp_row_and_the_report_says_what_warp_leaves_out(
     rows = [r for r in rep.rows if r["estimator"] == "WARP"]
     assert [r["spp"] for r in rows] == [4, 16] and rows[1]["rel_rmse"] < rows[0]["rel_rmse"] < 1
     assert "| WARP | 16 |" in er.table_text(rep)
-    s = ANALYTIC_SCENES["shadow_square"]().scene()
-    r = compute(s, estimators=("WARP",), spp=2)
-    assert any("grad_warp" in w and "shadow edges" in w for w in r.warnings)
+    r = compute(_lit_ball(0.0), estimators=("WARP",), spp=1)
+    assert any("grad_warp" in w and "smooth-shaded" in w for w in r.warnings)
 
 
 def test_huge_velocities_and_grazing_views_give_finite_passes():
