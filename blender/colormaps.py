@@ -127,11 +127,16 @@ def srgb_encode(x):
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
+#: passes that are image velocities (px per unit p; R along columns, G along rows downward)
+FLOWS = ("flow", "warp_field")
+
+
 def auto_mode(pass_name: str, data=None) -> str:
-    """The map a pass is shown with by default: ``flow`` → FLOW, velocities and radiance →
+    """The map a pass is shown with by default: ``flow`` and ``warp_field`` (both image velocities,
+    px per unit p) → FLOW, velocities and radiance →
     SEQUENTIAL (magnitude, luminance), gradients and divergences → DIVERGING; an unknown pass
     is DIVERGING if it has negative values, else SEQUENTIAL."""
-    if pass_name == "flow":
+    if pass_name in FLOWS:
         return "FLOW"
     if pass_name.startswith("velocity") or pass_name == "radiance":
         return "SEQUENTIAL"
@@ -145,10 +150,10 @@ def auto_mode(pass_name: str, data=None) -> str:
 def scalar_of(pass_name: str, data, mode: str):
     """The scalar a pass is mapped through: magnitude for velocities and flow, luminance for
     everything else (radiance, gradients; a grey divergence pass (d, d, d) gives d)."""
-    if mode == "SEQUENTIAL" and (pass_name.startswith("velocity") or pass_name == "flow"):
-        return magnitude(data), "|v|" if pass_name.startswith("velocity") else "|flow|"
-    if mode == "DIVERGING" and pass_name == "flow":
-        return np.asarray(data, dtype=np.float64)[..., 0], "flow x"
+    if mode == "SEQUENTIAL" and (pass_name.startswith("velocity") or pass_name in FLOWS):
+        return magnitude(data), "|v|" if pass_name.startswith("velocity") else f"|{pass_name}|"
+    if mode == "DIVERGING" and pass_name in FLOWS:
+        return np.asarray(data, dtype=np.float64)[..., 0], f"{pass_name} x"
     return luminance(data), "luminance"
 
 

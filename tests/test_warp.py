@@ -136,9 +136,9 @@ def test_divergence_of_the_warp_matches_finite_differences():
                                    err_msg=name)
 
 
-def _lit_ball(p, smooth=True):
-    """A diffuse ball moving over a lit floor (it casts no shadow: nothing but its silhouette
-    moves), smooth or flat shaded."""
+def _lit_ball(p, smooth=True, shadow=False):
+    """A diffuse ball moving over a lit floor, smooth or flat shaded, casting a shadow or not
+    (then nothing but its silhouette moves)."""
     v, f = icosphere(2)
     ball = 0.6 * v + [0.1, 0.0, 0.9]
     V = np.tile([0.5, 0.2, 0.1], (len(ball), 1))
@@ -148,21 +148,22 @@ def _lit_ball(p, smooth=True):
     kw = dict(corner_normals=vertex_normals(ball, f), smooth=np.ones(len(f), bool)) if smooth else {}
     return Scene(Camera(resolution_x=32, resolution_y=24, matrix_world=m, lens=40),
                  [Mesh("Floor", FV, FT), Mesh("Ball", ball + p * V, f, material=np.ones(len(f), np.int32),
-                                              velocity=V, visible_shadow=False, **kw)],
+                                              velocity=V, visible_shadow=shadow, **kw)],
                  [Material("floor", albedo=[0.8, 0.7, 0.5]), Material("ball", albedo=[0.3, 0.5, 0.9])],
                  [PointLight("L", [1.5, 1.0, 3.0], 400.0)], p0=p)
 
 
-@pytest.mark.parametrize("smooth", [True, False])
-def test_warp_agrees_with_total_on_a_lit_ball_over_a_lit_floor(smooth):
+@pytest.mark.parametrize("smooth,shadow,tol", [(True, False, 0.06), (False, False, 0.06), (False, True, 0.09)])
+def test_warp_agrees_with_total_on_a_lit_ball_over_a_lit_floor(smooth, shadow, tol):
     """Where edge sampling is correct, the area form agrees with it within noise: the floor's
     radiance varies (∇L ≠ 0 in the band), the ball is shaded; smooth (no creases) or flat
-    (every edge a crease, the warp is pinned to zero on each)."""
-    scene = _lit_ball(0.0, smooth)
+    (every edge a crease, the warp is pinned to zero on each), with its moving shadow on the
+    floor (the shadow edges are candidates too)."""
+    scene = _lit_ball(0.0, smooth, shadow)
     r = compute(scene, estimators=("WARP", "TOTAL", "INTERIOR"), spp=96, seed=2)
     w, t, i = r.passes["grad_warp"], r.passes["grad_total"], r.passes["grad_interior"]
     assert _rel(i, t) > 0.3                                  # the silhouette matters here
-    assert _rel(w, t) < 0.06, _rel(w, t)
+    assert _rel(w, t) < tol, _rel(w, t)
     assert abs(float(np.mean(w - t))) < 0.01 * float(np.sqrt(np.mean(t ** 2)))
 
 
