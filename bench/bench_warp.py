@@ -18,7 +18,7 @@ For each scene it prints the table, the equal-error speed ratio of ``warp`` agai
 ``error_report.{csv,json,png}`` to ``bench/out/warp/<scene>/`` (``--docs``: the plots also to
 ``docs/warp_error_vs_time_<scene>.png``).
 
-    python bench/bench_warp.py [--spp 1..64] [--reference-spp 2048] [--skip-default] [--docs]
+    python bench/bench_warp.py [--spp 1..64] [--warp-spp 1..1024] [--reference-spp 2048] [--skip-default] [--docs]
 """
 import argparse
 import json
@@ -78,11 +78,11 @@ def cached_reference(scene, path, spp, threads):
     return ref
 
 
-def bench(name, scene, reference, spps, fd_spps, out_dir, threads, docs):
+def bench(name, scene, reference, spps, fd_spps, warp_spps, out_dir, threads, docs):
     print(f"\n## {name}  ({scene.camera.resolution_x}x{scene.camera.resolution_y})")
     print(f"reference ({reference.kind}): {reference.note}")
     t0 = time.perf_counter()
-    rep = er.run(scene, ESTIMATORS, {"FD": fd_spps, "*": spps}, reference, seed=0, threads=threads,
+    rep = er.run(scene, ESTIMATORS, {"FD": fd_spps, "WARP": warp_spps, "*": spps}, reference, seed=0, threads=threads,
                  progress=lambda f, m: print(f"\r  {100 * f:5.1f}% {m:60.60s}", end="", file=sys.stderr))
     print(file=sys.stderr)
     rep.settings["source"] = name
@@ -112,7 +112,10 @@ def bench(name, scene, reference, spps, fd_spps, out_dir, threads, docs):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spp", default="1..64", help="series of pathwarp, total, warp: 1..64 or 1,4,16")
-    ap.add_argument("--fd-spp", default="1..1024", help="fd's series (longer: its error falls slowly)")
+    ap.add_argument("--fd-spp", default="1..1024", help="fd's series on the default scene (longer: its error falls slowly)")
+    ap.add_argument("--warp-spp", default="1..1024", help="warp's series on the analytic scenes (longer: it needs more"
+                    " samples than total for the same error)")
+    ap.add_argument("--warp-spp-default", default="1..256", help="warp's series on the default scene")
     ap.add_argument("--reference-spp", type=int, default=2048, help="fd reference spp (default scene)")
     ap.add_argument("--fd-step", type=float, default=0.01, help="fd step of the analytic scenes")
     ap.add_argument("--threads", type=int, default=None)
@@ -130,14 +133,15 @@ def main(argv=None):
             scene = default_scene(os.path.join(out, "default_scene.npz"))
             ref = cached_reference(scene, os.path.join(out, f"default_reference_{a.reference_spp}.npz"),
                                    a.reference_spp, a.threads)
-            bench("default scene", scene, ref, spps, fd_spps, os.path.join(out, "default"), a.threads, a.docs)
+            bench("default scene", scene, ref, spps, fd_spps, er.parse_spps(a.warp_spp_default),
+                  os.path.join(out, "default"), a.threads, a.docs)
             continue
         an = ANALYTIC_SCENES[name]()
         scene = an.scene(fd_step=a.fd_step)
         h2 = a.fd_step / 2
         scene.fd_extra = [FDStates(h2, an.at(an.p0 - h2), an.at(an.p0 + h2))]
-        bench(an.name, scene, er.exact_reference(an), spps, er.parse_spps("1..4096"), os.path.join(out, an.name),
-              a.threads, a.docs)
+        bench(an.name, scene, er.exact_reference(an), spps, er.parse_spps("1..4096"), er.parse_spps(a.warp_spp),
+              os.path.join(out, an.name), a.threads, a.docs)
     return 0
 
 

@@ -206,3 +206,26 @@ def test_huge_velocities_and_grazing_views_give_finite_passes():
     s.meshes[0].vertices = s.meshes[0].vertices[:, [0, 2, 1]] + [0, 0, 0.5]
     r = compute(s, estimators=("WARP",), spp=2)
     assert all(np.all(np.isfinite(img)) for img in r.passes.values())
+
+
+@pytest.mark.parametrize("k", [1e-4, 1e4])
+def test_scene_scale_does_not_change_the_warp(k):
+    """Positions, velocities and the camera scaled by k, light power by k²: the same images (every
+    tolerance of the construction is in pixels or relative)."""
+    def scaled(s):
+        for m in s.meshes:
+            m.vertices = m.vertices * k
+            m.velocity = m.velocity * k
+        s.camera.matrix_world = s.camera.matrix_world.copy()
+        s.camera.matrix_world[:3, 3] *= k
+        for light in s.point_lights:
+            light.position = light.position * k
+            light.power *= k * k
+        return s
+    a = ANALYTIC_SCENES["shadow_square"]()
+    ref = compute(a.at(0.0), estimators=("WARP",), spp=4, seed=1)
+    got = compute(scaled(a.at(0.0)), estimators=("WARP",), spp=4, seed=1)
+    for name in ("grad_warp", "warp_field"):
+        scale = np.abs(ref.passes[name]).max()
+        assert scale > 0
+        np.testing.assert_allclose(got.passes[name], ref.passes[name], rtol=0, atol=1e-4 * scale, err_msg=name)
