@@ -154,16 +154,26 @@ class WarpEdges:
         # the grid over the extended image [-1, W+1] × [-1, H+1]
         self.nx, self.ny = int(np.ceil((W + 2) / rho)), int(np.ceil((H + 2) / rho))
         sel = np.flatnonzero(front)
-        ix0 = np.clip(np.floor((lo[sel, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
-        ix1 = np.clip(np.floor((hi[sel, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
-        iy0 = np.clip(np.floor((lo[sel, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
-        iy1 = np.clip(np.floor((hi[sel, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
-        wx, wy = ix1 - ix0 + 1, iy1 - iy0 + 1
-        cnt = wx * wy
-        rep = np.repeat(np.arange(len(sel)), cnt)
-        local = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        cx = ix0[rep] + local % wx[rep]
-        cy = iy0[rep] + local // wx[rep]
+        # the cells near each segment: from points every ρ/2 along it (clipped to the grid's
+        # extent widened by ρ), the 5×5 cells around each (a point within ρ of the segment is
+        # within 1.25 ρ of one of them); then only cells whose centre is near enough (below)
+        sa, sb = self.sA[sel], self.sB[sel]
+        box_lo, box_hi = np.array([-1.0 - rho, -1.0 - rho]), np.array([W + 1.0 + rho, H + 1.0 + rho])
+        t0, t1, _ = _clip_box(sa, sb, box_lo, box_hi)
+        length = np.linalg.norm(sb - sa, axis=1) * np.maximum(t1 - t0, 0.0)
+        steps = np.ceil(length / (0.5 * rho)).astype(np.int64) + 1
+        rep = np.repeat(np.arange(len(sel)), steps)
+        j = np.arange(int(steps.sum())) - np.repeat(np.cumsum(steps) - steps, steps)
+        frac = t0[rep] + (t1[rep] - t0[rep]) * j / np.maximum(steps[rep] - 1, 1)
+        pts = sa[rep] + frac[:, None] * (sb[rep] - sa[rep])
+        off = np.arange(-2, 3)
+        ox, oy = np.meshgrid(off, off)
+        cx = (np.floor((pts[:, 0] + 1) / rho).astype(np.int64)[:, None] + ox.ravel()[None]).ravel()
+        cy = (np.floor((pts[:, 1] + 1) / rho).astype(np.int64)[:, None] + oy.ravel()[None]).ravel()
+        rep = np.repeat(rep, 25)
+        inside = (cx >= 0) & (cx < self.nx) & (cy >= 0) & (cy < self.ny)
+        key = np.unique((rep[inside] * self.ny + cy[inside]) * self.nx + cx[inside])
+        rep, cy, cx = key // (self.nx * self.ny), (key // self.nx) % self.ny, key % self.nx
         # keep the cells whose centre is within ρ + half a diagonal of the segment
         centre = np.column_stack([(cx + 0.5) * rho - 1, (cy + 0.5) * rho - 1])
         _, d = _closest(centre, self.sA[sel[rep]], self.sB[sel[rep]])
@@ -236,6 +246,22 @@ class WarpEdges:
         V = Dual(self.VA[k] + t[:, None] * dV, (dt[:, None] * dV)[None])
         u = image_velocity_dual(self.cam, X, V)
         return np.column_stack([u[0].v, u[1].v]), np.column_stack([u[0].d[0], u[1].d[0]])
+
+
+def _clip_box(sa, sb, lo, hi):
+    """Liang–Barsky: the parameter range ``[τ0, τ1]`` of segments ``sa → sb`` inside a box
+    (``τ0 > τ1`` where a segment misses it)."""
+    d = sb - sa
+    t0, t1 = np.zeros(len(sa)), np.ones(len(sa))
+    for p, q in ((-d[:, 0], sa[:, 0] - lo[0]), (d[:, 0], hi[0] - sa[:, 0]),
+                 (-d[:, 1], sa[:, 1] - lo[1]), (d[:, 1], hi[1] - sa[:, 1])):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = q / p
+        t0 = np.where(p < 0, np.maximum(t0, r), t0)
+        t1 = np.where(p > 0, np.minimum(t1, r), t1)
+        bad = (p == 0) & (q < 0)
+        t1 = np.where(bad, -1.0, t1)
+    return t0, t1, t0 <= t1
 
 
 def _grad_tau(sa, sb, tau):
