@@ -109,6 +109,34 @@ def bench(name, scene, reference, spps, fd_spps, warp_spps, out_dir, threads, do
     return rep
 
 
+def field_figure(path, spp=64):
+    """``radiance``, the seed's ``velocity_path`` and ``warp_field`` of the black square moving
+    over an emitter, side by side (magnitudes; the warp in px per unit p, the path velocity in
+    world units per unit p)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    from core.pipeline import compute
+    a = ANALYTIC_SCENES["square_occluder"]()
+    r = compute(a.scene(), estimators=("WARP",), spp=spp, seed=0)
+    fig = Figure(figsize=(9.6, 3.4), dpi=110)
+    panels = (("radiance", r.passes["radiance"][..., 0], "radiance (R)"),
+              ("velocity_path", np.linalg.norm(r.passes["velocity_path"], axis=2), "|velocity_path| (seed eq. 7), m/p"),
+              ("warp_field", np.linalg.norm(r.passes["warp_field"][..., :2], axis=2), "|warp_field| (ṡ + W), px/p"))
+    for k, (_, img, title) in enumerate(panels):
+        ax = fig.add_subplot(1, 3, k + 1)
+        im = ax.imshow(img, cmap="magma")
+        ax.set_title(title, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    fig.suptitle("black square translating over an emitter: the seed's warp is zero where the silhouette moves;"
+                 " the constructed one is the silhouette's velocity there", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    print("plot:", path)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spp", default="1..64", help="series of pathwarp, total, warp: 1..64 or 1,4,16")
@@ -123,6 +151,8 @@ def main(argv=None):
     ap.add_argument("--skip-default", action="store_true", help="only the analytic scenes (no bpy)")
     ap.add_argument("--docs", action="store_true", help="copy the plots to docs/")
     a = ap.parse_args(argv)
+    if a.docs:
+        field_figure(os.path.join(REPO, "docs", "warp_field_square_occluder.png"))
     spps, fd_spps = er.parse_spps(a.spp), er.parse_spps(a.fd_spp)
     out = os.path.join(HERE, "out", "warp")
     os.makedirs(out, exist_ok=True)
