@@ -229,3 +229,14 @@ def test_scene_scale_does_not_change_the_warp(k):
         scale = np.abs(ref.passes[name]).max()
         assert scale > 0
         np.testing.assert_allclose(got.passes[name], ref.passes[name], rtol=0, atol=1e-4 * scale, err_msg=name)
+
+
+def test_warp_does_not_depend_on_threads_or_work_items():
+    """The same image for 1 and 2 threads, and to rounding for small work items (the band's
+    samples are re-traced per work item with the numbers of their own image samples)."""
+    a = ANALYTIC_SCENES["shadow_square"]()
+    one = compute(a.scene(), estimators=("WARP",), spp=4, seed=2, threads=1).passes["grad_warp"]
+    two = compute(a.scene(), estimators=("WARP",), spp=4, seed=2, threads=2).passes["grad_warp"]
+    assert np.array_equal(one, two)
+    small = compute(a.scene(), estimators=("WARP",), spp=4, seed=2, tile_samples=500).passes["grad_warp"]
+    assert np.abs(small - one).max() < 1e-5 * np.abs(one).max()
