@@ -132,10 +132,14 @@ def pathwarp_terms(w: TileWork, warp_wanted: bool = True) -> dict:
 
 
 def warp_pass_terms(w: TileWork, band, names, terms: dict, max_bounces: int) -> dict:
-    """``grad_warp`` (the interior term plus the area form of the primary boundary term,
-    :mod:`core.warp`) and ``warp_field`` (``ṡ + W`` in px per unit p, as ``flow``)."""
-    idx, bgx, bgy, bh, W = warp.warp_terms(w.state, band, w.s, w.d, w.rand, max_bounces, w.hits.prim,
-                                            terms["radiance"][2])
+    """``grad_warp`` (the interior term plus the area form of the boundary term, :mod:`core.warp`;
+    the interior term alone when no border moves, ``band`` None) and ``warp_field`` (``ṡ + W`` in
+    px per unit p, as ``flow``)."""
+    if band is None:
+        idx, bgx, bgy, bh, W = np.zeros(0, np.int64), 0.0, 0.0, 0.0, 0.0
+    else:
+        idx, bgx, bgy, bh, W = warp.warp_terms(w.state, band, w.s, w.d, w.rand, max_bounces, w.hits.prim,
+                                                terms["radiance"][2])
     out = {}
     if "grad_warp" in names:
         gx, gy, h = (np.array(a, copy=True) for a in (terms.get("grad_interior") or interior_terms(w)["grad_interior"]))
@@ -178,7 +182,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
     cam, timer, seed = state.camera, state.timer, settings.seed
     warped = [p for p in wanted if p in WARP_PASSES]
     band = None
-    if warped:
+    if warped and warp.borders_move(state):
         t = time.perf_counter()
         band = warp.WarpEdges(state)
         timer.add("grad_warp", t)

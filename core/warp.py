@@ -110,6 +110,21 @@ SLOTS = SeedSlots(eulerian=0, slide=(3, 4), div=5, n=6)
 PK = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
+def borders_move(state) -> bool:
+    """Whether any candidate border can move relative to the material beside it: a mesh or the
+    camera moves, or a light casting hard shadows moves (otherwise ``W = 0`` everywhere and
+    there is no warp work to do: DESIGN §8)."""
+    if np.any(state.geom.velocity != 0) or state.camera.cam.moves:
+        return True
+    for _, _, light in state.lights.delta_lights():
+        d = getattr(light, "d_position", None)
+        if d is None:
+            d = getattr(light, "d_direction", None)
+        if d is not None and np.any(np.asarray(d) != 0):
+            return True
+    return False
+
+
 def _kinds(i):
     return ("material", "t1", "t2", "none", "none", "none") if i == 0 else ("material",) + ("none",) * 5
 
@@ -490,7 +505,8 @@ def warp_weights(band: WarpEdges, s: np.ndarray, prim=None):
 
 def warp_terms(state, band: WarpEdges, s: np.ndarray, d: np.ndarray, rand, max_bounces: int, prim=None,
                radiance=None):
-    """The area form of the primary boundary term at image samples ``s`` (camera-ray directions
+    """The area form of the boundary term (primary silhouettes, hard shadow edges on flat faces)
+    at image samples ``s`` (camera-ray directions
     ``d``, the batch's random numbers ``rand``, the faces they see ``prim``): ``(idx, gx, gy, h, W)`` for the samples ``idx``
     within ρ of a candidate (others contribute nothing); the pixel contribution is
     ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` and ``W`` (·,2) is the warp in px per unit p.

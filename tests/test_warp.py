@@ -67,6 +67,20 @@ def test_warp_is_the_interior_term_where_nothing_moves_relative_to_anything():
     assert np.array_equal(r.passes["grad_warp"], r.passes["grad_interior"])
 
 
+def test_no_warp_work_when_no_border_moves(monkeypatch):
+    """Only a light's power depends on p (the shadow stays put): no candidate is even built,
+    grad_warp is grad_interior exactly and warp_field is the flow (zero)."""
+    def no_band(*a, **k):
+        raise AssertionError("the warp's candidates were built although no border moves")
+    monkeypatch.setattr(warp, "WarpEdges", no_band)
+    s = ANALYTIC_SCENES["shadow_square"]().scene()
+    s.meshes[1].velocity[:] = 0
+    s.point_lights[0].d_power = 50.0
+    r = compute(s, estimators=("WARP", "INTERIOR"), spp=4, seed=1)
+    assert np.array_equal(r.passes["grad_warp"], r.passes["grad_interior"]) and np.abs(r.passes["grad_warp"]).max() > 0
+    assert np.all(r.passes["warp_field"] == 0)
+
+
 def test_warp_field_meets_the_boundary_condition_and_vanishes_away_from_edges():
     """Black square translating over an emitter: the samples' warp tends to the silhouette's
     image velocity u_e (the background behind is still) as they approach an edge, is a convex
