@@ -15,8 +15,8 @@ PATHWARP    grad_pathwarp    interior only (the seed's estimator; biased at movi
 INTERIOR    grad_interior    interior only
 BOUNDARY    grad_boundary    primary silhouettes + shadow edges of point and sun lights
 TOTAL       grad_total       interior + whatever BOUNDARY covers
-WARP        grad_warp        interior + primary silhouettes + hard shadows on flat faces, as an area
-                             integral with a constructed warp (no edge sampling)
+WARP        grad_warp        interior + primary silhouettes + hard shadow edges, as an area integral
+                             with a constructed warp (no edge sampling)
 ==========  ===============  ==================================================================
 """
 from __future__ import annotations
@@ -105,7 +105,7 @@ TABLE = (
               "Interior + the boundary term as an area integral ∫∇·(g V) of a constructed warp V "
               "(continuous, the boundary's relative velocity on every silhouette and hard shadow edge; "
               "no edge sampling)",
-              "interior + primary silhouettes + hard shadow edges of point, spot and sun lights on flat faces",
+              "interior + primary silhouettes + hard shadow edges of point, spot and sun lights",
               image_passes=("grad_warp", "warp_field"), extra_passes=("warp_field",), motion=True,
               cost=2.0, shown=0),
 )

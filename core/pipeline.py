@@ -184,9 +184,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     if "WARP" in names and state.lights.sized_lights():
         warnings.append(f"lights with a size ({', '.join(state.lights.sized_lights())}): their penumbrae are not in"
                         " grad_warp (its area form covers primary silhouettes and the hard shadows of point, spot"
-                        " and sun lights on flat faces); within its band of a silhouette they bias it (fd shows the gap)")
-    if "WARP" in names and state.lights.delta_lights() and state.geom.smooth.any():
-        warnings.append("grad_warp: shadow edges on smooth-shaded faces are not in its area form (flat faces only)")
+                        " and sun lights); within its band of a silhouette they bias it (fd shows the gap)")
 
     keep = ["radiance"] + [p for p in images if p in MOTION_PASSES or p.startswith("velocity_path_b")]
     for e in plan:

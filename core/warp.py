@@ -27,7 +27,9 @@ moving silhouette to the silhouette's own image velocity.
 silhouettes seen from the camera (boundary edges and front/back transitions) and creases (faces
 not coplanar unless both are smooth, different materials, a smooth face beside a flat one) of
 meshes the camera sees, cut at a near plane — and, for every point, spot and sun light, the
-hard shadow edges cast on the plane of each flat receiving face (:class:`ShadowEdges`).  At a
+hard shadow edges cast on the plane of each receiving face (:class:`ShadowEdges`).  With such
+lights every edge between faces of different planes is a candidate, smooth or not (the pieces
+are then planar, see below).  At a
 sample ``s`` every candidate ``e`` within ``ρ`` (:data:`RADIUS_PX`) in the image has its closest
 point ``b_e(s)`` (image parameter ``τ_e``) at distance ``d_e`` and a weight ``κ_e = (ρ/d_e − 1)²``
 (C¹, zero from ``ρ`` on, ``~ρ²/d²`` as ``d → 0``).  With ``u_e(τ)`` the image velocity of the
@@ -44,9 +46,11 @@ on (on the occluder's side ``u_e(b) = ṡ_r(b)``: the edge is its own material, 
 a crease likewise).  No visibility is needed: a candidate that is no border there (an edge
 hidden behind a surface, a shadow edge another caster hides) only adds a smooth bump to ``W``,
 whose ``∫ ∇·(f W)`` is zero (noise, no bias).  Candidate sets may differ between pieces, never
-within one: for a sample on a flat face, edges wholly behind the face's plane are left out and
-shadow edges are those on its plane (rules of the plane alone, the same on every face of a
-coplanar piece).  So the auxiliary rays of warped-area sampling are replaced by the closest
+within one: for a sample on a face of a planar piece (a flat face; any face when shadow edges
+are candidates), edges wholly behind the face's plane are left out and shadow edges are those
+on its plane (rules of the plane alone, the same on every face of a coplanar piece; between
+pieces of different planes the edge is a candidate, ``W → 0`` on it from both sides, so ``W``
+stays continuous where ``f`` is, across a smooth mesh's edges).  So the auxiliary rays of warped-area sampling are replaced by the closest
 points of the candidates (silhouettes and creases binned in an image grid of cell ``ρ``).
 Random auxiliary directions (Bangaru et al., Mitsuba 2's ``reparameterize_ray``) make ``W`` a
 ratio of Monte Carlo sums that is discontinuous in ``s`` wherever an auxiliary ray crosses an
@@ -63,11 +67,11 @@ zero, do any of this work: they are traced again with their own random numbers, 
 the same paths as the radiance's.
 
 **Unbiased** for primary visibility and hard shadows (``max_bounces = 0``; point, spot and sun
-lights of zero size) on flat receivers, when every jump of ``f`` is on a candidate or farther
-than ``ρ`` from all of them.  **Biased** where that fails:
+lights of zero size), when every jump of ``f`` is on a candidate or farther than ``ρ`` from all
+of them.  **Biased** where that fails:
 
-* penumbrae of lights with a size, shadow edges on smooth-shaded receivers, texture edges, the
-  terminator offset's shadow, a spot cone's hard edge: a jump the construction does not know.
+* penumbrae of lights with a size, texture edges, the terminator offset's shadow, a spot cone's
+  hard edge: a jump the construction does not know.
   Where it moves its own boundary term is missing (as in ``total`` for penumbrae); and within
   ``ρ`` of a candidate, even if it does not move, ``⟨W, n⟩ ≠ 0`` on it adds ``−∫ [f] ⟨W, n⟩ dl``;
 * visibility between bounces (``max_bounces > 0``): the ``∇L`` of a bounce is taken with its
@@ -79,8 +83,9 @@ than ``ρ`` from all of them.  **Biased** where that fails:
 Where two candidates meet or cross (a corner, a T-junction, a crease ending on a silhouette)
 ``W`` is bounded but has no single limit: a set of measure zero on the borders, no bias, but
 ``|∇·W| ~ 1/d`` there (noise).  Thin features are not missed (every edge is a candidate), but
-a dense mesh puts many candidates in each cell, and every flat receiving face pairs with every
-shadow-casting silhouette seen from each light: the cost grows with both.
+a dense mesh puts many candidates in each cell (with hard-shadow lights every edge of a curved
+mesh is one), and every receiving face pairs with every shadow-casting silhouette seen from each
+light: the cost grows with both.
 """
 from __future__ import annotations
 
@@ -143,9 +148,15 @@ class WarpEdges:
         f1 = np.where(two, e.f1, e.f0)
         facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < n @ cam.C if len(n) else np.zeros(0, bool)
         sil = ~two | (facing[e.f0] != facing[f1])
+        self.shadows = [ShadowEdges(state, fam, light) for fam, _, light in state.lights.delta_lights()]
+        self.shadows = [sh for sh in self.shadows if len(sh)]
+        #: every piece is a set of coplanar faces: with hard shadows, whose candidates are per
+        #: plane, the edges between smooth faces of different planes are candidates too (W → 0
+        #: on them, so it stays continuous where the per-face candidates change)
+        self.planar = bool(self.shadows)
         # where the shading jumps: faces not coplanar unless both are smooth (their shading normals
         # are continuous across the edge), or another material
-        bend = (vec.dot(n[e.f0], n[f1]) < 1.0 - COPLANAR) & ~(geom.smooth[e.f0] & geom.smooth[f1])
+        bend = (vec.dot(n[e.f0], n[f1]) < 1.0 - COPLANAR) & (~(geom.smooth[e.f0] & geom.smooth[f1]) | self.planar)
         crease = two & (bend | (geom.material[e.f0] != geom.material[f1]) | (geom.smooth[e.f0] != geom.smooth[f1]))
         keep = np.flatnonzero((sil | crease) & geom.visible_camera[e.f0])
         A, B = geom.vertices[e.a[keep]], geom.vertices[e.b[keep]]
@@ -198,14 +209,12 @@ class WarpEdges:
         order = np.argsort(cell, kind="stable")
         self.cell_edge = edge[order]
         self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
-        self.shadows = [ShadowEdges(state, fam, light) for fam, _, light in state.lights.delta_lights()]
-        self.shadows = [sh for sh in self.shadows if len(sh)]
         if self.shadows:
             self.dnormal = face_normal_rates(geom)
 
     def shadow_pairs(self, s, prim):
         """The shadow-edge candidates' ``(sample, τ, s − b, d, u, du/dτ, ∇τ)`` closer than ρ, for
-        the samples on flat faces (:class:`ShadowEdges`)."""
+        the samples on faces (:class:`ShadowEdges`)."""
         rho = self.radius
         out = []
         for sh in self.shadows:
@@ -219,10 +228,11 @@ class WarpEdges:
     def pairs(self, s: np.ndarray, prim=None):
         """``(sample, edge, τ, s − b, d)`` of every (sample, candidate) pair closer than ρ.  With
         ``prim`` (the face each sample sees, −1 for none), an edge wholly behind the plane of a
-        sample's flat face is left out for that face: it is no border of what the face shows.
-        The rule depends on the face's plane only, so it is the same on every face of a piece
-        of coplanar flat faces (bounded by creases), and the warp stays continuous on each
-        piece; smooth faces are not pruned (their pieces span faces of different planes)."""
+        sample's face is left out for that face: it is no border of what the face shows.  The
+        rule depends on the face's plane only, so it is the same on every face of a piece of
+        coplanar faces (bounded by candidates), and the warp stays continuous on each piece;
+        smooth faces are not pruned unless the pieces are planar (``planar``: their pieces
+        otherwise span faces of different planes)."""
         rho = self.radius
         cx = np.clip(np.floor((s[:, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
         cy = np.clip(np.floor((s[:, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
@@ -238,7 +248,8 @@ class WarpEdges:
             f = prim[smp]
             g = self.geom
             j = np.flatnonzero(f >= 0)
-            j = j[~g.smooth[f[j]]]
+            if not self.planar:
+                j = j[~g.smooth[f[j]]]
             fj = f[j]
             a = g.vertices[g.triangles[fj, 0]]
             nf = g.face_normal[fj]
@@ -311,10 +322,10 @@ class ShadowEdges:
     silhouettes, every candidate is kept whether or not that border is really there (a shadow
     edge that another caster hides, or on a part of the plane outside the face, adds a smooth
     bump), so the warp stays continuous; candidates depend on the receiving face's plane only
-    (the same on every face of a coplanar piece).  A segment is a candidate for a plane only if
-    both its ends are beyond the edge from the light (``λ ≥ 1``, ``μ ≥ 0``) and finite.  Smooth
-    receiving faces are left out: their shadow curves are not straight, and per-face planes
-    would make the warp jump between faces."""
+    (the same on every face of a coplanar piece; on a curved mesh each face is its own piece,
+    bounded by edges that are candidates themselves, :attr:`WarpEdges.planar`, and the shadow
+    curve is the per-face segments).  A segment is a candidate for a plane only if both its ends
+    are beyond the edge from the light (``λ ≥ 1``, ``μ ≥ 0``) and finite."""
 
     def __init__(self, state, fam, light):
         from .edges import silhouettes
@@ -347,7 +358,8 @@ class ShadowEdges:
     def pairs(self, band, s, prim, rho):
         geom, cam = band.geom, band.cam
         on = np.flatnonzero(prim >= 0)
-        on = on[~geom.smooth[prim[on]]]
+        if not band.planar:
+            on = on[~geom.smooth[prim[on]]]
         if not len(on):
             return None
         faces, inv = np.unique(prim[on], return_inverse=True)

@@ -167,18 +167,34 @@ def _lit_ball(p, smooth=True, shadow=False):
                  [PointLight("L", [1.5, 1.0, 3.0], 400.0)], p0=p)
 
 
-@pytest.mark.parametrize("smooth,shadow,tol", [(True, False, 0.06), (False, False, 0.06), (False, True, 0.09)])
-def test_warp_agrees_with_total_on_a_lit_ball_over_a_lit_floor(smooth, shadow, tol):
+@pytest.mark.parametrize("smooth", [True, False])
+def test_warp_agrees_with_total_on_a_lit_ball_over_a_lit_floor(smooth):
     """Where edge sampling is correct, the area form agrees with it within noise: the floor's
-    radiance varies (∇L ≠ 0 in the band), the ball is shaded; smooth (no creases) or flat
-    (every edge a crease, the warp is pinned to zero on each), with its moving shadow on the
-    floor (the shadow edges are candidates too)."""
-    scene = _lit_ball(0.0, smooth, shadow)
+    radiance varies (∇L ≠ 0 in the band), the ball is shaded; smooth or flat (every edge a
+    crease, the warp is pinned to zero on each); the ball casts no shadow."""
+    tol = 0.06
+    scene = _lit_ball(0.0, smooth)
     r = compute(scene, estimators=("WARP", "TOTAL", "INTERIOR"), spp=96, seed=2)
     w, t, i = r.passes["grad_warp"], r.passes["grad_total"], r.passes["grad_interior"]
     assert _rel(i, t) > 0.3                                  # the silhouette matters here
     assert _rel(w, t) < tol, _rel(w, t)
     assert abs(float(np.mean(w - t))) < 0.01 * float(np.sqrt(np.mean(t ** 2)))
+
+
+def test_warp_matches_fd_on_a_lit_ball_with_its_moving_shadow():
+    """The smooth ball casts its shadow on the floor, partly hidden behind it in the image:
+    silhouette and shadow edges together (on the floor, and per face on the ball, whose edges
+    are candidates then).  Reference: fd with
+    common random numbers (h = 0.02, 1024 spp; its own error ≈ 0.017 rel. RMSE against 4096 spp
+    at h = 0.01).  (grad_total is off by ≈ 3.7 % rel. RMSE here, near where the shadow meets the
+    silhouette, so it is not the reference.)"""
+    from core.fd import fd_gradient
+    from core.scene import FDStates
+    h = 0.02
+    ref = fd_gradient(FDStates(h, _lit_ball(-h, True, True), _lit_ball(h, True, True)), spp=1024, seed=12)
+    r = compute(_lit_ball(0.0, True, True), estimators=("WARP", "INTERIOR"), spp=96, seed=2)
+    assert _rel(r.passes["grad_interior"], ref) > 0.3
+    assert _rel(r.passes["grad_warp"], ref) < 0.07, _rel(r.passes["grad_warp"], ref)
 
 
 def test_warp_agrees_with_total_on_a_closed_mesh_hidden_behind_itself():
@@ -204,8 +220,10 @@ def test_error_report_has_the_warp_row_and_the_report_says_what_warp_leaves_out(
     rows = [r for r in rep.rows if r["estimator"] == "WARP"]
     assert [r["spp"] for r in rows] == [4, 16] and rows[1]["rel_rmse"] < rows[0]["rel_rmse"] < 1
     assert "| WARP | 16 |" in er.table_text(rep)
-    r = compute(_lit_ball(0.0), estimators=("WARP",), spp=1)
-    assert any("grad_warp" in w and "smooth-shaded" in w for w in r.warnings)
+    s = ANALYTIC_SCENES["shadow_square"]().scene()
+    s.point_lights[0].radius = 0.2
+    r = compute(s, estimators=("WARP",), spp=1)
+    assert any("grad_warp" in w and "penumbrae" in w for w in r.warnings)
 
 
 def test_huge_velocities_and_grazing_views_give_finite_passes():
