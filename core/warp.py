@@ -51,7 +51,7 @@ are candidates), edges wholly behind the face's plane are left out and shadow ed
 on its plane (rules of the plane alone, the same on every face of a coplanar piece; between
 pieces of different planes the edge is a candidate, ``W → 0`` on it from both sides, so ``W``
 stays continuous where ``f`` is, across a smooth mesh's edges).  So the auxiliary rays of warped-area sampling are replaced by the closest
-points of the candidates (silhouettes and creases binned in an image grid of cell ``ρ``).
+points of the candidates (silhouettes and creases binned in an image grid of cell ``ρ/2``).
 Random auxiliary directions (Bangaru et al., Mitsuba 2's ``reparameterize_ray``) make ``W`` a
 ratio of Monte Carlo sums that is discontinuous in ``s`` wherever an auxiliary ray crosses an
 edge, which is why those estimators are only consistent; here every realisation is a valid warp,
@@ -98,6 +98,8 @@ from .paths import contributions, dual_vertices, jacobian_rates, to_samples, tra
 
 #: band radius ρ in pixels: the warp is zero farther than this from every candidate edge
 RADIUS_PX = 2.0
+#: the image grid's cell, in units of ρ (smaller cells: fewer candidates tested per sample)
+CELL_REL = 0.5
 #: the weight of "no border" (W → 0 away from the candidates)
 W0 = 1.0
 #: near plane of an edge, relative to its larger depth (as core.boundary)
@@ -135,7 +137,7 @@ def _kinds(i):
 
 
 class WarpEdges:
-    """The candidate borders of one scene state, projected, in an image grid of cell ``ρ``."""
+    """The candidate borders of one scene state, projected, in an image grid of cell ``ρ/2``."""
 
     def __init__(self, state, radius: float = RADIUS_PX):
         self.radius = rho = float(radius)
@@ -177,33 +179,36 @@ class WarpEdges:
         front &= np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
         front &= (hi[:, 0] > -1) & (lo[:, 0] < W + 1) & (hi[:, 1] > -1) & (lo[:, 1] < H + 1)
         self.n_candidates = int(front.sum())
-        # the grid over the extended image [-1, W+1] × [-1, H+1]
-        self.nx, self.ny = int(np.ceil((W + 2) / rho)), int(np.ceil((H + 2) / rho))
+        # the grid over the extended image [-1, W+1] × [-1, H+1], cells of c = CELL_REL ρ
+        self.cell = c = CELL_REL * rho
+        self.nx, self.ny = int(np.ceil((W + 2) / c)), int(np.ceil((H + 2) / c))
         sel = np.flatnonzero(front)
-        # the cells near each segment: from points every ρ/2 along it (clipped to the grid's
-        # extent widened by ρ), the 5×5 cells around each (a point within ρ of the segment is
-        # within 1.25 ρ of one of them); then only cells whose centre is near enough (below)
+        # the cells near each segment: from points every c/2 along it (clipped to the grid's
+        # extent widened by ρ), the cells within ⌈ρ/c + 1/4⌉ of each (a point within ρ of the
+        # segment is within ρ + c/4 of one of them); then only cells whose centre is near
+        # enough (below)
         sa, sb = self.sA[sel], self.sB[sel]
         box_lo, box_hi = np.array([-1.0 - rho, -1.0 - rho]), np.array([W + 1.0 + rho, H + 1.0 + rho])
         t0, t1, _ = _clip_box(sa, sb, box_lo, box_hi)
         length = np.linalg.norm(sb - sa, axis=1) * np.maximum(t1 - t0, 0.0)
-        steps = np.ceil(length / (0.5 * rho)).astype(np.int64) + 1
+        steps = np.ceil(length / (0.5 * c)).astype(np.int64) + 1
         rep = np.repeat(np.arange(len(sel)), steps)
         j = np.arange(int(steps.sum())) - np.repeat(np.cumsum(steps) - steps, steps)
         frac = t0[rep] + (t1[rep] - t0[rep]) * j / np.maximum(steps[rep] - 1, 1)
         pts = sa[rep] + frac[:, None] * (sb[rep] - sa[rep])
-        off = np.arange(-2, 3)
+        reach = int(np.ceil(rho / c + 0.25))
+        off = np.arange(-reach, reach + 1)
         ox, oy = np.meshgrid(off, off)
-        cx = (np.floor((pts[:, 0] + 1) / rho).astype(np.int64)[:, None] + ox.ravel()[None]).ravel()
-        cy = (np.floor((pts[:, 1] + 1) / rho).astype(np.int64)[:, None] + oy.ravel()[None]).ravel()
-        rep = np.repeat(rep, 25)
+        cx = (np.floor((pts[:, 0] + 1) / c).astype(np.int64)[:, None] + ox.ravel()[None]).ravel()
+        cy = (np.floor((pts[:, 1] + 1) / c).astype(np.int64)[:, None] + oy.ravel()[None]).ravel()
+        rep = np.repeat(rep, ox.size)
         inside = (cx >= 0) & (cx < self.nx) & (cy >= 0) & (cy < self.ny)
         key = np.unique((rep[inside] * self.ny + cy[inside]) * self.nx + cx[inside])
         rep, cy, cx = key // (self.nx * self.ny), (key // self.nx) % self.ny, key % self.nx
         # keep the cells whose centre is within ρ + half a diagonal of the segment
-        centre = np.column_stack([(cx + 0.5) * rho - 1, (cy + 0.5) * rho - 1])
+        centre = np.column_stack([(cx + 0.5) * c - 1, (cy + 0.5) * c - 1])
         _, d = _closest(centre, self.sA[sel[rep]], self.sB[sel[rep]])
-        near_cell = d <= rho * (1 + np.sqrt(0.5))
+        near_cell = d <= rho + c * np.sqrt(0.5)
         cell = (cy * self.nx + cx)[near_cell]
         edge = sel[rep][near_cell]
         order = np.argsort(cell, kind="stable")
@@ -233,9 +238,9 @@ class WarpEdges:
         coplanar faces (bounded by candidates), and the warp stays continuous on each piece;
         smooth faces are not pruned unless the pieces are planar (``planar``: their pieces
         otherwise span faces of different planes)."""
-        rho = self.radius
-        cx = np.clip(np.floor((s[:, 0] + 1) / rho), 0, self.nx - 1).astype(np.int64)
-        cy = np.clip(np.floor((s[:, 1] + 1) / rho), 0, self.ny - 1).astype(np.int64)
+        rho, c = self.radius, self.cell
+        cx = np.clip(np.floor((s[:, 0] + 1) / c), 0, self.nx - 1).astype(np.int64)
+        cy = np.clip(np.floor((s[:, 1] + 1) / c), 0, self.ny - 1).astype(np.int64)
         c = cy * self.nx + cx
         start, cnt = self.cell_start[c], self.cell_start[c + 1] - self.cell_start[c]
         smp = np.repeat(np.arange(len(s)), cnt)
