@@ -186,8 +186,8 @@ def test_warp_matches_fd_on_a_lit_ball_with_its_moving_shadow():
     silhouette and shadow edges together (on the floor, and per face on the ball, whose edges
     are candidates then).  Reference: fd with
     common random numbers (h = 0.02, 1024 spp; its own error ≈ 0.017 rel. RMSE against 4096 spp
-    at h = 0.01).  (grad_total is off by ≈ 3.7 % rel. RMSE here, near where the shadow meets the
-    silhouette, so it is not the reference.)"""
+    at h = 0.01), independent of the edge sampling (before 76aca6c, grad_total was 3.7 % off here
+    where the shadow meets the silhouette; grad_warp agreed with fd)."""
     from core.fd import fd_gradient
     from core.scene import FDStates
     h = 0.02
