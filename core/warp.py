@@ -276,7 +276,7 @@ class WarpEdges:
         X = Dual(self.A[k] + t[:, None] * dX, (dt[:, None] * dX)[None])
         V = Dual(self.VA[k] + t[:, None] * dV, (dt[:, None] * dV)[None])
         u = image_velocity_dual(self.cam, X, V)
-        return np.column_stack([u[0].v, u[1].v]), np.column_stack([u[0].d[0], u[1].d[0]])
+        return np.column_stack([u[0].v, u[1].v]), np.column_stack([u[0].tangent(0), u[1].tangent(0)])
 
 
 def _clip_box(sa, sb, lo, hi):
@@ -446,7 +446,7 @@ class ShadowEdges:
             x = e + mu.col() * self.w
             dx = de + dmu.col() * self.w + mu.col() * self.dw
         ux, uy = image_velocity_dual(cam, x, dx)
-        return np.column_stack([ux.v, uy.v]), np.column_stack([ux.d[0], uy.d[0]])
+        return np.column_stack([ux.v, uy.v]), np.column_stack([ux.tangent(0), uy.tangent(0)])
 
 
 def _dot(a: Dual, b: np.ndarray) -> Dual:
@@ -559,17 +559,17 @@ def warp_terms(state, band: WarpEdges, s: np.ndarray, d: np.ndarray, rand, max_b
             Lt = np.zeros((m, 2, 3))
             for v, Ck in zip(verts, C):
                 L += to_samples(m, v, Ck.v)
-                Lt[:, 0] += to_samples(m, v, Ck.d[1])
-                Lt[:, 1] += to_samples(m, v, Ck.d[2])
+                Lt[:, 0] += to_samples(m, v, Ck.tangent(1))
+                Lt[:, 1] += to_samples(m, v, Ck.tangent(2))
             # ∇_s L = J^{-T} ∇_t L, J = ∂s/∂t (px per unit length along t1, t2)
-            a, b, c, e = sx.d[1], sx.d[2], sy.d[1], sy.d[2]
+            a, b, c, e = sx.tangent(1), sx.tangent(2), sy.tangent(1), sy.tangent(2)
             det = a * e - b * c
             det = np.where(np.abs(det) > 1e-300, det, 1e-300)
             i = v1.sample
             dL[i, 0] = (e[:, None] * Lt[i, 0] - c[:, None] * Lt[i, 1]) / det[:, None]
             dL[i, 1] = (-b[:, None] * Lt[i, 0] + a[:, None] * Lt[i, 1]) / det[:, None]
-            sdot[i] = np.column_stack([sx.d[0], sy.d[0]])
-            div_sdot[i] = jd + dpi.d[0] / dpi.v
+            sdot[i] = np.column_stack([sx.tangent(0), sy.tangent(0)])
+            div_sdot[i] = jd + dpi.tangent(0) / dpi.v
         miss = np.flatnonzero(~hits.hit)
         if len(miss):
             L[miss], dL[miss], sdot[miss], div_sdot[miss] = _background(state, s[idx[miss]], dd[miss])
@@ -602,4 +602,4 @@ def _background(state, s, d):
     X = Dual(cam.C + d, np.broadcast_to(cam.dC, d.shape)[None])
     sx, sy = cam.project_dual(X, PK[:1])
     dpi = cam.dpi_dA_dual(X, Dual(-d), PK[:1])
-    return L, dL, np.column_stack([sx.d[0], sy.d[0]]), dpi.d[0] / dpi.v
+    return L, dL, np.column_stack([sx.tangent(0), sy.tangent(0)]), dpi.tangent(0) / dpi.v
