@@ -41,7 +41,8 @@ from .dual import Dual, cross, dot, normalize, param
 from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
-from .lights import PointLights
+from .parallel import ordered_map
+from .penumbra import LightSide, light_sides
 
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
@@ -230,93 +231,131 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
 
 # ------------------------------------------------------------------ shadow edges
 def shadow_boundary(state, settings, stats=None) -> np.ndarray:
-    """``S_j`` (H, W, 3) of the moving shadow edges of point and sun lights on camera-seen
-    receivers, ``settings.shadow`` samples per pixel of shadow-edge length."""
+    """``S_j`` (H, W, 3) of the moving shadow edges and penumbrae of every light that casts
+    shadows (point, spot and sun lights of any size, area lights, emitting triangles;
+    :mod:`core.penumbra`) on camera-seen receivers, ``settings.shadow`` samples per pixel of
+    shadow-edge length (per px² of penumbra for lights with a size)."""
     t_start = time.perf_counter()
     cam = state.camera
     out = np.zeros((cam.height, cam.width, 3))
-    for li, (fam, k, light) in enumerate(state.lights.delta_lights()):
-        out += _shadow_of_light(state, fam, k, light, settings.shadow, settings.seed, li, stats)
+    for li, side in enumerate(light_sides(state.lights)):
+        out += _shadow_of_light(state, side, settings, li, stats)
     state.timer.add("boundary_shadow", t_start)
     return out
 
 
-def _shadow_of_light(state, fam, fk, light, spp, seed, li, stats):
+#: pilot points per edge (evenly spaced: no random numbers for delta lights)
+PILOT = 8
+
+
+def _shadow_of_light(state, side: LightSide, settings, li, stats):
     """One light's shadow edges, as two independent stratified estimates that together cover
-    every silhouette edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points
-    per edge (no random numbers) measures the image length of each edge's shadow in view:
+    every candidate edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points
+    per edge measures the image length of each edge's shadow in view:
 
     * edges whose shadow the pilot saw are sampled by a mixture of that length (90 %) and their
-      world length (10 %), ``spp`` samples per pixel of shadow curve;
+      world length (10 %), ``spp`` samples per pixel of shadow curve — for a light with a size,
+      per px² of penumbra: × the penumbra's width in pixels, measured by a second pilot with
+      other light points (the image distance between the two casts of a pilot point);
     * the others (a floor's rim, geometry far out of view) by world length, one sample per edge
       on average, in case the pilot stepped over a short stretch of shadow in view.
 
     Each estimate has its own random stream, so edges the pilot does not see (another object far
     away, say) change nothing in the first, and nothing at all where their shadows are not in
-    view."""
+    view.  For a light with a size each sample draws its own light point (its own stream).  The
+    samples are cut into work items of at most ``tile_samples`` on the thread pool, summed in
+    order (the image does not depend on the thread count)."""
     cam, geom = state.camera, state.geom
-    film = Film(cam.width, cam.height, 1)
+    spp, seed = settings.shadow, settings.seed
     out = np.zeros((cam.height, cam.width, 3))
-    point = isinstance(fam, PointLights)
-    if point:
-        edges = silhouettes(geom, state.edges, point=light.position)
-    else:
-        edges = silhouettes(geom, state.edges, direction=light.direction)
+    edges = side.candidates(geom, state.edges)
     edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
     if len(edges) == 0:
         return out
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     lw = np.linalg.norm(B - A, axis=1)
-    m = 8
+    m = PILOT
     k0 = np.repeat(np.arange(len(edges)), m)
     f0 = (np.tile(np.arange(m), len(edges)) + 0.5) / m
-    pilot = _shadow_samples(state, point, fam, fk, light, edges, k0, f0)
+    pilot_rng = streams.rng(seed, streams.SHADOW_LIGHT, li, 0)
+    u0 = pilot_rng.random((len(k0), side.width)) if side.width else None
+    pilot = _shadow_samples(state, side, edges, k0, f0, u0)
     img_len = np.zeros(len(edges))
+    width_px = 1.0
     if pilot is not None:
         np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
+        if not side.delta:
+            # a second light point per pilot point: how far apart its two casts land (px)
+            u1 = pilot_rng.random((len(k0), side.width))
+            other = _shadow_samples(state, side, edges, k0, f0, u1)
+            if other is not None:
+                np.add.at(img_len, k0[other["used"]], other["ds_dl"])
+                img_len *= 0.5
+                both, ia, ib = np.intersect1d(pilot["used"], other["used"], return_indices=True)
+                if len(both):
+                    # mean distance of two uniform points ≈ half the penumbra's width
+                    width_px = max(1.0, 2.0 * float(np.mean(np.linalg.norm(pilot["s"][ia] - other["s"][ib], axis=1))))
     img_len = img_len / m * lw                       # px of shadow curve in view, per edge
     seen = np.flatnonzero(img_len > 0)
     unseen = np.flatnonzero(img_len == 0)
     parts = []
     if len(seen):
         prob = 0.1 * lw[seen] / lw[seen].sum() + 0.9 * img_len[seen] / img_len[seen].sum()
-        parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum()))), 1))
+        parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum() * width_px))), 1))
     if len(unseen):
         parts.append((unseen, lw[unseen] / lw[unseen].sum(), len(unseen), 2))
-    n_all = used = 0
+    n_all = 0
+    used = [0]
+    film = Film(cam.width, cam.height, 1)
     for sub, prob, n, part in parts:
         rng = streams.rng(seed, streams.SHADOW_EDGE, li, part)
         j, frac = _stratified_on_lengths(prob, n, rng)
+        u = streams.rng(seed, streams.SHADOW_LIGHT, li, part).random((n, side.width)) if side.width else None
         k = sub[j]
-        res = _shadow_samples(state, point, fam, fk, light, edges, k, frac)
         n_all += n
-        if res is None:
-            continue
-        used += len(res["s"])
-        ju = j[res["used"]]
-        weight = lw[k[res["used"]]] / (n * prob[ju])      # 1 / (N pdf(e)) per unit edge length
-        out += _splat(film, res["s"], res["value"] * weight[:, None])
+
+        def work(c, k=k, j=j, frac=frac, u=u, prob=prob, n=n):
+            sl = slice(c, c + settings.tile_samples)
+            res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl])
+            if res is None:
+                return None
+            ju = j[sl][res["used"]]
+            weight = lw[k[sl][res["used"]]] / (n * prob[ju])      # 1 / (N pdf(e)) per unit edge length
+            return len(res["s"]), _splat(film, res["s"], res["value"] * weight[:, None])
+        for r in ordered_map(work, range(0, n, settings.tile_samples), settings.threads):
+            settings.check_cancel()
+            if r is not None:
+                used[0] += r[0]
+                out += r[1]
     if stats is not None:
-        stats[f"shadow_{light.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
-                                         "shadow_length_px": float(img_len.sum())}
+        stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used[0]),
+                                        "shadow_length_px": float(img_len.sum()),
+                                        "penumbra_width_px": None if side.delta else width_px}
     return out
 
 
-def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
-    """Shadow-edge integrand at points ``frac`` along edges ``k``: image positions, the value
-    ``h``-free integrand ``|dπ/dA| L_lit ⟨V_rel, n_S⟩ |∂x/∂l|`` (per unit edge length), the
-    shadow curve's image length per unit edge length, and which samples were usable."""
+def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
+    """Shadow-edge integrand at points ``frac`` along edges ``k``, each cast from its own light
+    point (:meth:`core.penumbra.LightSide.points`, from uniforms ``u``): image positions, the
+    ``h``-free integrand ``|dπ/dA| L_lit ⟨V_rel, n_S⟩ |∂x/∂l| / pdf`` (per unit edge length),
+    the shadow curve's image length per unit edge length, and which samples were usable."""
     cam, geom, tracer = state.camera, state.geom, state.tracer
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     e_pt = A[k] + frac[:, None] * (B[k] - A[k])
     f0, f1 = edges.f0[k], edges.f1[k]
+    Va, Vb = geom.velocity[edges.a[k]], geom.velocity[edges.b[k]]
+    Ve = (1 - frac)[:, None] * Va + frac[:, None] * Vb
+    src = side.points(e_pt, Ve, u)
+    point = not side.distant
     if point:
-        lit = _seen_from(tracer, light.position, e_pt, f0, f1)
-        dirs = e_pt - light.position
+        tnear = None if src.prim is None else tracer.face_offset[src.prim]
+        lit = _seen_from(tracer, src.z, e_pt, f0, f1, tnear=tnear)
+        dirs = e_pt - src.z
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     else:
-        dirs = np.broadcast_to(light.direction, e_pt.shape).copy()
+        dirs = np.array(src.z, copy=True)
         lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1, which="shadow").hit
+    lit &= src.ok & side.silhouette(geom, edges, k, src)
     # the receiver: continue the ray past the edge (and past the edge's own faces)
     h = _first_hit_past(tracer, e_pt, dirs, f0, f1)
     ok = lit & h.hit
@@ -331,22 +370,21 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     s_used = s[i]
     k, e_pt, x, prim = k[i], e_pt[i], x[i], h.prim[i]
     ea, eb, eq = edges.a[k], edges.b[k], edges.q[k]
-    # duals along the material tangent: light, edge point and receiver plane all move
-    tw = frac[i]
-    Va, Vb = geom.velocity[ea], geom.velocity[eb]
-    e_d = Dual(e_pt, ((1 - tw)[:, None] * Va + tw[:, None] * Vb)[None])
+    # duals along the material tangent: light point, edge point and receiver plane all move
+    e_d = Dual(e_pt, Ve[i][None])
     tri = geom.triangles[prim]
     Ra = Dual(geom.vertices[tri[:, 0]], geom.velocity[tri[:, 0]][None])
     Rb = Dual(geom.vertices[tri[:, 1]], geom.velocity[tri[:, 1]][None])
     Rc = Dual(geom.vertices[tri[:, 2]], geom.velocity[tri[:, 2]][None])
     nR = normalize(cross(Rb - Ra, Rc - Ra))
+    z0 = src.z[i]
     if point:
-        z = param(light.position, light.d_position, PK)
+        z = Dual(z0, src.dz[i][None])
         ray = e_d - z
         lam = dot(Ra - z, nR) / dot(ray, nR)
         xd = z + ray * lam.col()
     else:
-        ray = param(light.direction, light.d_direction, PK) * Dual(np.ones((len(i), 1)))
+        ray = Dual(z0, src.dz[i][None])
         mu = dot(Ra - e_d, nR) / dot(ray, nR)
         xd = e_d + ray * mu.col()
     bary = geom.barycentric(prim, x)
@@ -363,23 +401,24 @@ def _shadow_samples(state, point, fam, fk, light, edges, k, frac):
     nS = np.cross(n0, tau) / np.maximum(dl, 1e-300)[:, None]
     q = geom.vertices[eq]
     if point:
-        rq = q - light.position
-        xq = light.position + rq * (np.sum((Ra.v - light.position) * n0, 1) / np.sum(rq * n0, 1))[:, None]
+        rq = q - z0
+        xq = z0 + rq * (np.sum((Ra.v - z0) * n0, 1) / np.sum(rq * n0, 1))[:, None]
     else:
         xq = q + ray0 * (np.sum((Ra.v - q) * n0, 1) / np.sum(ray0 * n0, 1))[:, None]
-    side = np.sum((xq - x) * nS, axis=1)
-    nS *= np.sign(side)[:, None]
-    # L_lit: this light's reflected radiance at x towards the camera (0 if it lights the far side)
+    side_q = np.sum((xq - x) * nS, axis=1)
+    nS *= np.sign(side_q)[:, None]
+    # L_lit: this light point's reflected radiance at x towards the camera (0 if it lights the
+    # far side), over the light point's density
     ng = geom.face_normal[prim]
     flip = np.where(np.sum(ng * (x - cam.C), 1) > 0, -1.0, 1.0)[:, None]
     ng = ng * flip
     ns = geom.shading_normal(prim, bary) * flip
-    wi, Li = fam.incident(np.full(len(prim), fk), Dual(x))                  # x is lit
+    wi, Li = side.incident(src, i, x)                        # x is lit
     wo = (cam.C - x) / np.linalg.norm(cam.C - x, axis=1, keepdims=True)
     clo = state.shading.closures(prim, Dual(ns), Dual(ng), Dual(wo), labels=Dual(bary))
     L_lit = (clo.eval_cos(wi) * Li).v
     dpi = cam.dpi_dA(x, ng)
-    w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side) > 0)
+    w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side_q) > 0)
     ds_dl = np.linalg.norm(cam.image_velocity(x, tau), axis=1)
     return {"s": s_used, "value": L_lit * w[:, None], "used": i, "ds_dl": ds_dl}
 
@@ -397,20 +436,18 @@ def boundary_term(job) -> np.ndarray:
         img += primary_boundary(state, settings, stats)
     else:
         job.left_out.append("primary silhouettes: no mesh and no camera moves")
-    lights_move = any(np.any(l.d_position != 0) for l in scene.point_lights + scene.spot_lights) or \
-        any(np.any(l.d_direction != 0) for l in scene.sun_lights)
-    if not state.lights.delta_lights():
-        job.left_out.append("shadow edges: no point or sun light of zero size (spots included) casts hard shadows")
-    elif not (moves["meshes"] or lights_move):
+    sides = light_sides(state.lights)
+    if not sides:
+        job.left_out.append("shadow edges: no light casts shadows")
+    elif not (moves["meshes"] or any(side.moves for side in sides)):
         job.left_out.append("shadow edges: no mesh and no light moves")
     else:
         img += shadow_boundary(state, settings, stats)
     if settings.max_bounces > 0:
         job.warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
                             " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
-    sized = state.lights.sized_lights()
-    if sized:
-        job.warnings.append(f"lights with a size ({', '.join(sized)}) are rendered with their size; their"
-                            " penumbrae are not in grad_boundary yet (moving soft shadow edges: fd shows the gap)")
+    if len(state.lights.world) and (moves["meshes"] or moves["camera"]):
+        job.warnings.append("the world light's shadows (ambient occlusion of moving geometry) are not in"
+                            " grad_boundary (fd shows the gap)")
     job.sections["boundary"] = stats
     return img

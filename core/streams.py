@@ -32,6 +32,9 @@ PRIMARY_EDGE_PATHS = 12
 #: points on shadow edges, per light and part (1: edges whose shadow the pilot saw, 2: the
 #: others; :mod:`core.boundary`)
 SHADOW_EDGE = 21
+#: the light points of shadow-edge samples of lights with a size, per light and part (0: the
+#: pilot; :mod:`core.penumbra`)
+SHADOW_LIGHT = 22
 #: seed offset of the fd reference of the error report (independent of the estimators' noise)
 REFERENCE_SEED_OFFSET = 1_000_003
 
