@@ -47,6 +47,8 @@ from .penumbra import LightSide, light_sides
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
 OUTSIDE_PX = 1e-3
+#: how far off the occluder (in face offsets) the rays past a shadow edge start
+OUTSIDE_OFFSETS = 8.0
 #: camera-space near plane of an edge, relative to the edge's larger depth
 NEAR_REL = 1e-6
 
@@ -107,14 +109,24 @@ def _seen_from_camera(state, x, f0, f1):
     return seen
 
 
-def _first_hit_past(tracer, o, d, f0, f1, which="all"):
+def _first_hit_past(tracer, o, d, f0, f1, which="all", outside=None):
     """Closest hits from points ``o`` on an edge along ``d``, skipping the edge's own faces
     ``f0``/``f1``: a line through a point of a face's edge meets the face's plane there only,
     so any later hit on them is float32 noise of a grazing ray.  Each such hit is passed by the
     distance along ``d`` that takes the ray its face's local offset off the face's plane,
     ``δ_f / |⟨d, n_f⟩|`` (``δ_f`` is a normal offset; at a silhouette ``|⟨d, n_f⟩|`` is small), but
     no further than the face's longest edge (the ray has left the face by then), and the ray
-    traced on (at most twice).  ``t`` is measured from ``o``."""
+    traced on (at most twice).  ``t`` is measured from ``o``.
+
+    ``outside`` (N,3): unit vectors ⟂ ``d`` pointing off the occluder.  The rays then start
+    :data:`OUTSIDE_OFFSETS` face offsets that way, so a ray that leaves a silhouette edge almost
+    in the plane of one of its faces (a light point near that plane) starts off that face
+    (measured before either fix: 3 % of the samples of a cube under an area light whose edge is
+    1 cm from a face's plane were lost to that face, a 10 % bias of the penumbra term)."""
+    if outside is not None:
+        f1s = np.where(f1 >= 0, f1, f0)
+        delta = OUTSIDE_OFFSETS * np.maximum(tracer.face_offset[f0], tracer.face_offset[f1s])
+        o = o + delta[:, None] * outside
     h = tracer.intersect(o, d, which=which)
     for _ in range(2):
         own = np.flatnonzero(h.hit & ((h.prim == f0) | (h.prim == f1)))
@@ -348,16 +360,23 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
     src = side.points(e_pt, Ve, u)
     point = not side.distant
     if point:
-        tnear = None if src.prim is None else tracer.face_offset[src.prim]
-        lit = _seen_from(tracer, src.z, e_pt, f0, f1, tnear=tnear)
         dirs = e_pt - src.z
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     else:
         dirs = np.array(src.z, copy=True)
-        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1, which="shadow").hit
+    # rays past the edge start just off the occluder (⟂ the ray and the edge, away from the
+    # opposite vertex q of f0: both faces of a silhouette lie on that side)
+    off = np.cross(dirs, B[k] - A[k])
+    off /= np.maximum(np.linalg.norm(off, axis=1), 1e-300)[:, None]
+    off *= -np.sign(np.sum((geom.vertices[edges.q[k]] - e_pt) * off, axis=1))[:, None]
+    if point:
+        tnear = None if src.prim is None else tracer.face_offset[src.prim]
+        lit = _seen_from(tracer, src.z, e_pt, f0, f1, tnear=tnear)
+    else:
+        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1, which="shadow", outside=off).hit
     lit &= src.ok & side.silhouette(geom, edges, k, src)
-    # the receiver: continue the ray past the edge (and past the edge's own faces)
-    h = _first_hit_past(tracer, e_pt, dirs, f0, f1)
+    # the receiver: continue the ray past the edge
+    h = _first_hit_past(tracer, e_pt, dirs, f0, f1, outside=off)
     ok = lit & h.hit
     x = e_pt + np.where(ok, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
     s, depth = cam.project(x)

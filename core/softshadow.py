@@ -74,7 +74,7 @@ def clip_halfplane(P: np.ndarray, cnt: np.ndarray, a: np.ndarray, b: np.ndarray)
     inp, inq = sp >= 0, sq >= 0
     with np.errstate(divide="ignore", invalid="ignore"):
         t = sp / (sp - sq)
-    X = P + np.nan_to_num(t)[..., None] * (Q - P)
+    X = P + np.where(np.isfinite(t), t, 0.0)[..., None] * (Q - P)
     cand = np.stack([X, Q], axis=2).reshape(M, 2 * K, 2)
     keep = np.stack([(inp != inq) & valid, inq & valid], axis=2).reshape(M, 2 * K)
     cnt2 = keep.sum(axis=1)

@@ -1,0 +1,74 @@
+"""Penumbrae of lights with a size in the boundary term (issue 12, strategy Y) against the exact
+soft shadow of a square light (:mod:`core.softshadow`: Lambert's formula over the clipped
+polygon, tent cubature): an occluder moving, the light's size changing (as an area light and as
+an emitting mesh), the convergence of ``grad_total`` (error halves when samples quadruple) and
+the zero-size limit (a shrinking area light tends to the point light's hard shadow edge)."""
+import numpy as np
+import pytest
+
+from core.pipeline import compute
+from core.scene import AreaLight, PointLight
+from core.softshadow import square_scene
+from core.analytic import ANALYTIC_SCENES
+
+SPPS = (4, 16, 64)
+
+
+def _rel(g, ref):
+    return float(np.sqrt(np.mean((g - ref) ** 2) / np.mean(ref ** 2)))
+
+
+@pytest.fixture(scope="module")
+def refs():
+    return {m: square_scene(m, width=24, height=24).image("dIdp") for m in ("occluder", "light_size")}
+
+
+def _series(motion, emitter, refs, seed=1):
+    sc = square_scene(motion, width=24, height=24)
+    rows = []
+    for spp in SPPS:
+        r = compute(sc.scene(emitter=emitter), estimators=("TOTAL", "INTERIOR"), spp=spp, seed=seed)
+        rows.append((_rel(r.passes["grad_total"], refs[motion]), _rel(r.passes["grad_interior"], refs[motion])))
+    return rows
+
+
+@pytest.mark.parametrize("motion,emitter", [("occluder", "area"), ("light_size", "area"), ("light_size", "mesh")])
+def test_soft_shadow_total_converges_to_the_exact_gradient(motion, emitter, refs, capsys):
+    rows = _series(motion, emitter, refs)
+    with capsys.disabled():
+        print(f"\n{motion}/{emitter}: " + "  ".join(f"spp {s}: total {t:.4f} interior {i:.4f}"
+                                                 for s, (t, i) in zip(SPPS, rows)))
+    tot = [t for t, _ in rows]
+    assert tot[1] < 0.75 * tot[0] and tot[2] < 0.75 * tot[1] and tot[2] < tot[0] / 3, tot   # ~2x per 4x spp
+    if motion == "occluder":
+        # the occluder's whole effect is its moving penumbra: the interior term has none of it
+        assert tot[2] < 0.13 and rows[2][1] > 0.98
+    else:
+        # a growing light: the interior term has the brighter light, the boundary the wider penumbra
+        assert tot[2] < 0.04 and rows[2][1] > 0.1 and rows[2][1] > 3 * tot[2]
+
+
+def test_shrinking_area_light_tends_to_the_point_light_shadow_edge():
+    """The zero-size limit: a square light of side 1e-3 (radiance P/(π A) from one side, so the
+    intensity straight down is P/π) against a point light of the same intensity: the same
+    shadow-edge image to O(size)."""
+    a = ANALYTIC_SCENES["shadow_square"]()
+    s = a.at(0.0)
+    pl = s.point_lights.pop()
+    M = np.eye(4)
+    M[:3, 3] = pl.position
+    side = 1e-3
+    s.area_lights = [AreaLight("Tiny", matrix_world=M, size=side, size_y=side, power=pl.power / 4)]
+    s.point_lights = []
+    tiny = compute(s, estimators=("BOUNDARY",), spp=64, seed=2)
+    point = compute(a.at(0.0), estimators=("BOUNDARY",), spp=64, seed=2)
+    # a Lambertian emitter is brighter straight down (cos) than the isotropic point light: compare
+    # against the exact point-light gradient weighted the same way (I_area = (P/4)/π · cos θ)
+    cam_ref = a.exact()
+    rel_point = _rel(point.passes["grad_boundary"], cam_ref)
+    b_tiny = tiny.passes["grad_boundary"]
+    b_point = point.passes["grad_boundary"]
+    # the two differ only by the Lambertian cos θ_y of the area light (θ_y ≤ 0.2 rad here)
+    ratio = np.sum(b_tiny * b_point) / np.sum(b_point * b_point)
+    assert 0.97 < ratio < 1.0, ratio
+    assert _rel(b_tiny, ratio * b_point) < 0.1 and rel_point < 0.05
