@@ -24,10 +24,15 @@ relative to the material behind it is
 
 Cycles' ray visibility and clipping: only meshes the camera sees have primary silhouettes, only
 shadow casters have shadow edges (and block the light), and "seen by the camera" means between
-the clipping planes with nothing the camera sees in front.  Not covered: visibility between
-bounces (``max_bounces > 0``), the penumbrae of lights with a size (spheres, disks, area lights,
-sun disks, emitting meshes, the world), the moving curve where a clipping plane cuts a moving
-surface, and the shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
+the clipping planes with nothing the camera sees in front.
+
+Issue 12 extends the shadow edges to every light with a size (strategy Y, :mod:`core.penumbra`:
+the same code with the light point sampled; point and sun lights are its δ limit) and adds the
+visibility of the first bounce at camera hits (strategy X, :mod:`core.secondary`, a pass of the
+image driver: ``grad_boundary_bounce``), which also holds the world light's shadows.  Not
+covered: shadows on bounce vertices and the visibility of bounces after the first, the moving
+curve where a clipping plane cuts a moving surface, the cone edge of a spot of blend 0, and the
+shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
 weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples over length ``Λ``.
 """
 from __future__ import annotations
@@ -36,7 +41,7 @@ import time
 
 import numpy as np
 
-from . import paths, streams
+from . import paths, secondary, streams
 from .dual import Dual, cross, dot, normalize, param
 from .edges import silhouettes
 from .film import Film
@@ -444,8 +449,9 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
 
 # ------------------------------------------------------------------ the estimator
 def boundary_term(job) -> np.ndarray:
-    """``grad_boundary``: primary silhouettes + shadow edges, each only when something can move
-    relative to something (DESIGN §8); says in the report what it does not cover."""
+    """``grad_boundary``: primary silhouettes + shadow edges and penumbrae + the first bounce's
+    visibility (its pass, made by the image driver), each only when something can move relative
+    to something (DESIGN §8); says in the report what it does not cover."""
     state, scene, settings, moves = job.state, job.scene, job.settings, job.moves
     H, W = state.camera.height, state.camera.width
     img = np.zeros((H, W, 3))
@@ -457,16 +463,22 @@ def boundary_term(job) -> np.ndarray:
         job.left_out.append("primary silhouettes: no mesh and no camera moves")
     sides = light_sides(state.lights)
     if not sides:
-        job.left_out.append("shadow edges: no light casts shadows")
+        job.left_out.append("shadow edges: no point or sun light nor any other light casts shadows")
     elif not (moves["meshes"] or any(side.moves for side in sides)):
         job.left_out.append("shadow edges: no mesh and no light moves")
     else:
         img += shadow_boundary(state, settings, stats)
-    if settings.max_bounces > 0:
-        job.warnings.append("grad_boundary covers primary silhouettes and shadow edges seen directly;"
-                            " visibility changes between bounces (max_bounces > 0) are not in it (fd shows the gap)")
-    if len(state.lights.world) and (moves["meshes"] or moves["camera"]):
-        job.warnings.append("the world light's shadows (ambient occlusion of moving geometry) are not in"
-                            " grad_boundary (fd shows the gap)")
+    bounce = job.passes.get("grad_boundary_bounce")
+    if bounce is not None:
+        img += bounce
+    if not secondary.needed(state, settings):
+        job.left_out.append("bounce boundary: max_bounces = 0 and no world light")
+    if settings.max_bounces > 1:
+        job.warnings.append("grad_boundary covers the visibility of the first bounce only: visibility changes"
+                            " between bounces after it (shadows on bounce vertices, later bounces) are not in it"
+                            " (fd shows the gap)")
+    elif settings.max_bounces == 1 and len(light_sides(state.lights)):
+        job.warnings.append("grad_boundary leaves out the shadows on bounce vertices (a light's shadow edge moving"
+                            " on a surface seen only through the bounce; fd shows the gap)")
     job.sections["boundary"] = stats
     return img

@@ -13,7 +13,9 @@ name        pass             unbiased for
 FD          grad_fd          everything, up to O(h²) and 1/h noise
 PATHWARP    grad_pathwarp    interior only (the seed's estimator; biased at moving boundaries)
 INTERIOR    grad_interior    interior only
-BOUNDARY    grad_boundary    primary silhouettes + shadow edges of point and sun lights
+BOUNDARY    grad_boundary    primary silhouettes, shadow edges and penumbrae of every light with
+                             or without a size (not the world) on camera-seen receivers, and the
+                             visibility of the first bounce (the world's shadows with it)
 TOTAL       grad_total       interior + whatever BOUNDARY covers
 WARP        grad_warp        interior + primary silhouettes + hard shadow edges, as an area integral
                              with a constructed warp (no edge sampling)
@@ -96,8 +98,9 @@ TABLE = (
     Estimator("INTERIOR", "grad_interior", "Interior", "Interior term of the material-form derivative",
               "interior only", image_passes=("grad_interior",), motion=True, cost=1.5, shown=4),
     Estimator("BOUNDARY", "grad_boundary", "Boundary", "Moving visibility boundaries by edge sampling",
-              "primary silhouettes + shadow edges of point and sun lights", run=_run_boundary, cost=1.5,
-              shown=2),
+              "primary silhouettes, shadow edges and penumbrae of every light but the world on camera-seen"
+              " receivers, the visibility of the first bounce (and the world's shadows)",
+              image_passes=("grad_boundary_bounce",), run=_run_boundary, cost=1.5, shown=2),
     Estimator("TOTAL", "grad_total", "Total", "Interior + boundary",
               "interior + whatever BOUNDARY covers", uses=("INTERIOR", "BOUNDARY"), run=_run_total,
               cost=3.0, shown=5),

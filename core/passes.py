@@ -10,6 +10,8 @@ have only the ``h`` part.  Tiles run on a thread pool and are summed in tile ord
 depends on the seed and the tile size only (not on the thread count).
 
 Pass names (the headless interface): ``radiance``, ``grad_interior`` (:mod:`core.interior`),
+``grad_boundary_bounce`` (the visibility of the first bounce, :mod:`core.secondary`; a part of
+``grad_boundary``),
 ``grad_pathwarp`` and ``divergence_gv`` (:mod:`core.pathwarp`), ``flow``, ``velocity_world``,
 ``velocity_path`` (``velocity_path_b2`` … per bounce), ``divergence``, ``grad_warp`` and
 ``warp_field`` (:mod:`core.warp`).  The plain radiance image
@@ -23,19 +25,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import interior, paths, pathwarp, streams, warp
+from . import interior, paths, pathwarp, secondary, streams, warp
 from .film import Film
 from .parallel import ordered_map
 from .settings import settings_of
 from .state import SceneState
 
-GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field")
+GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
+                   "grad_boundary_bounce")
 MOTION_PASSES = ("flow", "velocity_world", "velocity_path", "divergence")
 ALL_PASSES = ("radiance",) + GRADIENT_PASSES + MOTION_PASSES
 #: the timer stage each pass's own work is counted under (shared work: "radiance", "splat")
 STAGE_OF = {"radiance": "radiance", "grad_interior": "grad_interior", "grad_pathwarp": "grad_pathwarp",
             "divergence_gv": "grad_pathwarp", "grad_warp": "grad_warp", "warp_field": "grad_warp",
-            **{p: "motion" for p in MOTION_PASSES}}
+            "grad_boundary_bounce": "boundary_bounce", **{p: "motion" for p in MOTION_PASSES}}
 WARP_PASSES = ("grad_warp", "warp_field")
 
 
@@ -186,6 +189,10 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         t = time.perf_counter()
         band = warp.WarpEdges(state)
         timer.add("grad_warp", t)
+    bounce_edges = None
+    if "grad_boundary_bounce" in wanted and secondary.needed(state, settings):
+        bounce_edges = secondary.BounceEdges(state)
+    dual = any(p not in ("radiance", "grad_boundary_bounce") for p in wanted)
 
     def tile_fn(tile):
         t = time.perf_counter()
@@ -194,7 +201,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         d = cam.ray_directions(s)
         rand = streams.PathStreams(seed, film.first_sample(tile), len(s), spp=film.spp)
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces, rand)
-        w = TileWork(state, s, d, hits, verts, dual=len(wanted) > 1, rand=rand)
+        w = TileWork(state, s, d, hits, verts, dual=dual, rand=rand)
         t = timer.add("radiance", t)         # tracing is the radiance pass's
         terms, L = {}, None
         if "grad_interior" in wanted:
@@ -212,6 +219,11 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         if warped:                           # reads the radiance of the samples it re-traces
             terms.update(warp_pass_terms(w, band, warped, terms, settings.max_bounces))
             t = timer.add("grad_warp", t)
+        if "grad_boundary_bounce" in wanted:
+            b = (secondary.bounce_boundary(state, bounce_edges, verts[0], w.n, settings, film.first_sample(tile))
+                 if bounce_edges is not None and w.has_hits else np.zeros((w.n, 3)))
+            terms["grad_boundary_bounce"] = (None, None, b)
+            t = timer.add("boundary_bounce", t)
         acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
         return acc

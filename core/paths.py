@@ -81,11 +81,13 @@ def camera_hits(state, o, d):
     return state.tracer.intersect(o, d, tnear, tfar, which="camera")
 
 
-def trace_paths(state, o, d, max_bounces: int, rand) -> tuple:
+def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     """Camera hits (``o``, ``d`` are camera rays: :func:`camera_hits`) and their bounces:
     ``(hits, [Vertex, ...])`` (vertex 1 first).  ``rand`` is the batch's
-    :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch)."""
-    hits = camera_hits(state, o, d)
+    :class:`core.streams.PathStreams` (ray ``i`` is path ``i`` of the batch).  ``hits``: the
+    first hits already traced (rays that are no camera rays, e.g. from a surface)."""
+    if hits is None:
+        hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
     lights, tracer = state.lights, state.tracer
     verts = [Vertex(sp, sp.idx, None, d[sp.idx], [])]

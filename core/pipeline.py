@@ -116,7 +116,9 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     warnings = list(scene.info.get("warnings", []))
     left_out = []
     if settings.max_bounces > 0 and {"PATHWARP", "INTERIOR", "TOTAL", "WARP"} & set(names):
-        warnings.append("with max_bounces > 0, visibility changes between bounces are in no estimator but fd")
+        warnings.append("with max_bounces > 0, visibility changes between bounces are in grad_boundary for the first"
+                        " bounce only (its indirect visibility); shadows on bounce vertices and the visibility of"
+                        " later bounces are in no estimator but fd")
     warnings += light_warnings(scene, names)
     if "FD" not in names:
         left_out.append("fd renders: FD not asked")

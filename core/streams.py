@@ -35,6 +35,10 @@ SHADOW_EDGE = 21
 #: the light points of shadow-edge samples of lights with a size, per light and part (0: the
 #: pilot; :mod:`core.penumbra`)
 SHADOW_LIGHT = 22
+#: the edge point of the bounce boundary at each camera hit, and the paths traced behind it
+#: (:mod:`core.secondary`)
+BOUNCE_EDGE = 23
+BOUNCE_EDGE_PATHS = 24
 #: seed offset of the fd reference of the error report (independent of the estimators' noise)
 REFERENCE_SEED_OFFSET = 1_000_003
 

@@ -153,7 +153,8 @@ def test_left_out_and_warnings_are_reported(tmp_path):
     assert any("velocity, flow and divergence passes" in x for x in rep["left_out"])
     w = " ".join(rep["warnings"])
     assert "rendered as a point" not in w                      # a radius is rendered as a radius
-    assert "lights with a size (" in w and "Point" in w and "penumbrae are not in grad_boundary" in w
+    # penumbrae of lights with a size are in grad_boundary now (issue 12): no warning about them
+    assert "penumbrae" not in w and "lights with a size (" not in w
     assert "grad_boundary" in rep["passes"]
 
 

@@ -1,0 +1,172 @@
+"""Secondary boundaries at the camera vertex: the visibility of the first bounce (issue 12,
+strategy X; DESIGN §3, §5).
+
+At a camera hit ``x`` (a material point with velocity ``V_x``) the bounce integrates, over
+directions ``ω``, ``F(ω) = f_r(ω_o, ω) cos⁺θ_ω L_o(z(ω) → x)`` with ``z(ω)`` the first surface
+along ``ω``.  Where an edge is a silhouette seen from ``x`` the surface seen along ``ω`` jumps
+from the occluder to what lies behind it, and that curve of directions moves.  In material form
+(only the side behind the edge, ``F_behind``, appears: the occluder is bounded in its own
+material by its own mesh edge)
+
+    B(x) = Σ_edges ∫ F_behind(ω) ⟨n_ω, ω̇_e − ω̇_b⟩ dl_ω,
+    ⟨n_ω, ω̇_e − ω̇_b⟩ = ⟨n_ω, V_e − V_x⟩ / r_e − ⟨n_ω, V_z − V_x⟩ / r_z
+
+(the boundary notes of issue 12, eqs. 2–3): ``e`` the edge point, ``r_e = |e − x|``, ``z`` the
+point behind it along ``ω``, ``r_z = |z − x|`` (∞ for the world: its directions do not move),
+``n_ω = ±(a − x) × (b − x)/|…|`` the normal of the plane through ``x`` and the edge, pointing
+into the occluder (towards the opposite vertex ``q``).  The measure along the edge:
+``dl_ω = |P_⊥ t̂_e| / r_e dl_e``, ``P_⊥ = I − ωωᵀ``, ``t̂_e`` the unit edge direction.
+
+> Correction to DESIGN §5 (read-only): its ``(f_behind − f_front)⟨ω̇_e − ω̇_b, n_ω⟩`` mixes the
+> material form (``f_behind ⟨ω̇_e − ω̇_b, n_ω⟩``, used here) with the Eulerian one
+> (``(f_behind − f_front) ⟨ω̇_e, n_ω⟩``, valid only with an interior term taken at fixed
+> direction); for bounces the mixed form adds a spurious ``f_front⟨ω̇_e − ω̇_b, n_ω⟩``.
+
+**What ``L_o`` holds.**  The radiance along the ray that passes just outside the edge, by one
+path estimate from ``z`` with ``max_bounces − 1`` more bounces (:func:`core.paths.trace_paths`:
+next-event estimation at ``z`` and beyond), unbiased because ``B`` is linear in ``L_o``.  The
+emission of ``z`` itself is left out where next-event estimation samples it (emitting
+triangles), and lights with a size met on the way are not counted: that is direct light at
+``x``, whose visibility boundary is the penumbra term (:mod:`core.penumbra`).  A ray that meets
+no geometry sees the world: its shadows on camera-seen receivers (ambient occlusion of a moving
+occluder) are this term too.
+
+**Sampling** (the notes' §7, first version).  One edge sample per camera hit: an edge of the
+global candidate table (flat edges dropped) with probability ∝ its length, ×20 for edges that
+move (edges whose ends have a velocity: at a static edge ``ω̇_e − ω̇_b`` vanishes unless what is
+behind or ``x`` moves, so they get a small share, never zero); a point uniform on it.  Rejected
+per sample: not a silhouette from ``x``, below ``x``'s surface, hidden from ``x``.  The value is
+multiplied by the path prefix's throughput (1 at the camera vertex) and splatted with
+``h_j(s)`` like the radiance.  Not covered: the secondary boundaries at vertices after the
+first bounce (shadows on bounce vertices, visibility of later bounces); the report says so.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import paths, streams, vec
+from .dual import Dual
+from .edges import Edges
+
+#: how much likelier an edge that moves is than one that does not (edge choice)
+MOVING_WEIGHT = 20.0
+#: the ray behind an edge passes it at this distance (relative to r_e) on the lit side
+OUTSIDE_REL = 1e-5
+
+
+def needed(state, settings) -> bool:
+    """The bounce boundary has something to do: a bounce is traced, or the world lights the
+    camera hits (its shadows are this term)."""
+    return settings.max_bounces > 0 or len(state.lights.world) > 0
+
+
+class BounceEdges:
+    """The candidate edges of the bounce boundary and their sampling distribution (built once
+    per scene state)."""
+
+    def __init__(self, state):
+        geom = state.geom
+        e = state.edges
+        nf = geom.face_normal
+        boundary = e.f1 < 0
+        f1 = np.where(boundary, e.f0, e.f1)
+        flat = ~boundary & (vec.dot(nf[e.f0], nf[f1]) > 1 - 1e-12)
+        self.edges: Edges = e.take(np.flatnonzero(~flat))
+        E = self.edges
+        A, B = geom.vertices[E.a], geom.vertices[E.b]
+        self.length = np.linalg.norm(B - A, axis=1)
+        moving = np.any(geom.velocity[E.a] != 0, axis=1) | np.any(geom.velocity[E.b] != 0, axis=1)
+        w = self.length * np.where(moving, MOVING_WEIGHT, 1.0)
+        self.total = float(w.sum())
+        self.prob = w / self.total if self.total > 0 else w
+        self.cdf = np.cumsum(self.prob)
+
+    def __len__(self):
+        return len(self.edges)
+
+
+def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int) -> np.ndarray:
+    """``B(x)`` (n,3) per image sample of a work item whose camera hits are ``v0`` (a
+    :class:`core.paths.Vertex`); zero where the path has no camera hit.  ``first`` is the work
+    item's first image sample (the random numbers are the sample's)."""
+    out = np.zeros((n, 3))
+    M = len(v0.sample)
+    if not M or not len(edges) or edges.total <= 0:
+        return out
+    geom, tracer = state.geom, state.tracer
+    E = edges.edges
+    u = streams.uniforms(settings.seed, streams.BOUNCE_EDGE, first, n, 2)[v0.sample]
+    k = np.minimum(np.searchsorted(edges.cdf, u[:, 0] * edges.cdf[-1], side="right"), len(E) - 1)
+    t = u[:, 1]
+    A, B = geom.vertices[E.a[k]], geom.vertices[E.b[k]]
+    e = A + t[:, None] * (B - A)
+    Ve = (1 - t)[:, None] * geom.velocity[E.a[k]] + t[:, None] * geom.velocity[E.b[k]]
+    sp = v0.sp
+    x, ng = sp.x, sp.ng
+    to_e = e - x
+    r_e = vec.norm(to_e)
+    w = to_e / np.maximum(r_e, 1e-300)[:, None]
+    # a silhouette from x (boundary edge, or its faces face x differently), above x's surface
+    nf = geom.face_normal
+    v0f = geom.vertices[geom.triangles[:, 0]]
+    f0, f1 = E.f0[k], E.f1[k]
+    f1s = np.where(f1 >= 0, f1, f0)
+    s0 = vec.dot(nf[f0], x - v0f[f0])
+    s1 = vec.dot(nf[f1s], x - v0f[f1s])
+    ok = (f1 < 0) | ((s0 > 0) != (s1 > 0))
+    ok &= (vec.dot(ng, w) > 0) & (r_e > tracer.face_offset[sp.prim]) & (np.abs(s0) > 0)
+    i = np.flatnonzero(ok)
+    if not len(i):
+        return out
+    from .boundary import _seen_from
+    o = tracer.spawn(x[i], ng[i], sp.prim[i])
+    seen = _seen_from(tracer, o, e[i], f0[i], f1[i], which="all")
+    i = i[seen]
+    if not len(i):
+        return out
+    o = tracer.spawn(x[i], ng[i], sp.prim[i])
+    ki = k[i]
+    # n_ω: the normal of the plane (x, edge), into the occluder
+    m = np.cross(A[i] - x[i], B[i] - x[i])
+    m /= np.maximum(vec.norm(m), 1e-300)[:, None]
+    m *= np.sign(vec.dot(m, geom.vertices[E.q[ki]] - x[i]))[:, None]
+    # the ray behind: just outside the edge on the lit side
+    target = e[i] - (OUTSIDE_REL * r_e[i])[:, None] * m
+    d = target - o
+    d /= vec.norm(d)[:, None]
+    rand = streams.PathStreams(settings.seed, first, len(i), stream_base=streams.BOUNCE_EDGE_PATHS)
+    hits = state.tracer.intersect(o, d)
+    # something between x and the edge hides the ray behind it too: then nothing is seen past it
+    front = hits.hit & (hits.t < r_e[i] * (1 - 1e-6) - tracer.face_offset[np.maximum(hits.prim, 0)])
+    hits, verts = paths.trace_paths(state, o, d, settings.max_bounces - 1, rand, hits=hits) \
+        if settings.max_bounces >= 1 else (hits, [])
+    L = np.zeros((len(i), 3))
+    if verts and len(verts[0].sample):
+        L = paths.path_radiance(state, verts, len(i))
+        z = verts[0]
+        emitted = state.shading.emitted(z.sp.prim, None).v
+        mesh = state.lights.mesh
+        if mesh is not None and len(mesh):
+            nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
+            L[z.sample] -= emitted * nee[:, None]
+    miss = ~hits.hit
+    L[miss] = state.lights.background(d[miss])
+    L[front] = 0.0
+    # velocities: the edge point, x (material), what is behind (material; a direction: fixed)
+    Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
+    rate = vec.dot(m, Ve[i] - Vx) / r_e[i]
+    if verts and len(verts[0].sample):
+        z = verts[0]
+        Vz = np.einsum("mk,mkd->md", z.sp.bary, geom.velocity[geom.triangles[z.sp.prim]])
+        r_z = vec.norm(z.sp.x - x[i][z.sample])
+        rate[z.sample] -= vec.dot(m[z.sample], Vz - Vx[z.sample]) / r_z
+    # F = f_r cos⁺ L along the ray; dl_ω/dl_e; 1/pdf per unit edge length
+    clo = state.shading.closures(sp.prim[i], Dual(sp.ns[i]), Dual(ng[i]), Dual(-v0.d_in[i]), labels=Dual(sp.bary[i]))
+    F = clo.eval_cos(Dual(d)).v * L
+    te = (B[i] - A[i]) / edges.length[ki][:, None]
+    wi = w[i]
+    jac = vec.norm(te - wi * vec.dot(te, wi)[:, None]) / r_e[i]
+    inv_pdf = edges.length[ki] / edges.prob[ki]
+    val = F * (rate * jac * inv_pdf)[:, None]
+    out[v0.sample[i]] = np.where(np.isfinite(val), val, 0.0)
+    return out
