@@ -128,7 +128,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     image = [p for e in plan for p in e.image_passes]
     if any(e.motion for e in plan):
         image += list(MOTION_PASSES) + list(bounce_passes(settings.max_bounces))
-    if not image:
+    if not any(e.motion for e in plan):
         left_out.append("velocity, flow and divergence passes: no PATHWARP, INTERIOR or TOTAL asked")
     weights = {"image": 1.0 + sum(e.cost for e in plan if e.image_passes)}
     weights.update({e.name: e.cost for e in plan if e.run})

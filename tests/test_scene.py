@@ -97,7 +97,9 @@ def test_compute_reports_what_was_left_out():
                   max_bounces=2)
     assert set(res.passes) == {"radiance", "grad_fd", "grad_boundary"}
     lo = " ".join(res.report["left_out"])
-    assert "shadow edges: no point or sun light" in lo and "velocity, flow and divergence passes" in lo
+    # the emitting square is a light (issue 12: emitting triangles cast penumbrae), but nothing is
+    # there to cast a shadow of it: its own edges lie in its plane
+    assert res.report["boundary"]["shadow_Square"]["used"] == 0 and "velocity, flow and divergence passes" in lo
     assert any("between bounces" in w for w in res.warnings)
     assert res.report["seconds"]["wall"]["grad_fd"] > 0
 
