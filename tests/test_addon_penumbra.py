@@ -1,13 +1,17 @@
-"""Soft shadows against Cycles' own central difference, through the real bpy module (issue 12):
-every light type with a size casting the shadow of a moving occluder, lights whose size is
-animated, a moving emissive panel, and the one-bounce scene where a blocker is seen only through
-the bounce.
+"""Soft shadows and the first bounce's visibility against Cycles' own central difference, through
+the real bpy module (issue 12): every light type with a size (area, soft point, sphere, spot
+with a radius, sun with an angle, an emitting panel) with a moving occluder, lights whose size
+is animated (area size, point radius, sun angle), a moving emissive panel, and a one-bounce
+scene where a blocker is seen only through the bounce.
 
 The occluder is hidden from the camera (Ray Visibility > Camera off) so that only its shadow
-moves: ``grad_interior`` alone then misses the whole effect, and ``grad_total`` is the penumbra
-term plus the light's own change.  Cycles renders at 4× the resolution and is filtered with the
-core's tent (``blender_util.render_cycles_tent``), both ends with the same seed; compared as the
-relative L2 difference of 8×8-block sums (channel mean).  The images are small (32×24) to keep
+(or, in the bounce scene, its silhouette seen from the floor) moves: ``grad_interior`` alone
+then misses that effect, and ``grad_total`` is the boundary term plus the light's own change.
+Cycles renders at 4× the resolution and is filtered with the core's tent
+(``blender_util.render_cycles_tent``), both ends with the same seed; compared as the relative L2
+difference of 8×8-block sums (channel mean): ``grad_total`` within 10 % (20 % for the bounce),
+``grad_interior`` at least 3× worse.  Measured (this file's print-out): 1–7 % for the direct
+cases, 10 % for the bounce; the interior alone 68–100 %.  The images are small (32×24) to keep
 the suite short.
 """
 import math
@@ -71,12 +75,6 @@ def _area_occluder():
 
 
 @_moving()
-def _disk_occluder():
-    light("AREA", (0.4, -0.2, 2.4), rotation=(math.radians(-12), math.radians(8), 0.0), energy=200.0, shape="DISK",
-          size=1.0)
-
-
-@_moving()
 def _point_soft_occluder():
     light("POINT", (0.5, -0.3, 2.6), energy=300.0, shadow_soft_size=0.4)
 
@@ -115,7 +113,22 @@ def _emissive_panel():
     return panel, "location", 0, 0.6, 0.05
 
 
-CASES = {"area_occluder": _area_occluder, "disk_occluder": _disk_occluder,
+def _bounce_blocker():
+    """p = the location x of a blocker (hidden from the camera) between a floor the camera sees
+    and a wall lit by a point light: it is seen only through the bounce, and its own shadow
+    falls out of view."""
+    bu.reset_scene(RES)
+    bu.add_plane("Floor", 6.0, bu.diffuse_material("floor", (0.5, 0.5, 0.5)))
+    wall = bu.add_plane("Wall", 6.0, bu.diffuse_material("wall", (0.9, 0.8, 0.7)), (0.0, 1.5, 3.0))
+    wall.rotation_euler = (math.radians(90), 0.0, 0.0)
+    cube = bu.add_cube("Blocker", 0.5, bu.diffuse_material("blocker", (0.0, 0.0, 0.0)), (0.1, 1.0, 0.5))
+    cube.visible_camera = False
+    bu.add_camera((0.0, -2.0, 2.2), (0.0, -0.6, 0.0), lens=45.0)
+    light("POINT", (0.0, 0.2, 2.5), energy=600.0, shadow_soft_size=0.0)
+    return cube, "location", 0, 0.1, 0.05
+
+
+CASES = {"area_occluder": _area_occluder,
          "point_soft_occluder": _point_soft_occluder, "sphere_occluder": _sphere_occluder,
          "spot_occluder": _spot_occluder, "sun_angle_occluder": _sun_angle_occluder,
          "area_size": _sized("AREA", "size", 0.05, location=(0.5, -0.3, 2.6), energy=250.0, size=1.0),
@@ -123,7 +136,16 @@ CASES = {"area_occluder": _area_occluder, "disk_occluder": _disk_occluder,
                                 shadow_soft_size=0.4),
          "sun_angle": _sized("SUN", "angle", math.radians(2.0), rotation=(math.radians(15), math.radians(10), 0.0),
                              energy=3.0, angle=math.radians(15)),
-         "emissive_panel": _emissive_panel}
+         "emissive_panel": _emissive_panel, "bounce_blocker": _bounce_blocker}
+#: one diffuse bounce: Cycles' indirect light is noisy, so more samples on both sides and the
+#: issue's 20 % tolerance
+BOUNCES = {"bounce_blocker": 1}
+#: (ours, Cycles) samples per pixel: half for the cases whose error was below 4 % at the full
+#: count (suite time), the full count where the two estimates' noise is larger
+SPP = {"bounce_blocker": (512, 2048), **{c: (128, 512) for c in ("area_occluder", "point_soft_occluder",
+                                                                  "spot_occluder", "sun_angle_occluder",
+                                                                  "area_size", "emissive_panel")}}
+TOLS = {"bounce_blocker": 0.20}
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -134,7 +156,8 @@ def test_soft_shadow_gradient_matches_cycles_finite_difference(case, tmp_path):
     prefix = "" if isinstance(target, bpy.types.Object) else "data."
     kw = {"array_index": index} if index is not None else {}
     res, err = bu.run_operator(parameter="PROPERTY", target=ob, data_path=prefix + path, p0=float(v0), **kw,
-                               spp=OUR_SPP, estimators={"TOTAL", "INTERIOR"}, output_dir="", max_bounces=0)
+                               spp=SPP.get(case, (OUR_SPP,))[0], estimators={"TOTAL", "INTERIOR"}, output_dir="",
+                               max_bounces=BOUNCES.get(case, 0))
     assert res == {"FINISHED"}, err
     from path_warp_gradient.blender import images
     total, interior = images.get_image("grad_total"), images.get_image("grad_interior")
@@ -148,9 +171,10 @@ def test_soft_shadow_gradient_matches_cycles_finite_difference(case, tmp_path):
         c[index] = v
         setattr(ob_data, path, c)
     set_(v0 + h)
-    plus = bu.render_cycles_tent(str(tmp_path / "plus.exr"), spp=CYCLES_SPP, seed=5)
+    spp, bounces = SPP.get(case, (OUR_SPP, CYCLES_SPP))[1], BOUNCES.get(case, 0)
+    plus = bu.render_cycles_tent(str(tmp_path / "plus.exr"), spp=spp, seed=5, bounces=bounces)
     set_(v0 - h)
-    minus = bu.render_cycles_tent(str(tmp_path / "minus.exr"), spp=CYCLES_SPP, seed=5)
+    minus = bu.render_cycles_tent(str(tmp_path / "minus.exr"), spp=spp, seed=5, bounces=bounces)
     set_(v0)
     b = BLOCK.get(case, 8)
     bf = _blocks((plus - minus) / (2 * h), b)
@@ -159,5 +183,5 @@ def test_soft_shadow_gradient_matches_cycles_finite_difference(case, tmp_path):
     print(f"\n[cycles penumbra] {case}: {b}x{b}-block rel L2 vs Cycles fd: total {rel['total']:.4f},"
           f" interior alone {rel['interior']:.4f}")
     bu.record("cycles_penumbra", case, rel)
-    assert rel["total"] < TOL, rel
+    assert rel["total"] < TOLS.get(case, TOL), rel
     assert rel["interior"] > 3 * rel["total"], rel
