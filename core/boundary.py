@@ -160,7 +160,8 @@ def _splat(film: Film, s, values):
 # ------------------------------------------------------------------ primary silhouettes
 def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
-    pixel of silhouette length."""
+    pixel of silhouette length, traced in work items of ``settings.tile_samples`` on the
+    thread pool."""
     spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     t_start = time.perf_counter()
     cam, geom = state.camera, state.geom
@@ -222,26 +223,35 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     if not len(idx):
         return out
     s, nB, Xe, Ve = s[idx], nB[idx], Xe[idx], Ve[idx]
-    u_e = cam.image_velocity(Xe, Ve)
-    # one ray just outside the edge: radiance and image velocity of what it sees
-    s_out = s - OUTSIDE_PX * nB
-    d_out = cam.ray_directions(s_out)
-    o = np.ascontiguousarray(np.broadcast_to(cam.C, d_out.shape))
-    hits, verts = paths.trace_paths(state, o, d_out, max_bounces,
-                                    streams.PathStreams(seed, 0, len(d_out), streams.PRIMARY_EDGE_PATHS))
-    m = len(s)
-    L_b = np.zeros((m, 3))
-    u_b = np.zeros((m, 2))
-    if len(verts[0].sample):
-        mp = MaterialPaths(state, verts, m)
-        L_b = mp.radiance()
-        u_b[verts[0].sample] = np.column_stack([mp.sx.d[0], mp.sy.d[0]])
-    miss = ~hits.hit
-    L_b[miss] = state.lights.background(d_out[miss])
-    if cam.turns and miss.any():
-        u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
-    w = total / n * np.sum((u_e - u_b) * nB, axis=1)
-    out = _splat(film, s, L_b * w[:, None])
+    scale = total / n
+
+    def work(c):
+        # one ray just outside the edge: radiance and image velocity of what it sees (path c + i
+        # of the visible samples: the same random numbers however the work is cut)
+        sl = slice(c, c + settings.tile_samples)
+        ss, nb = s[sl], nB[sl]
+        u_e = cam.image_velocity(Xe[sl], Ve[sl])
+        d_out = cam.ray_directions(ss - OUTSIDE_PX * nb)
+        o = np.ascontiguousarray(np.broadcast_to(cam.C, d_out.shape))
+        hits, verts = paths.trace_paths(state, o, d_out, max_bounces,
+                                        streams.PathStreams(seed, c, len(d_out), streams.PRIMARY_EDGE_PATHS))
+        m = len(ss)
+        L_b = np.zeros((m, 3))
+        u_b = np.zeros((m, 2))
+        if len(verts[0].sample):
+            mp = MaterialPaths(state, verts, m)
+            L_b = mp.radiance()
+            u_b[verts[0].sample] = np.column_stack([mp.sx.d[0], mp.sy.d[0]])
+        miss = ~hits.hit
+        L_b[miss] = state.lights.background(d_out[miss])
+        if cam.turns and miss.any():
+            u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
+        w = scale * np.sum((u_e - u_b) * nb, axis=1)
+        return _splat(film, ss, L_b * w[:, None])
+    # work items of at most tile_samples edge samples on the thread pool, summed in order
+    for img in ordered_map(work, range(0, len(s), settings.tile_samples), settings.threads):
+        settings.check_cancel()
+        out += img
     state.timer.add("boundary_primary", t_start)
     return out
 
