@@ -48,6 +48,7 @@ from .film import Film
 from .interior import MaterialPaths
 from .parallel import ordered_map
 from .penumbra import LightSide, light_sides
+from .report import boundary_coverage
 
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
@@ -490,5 +491,6 @@ def boundary_term(job) -> np.ndarray:
     elif settings.max_bounces == 1 and len(light_sides(state.lights)):
         job.warnings.append("grad_boundary leaves out the shadows on bounce vertices (a light's shadow edge moving"
                             " on a surface seen only through the bounce; fd shows the gap)")
+    stats["coverage"] = boundary_coverage(state, settings)
     job.sections["boundary"] = stats
     return img

@@ -1467,7 +1467,7 @@ class LightSet:
         return [(f, k, l) for f in self.families if f.delta for k, l in enumerate(f.lights) if f.shadow[k]]
 
     def sized_lights(self) -> list:
-        """Names of the lights with a size (their penumbrae are not in the boundary term yet)."""
+        """Names of the lights with a size (their penumbrae: :mod:`core.penumbra`)."""
         return [n for f in self.families if not f.delta and f is not self.world and f is not self.mesh
                 for n in f.names]
 

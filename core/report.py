@@ -84,3 +84,38 @@ def what_moves(scene: Scene) -> dict:
 def pass_stats(img: np.ndarray) -> dict:
     return {"min": float(img.min()), "max": float(img.max()),
             "rms": float(np.sqrt(np.mean(np.square(img, dtype=np.float64))))}
+
+
+def boundary_coverage(state, settings) -> dict:
+    """What ``grad_boundary`` holds for this scene and settings, what it leaves out, and its
+    approximations (issue 12; the report's ``boundary.coverage``)."""
+    lights = state.lights
+    covered = ["primary silhouettes (camera vertex)"]
+    out, approx = [], []
+    named = [f.names[k] for f in lights.families if f is not lights.world for k in range(len(f)) if f.shadow[k]]
+    if named:
+        covered.append("shadow edges and penumbrae on camera-seen receivers of " + ", ".join(named))
+    if settings.max_bounces > 0:
+        covered.append("the visibility of the first bounce at camera hits")
+    if len(lights.world):
+        covered.append("the world light's shadows on camera-seen receivers (with the first bounce's visibility)")
+    if settings.max_bounces > 0 and named:
+        out.append("shadows on bounce vertices (a shadow edge or penumbra moving on a surface seen only"
+                   " through a bounce)")
+    if settings.max_bounces > 1:
+        out.append("the visibility of bounces after the first")
+    no_shadow = [f.names[k] for f in lights.families if f is not lights.world for k in range(len(f)) if not f.shadow[k]]
+    if no_shadow:
+        out.append(f"lights that cast no shadow ({', '.join(no_shadow)}): nothing to cover")
+    out += ["the moving curve where a clipping plane cuts a moving surface",
+            "the cone edge of a spot light of blend 0", "the shadow-edge shift of the terminator offset"]
+    sph = [f for f in lights.families if f.kind == "sphere"]
+    if sph and np.any(sph[0].soft):
+        approx.append("the penumbra of a soft-falloff point or spot light is cast from the disk facing the edge"
+                      " point rather than each receiver point: exact as radius/distance → 0 (measured 3 % of"
+                      " the gradient at radius/distance 0.15)")
+    if settings.max_bounces > 0 or len(lights.world):
+        approx.append("the first bounce's visibility is sampled by one edge point per camera hit with a"
+                      " length-based edge choice: unbiased, but noisy where many edges are silhouettes")
+    return {"covered": covered, "not_covered": out, "approximations": approx}
+

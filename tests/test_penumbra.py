@@ -72,3 +72,18 @@ def test_shrinking_area_light_tends_to_the_point_light_shadow_edge():
     ratio = np.sum(b_tiny * b_point) / np.sum(b_point * b_point)
     assert 0.97 < ratio < 1.0, ratio
     assert _rel(b_tiny, ratio * b_point) < 0.1 and rel_point < 0.05
+
+
+def test_report_says_what_the_boundary_term_covers_and_what_not():
+    sc = square_scene("occluder", width=8, height=8)
+    r = compute(sc.scene(), estimators=("TOTAL",), spp=1)
+    cov = r.report["boundary"]["coverage"]
+    assert any("penumbrae" in c and "Light" in c for c in cov["covered"])
+    assert not any("penumbrae are not" in w or "lights with a size" in w for w in r.warnings)
+    assert r.report["boundary"]["shadow_Light"]["penumbra_width_px"] > 1
+    r = compute(sc.scene(), estimators=("TOTAL",), spp=1, max_bounces=2)
+    cov = r.report["boundary"]["coverage"]
+    assert "the visibility of the first bounce at camera hits" in cov["covered"]
+    assert "the visibility of bounces after the first" in cov["not_covered"]
+    assert any("shadows on bounce vertices" in c for c in cov["not_covered"])
+    assert any("between bounces" in w for w in r.warnings)
