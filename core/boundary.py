@@ -29,8 +29,10 @@ the clipping planes with nothing the camera sees in front.
 Issue 12 extends the shadow edges to every light with a size (strategy Y, :mod:`core.penumbra`:
 the same code with the light point sampled; point and sun lights are its δ limit) and adds the
 visibility of the first bounce at camera hits (strategy X, :mod:`core.secondary`, a pass of the
-image driver: ``grad_boundary_bounce``), which also holds the world light's shadows.  Not
-covered: shadows on bounce vertices and the visibility of bounces after the first, the moving
+image driver: ``grad_boundary_bounce``), which also holds the world light's shadows, and the
+shadow edges on the first bounce vertex (:func:`_through_bounce`: a shadow-edge sample
+connected to a camera-seen point).  Not covered: shadows on later bounce vertices and the
+visibility of bounces after the first, the moving
 curve where a clipping plane cuts a moving surface, the cone edge of a spot of blend 0, and the
 shadow-edge shift of the terminator offset; the report says so.  The estimates are integrals over edges: they are splatted with the tent
 weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples over length ``Λ``.
@@ -43,6 +45,7 @@ import numpy as np
 
 from . import paths, secondary, streams
 from .dual import Dual, cross, dot, normalize, param
+from .vec import dot as vec_dot
 from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
@@ -274,6 +277,9 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
 
 #: pilot points per edge (evenly spaced: no random numbers for delta lights)
 PILOT = 8
+#: shadow-edge samples per spp of an edge whose shadow is seen only through a bounce (each
+#: sample is connected to one camera-seen point: noisier than a direct sample)
+BOUNCE_SHADOW_SPP = 16
 
 
 def _shadow_of_light(state, side: LightSide, settings, li, stats):
@@ -330,8 +336,28 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     if len(seen):
         prob = 0.1 * lw[seen] / lw[seen].sum() + 0.9 * img_len[seen] / img_len[seen].sum()
         parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum() * width_px))), 1))
+    bounce = settings.max_bounces >= 1
     if len(unseen):
-        parts.append((unseen, lw[unseen] / lw[unseen].sum(), len(unseen), 2))
+        prob = lw[unseen] / lw[unseen].sum()
+        n_unseen = len(unseen)
+        if bounce:
+            # seen through a bounce, a shadow out of view still counts: a second pilot (random
+            # light points, bounce connections) measures each edge's |contribution| there, and
+            # the edges it saw get spp samples each, by a mixture of it (90 %) and length (10 %)
+            mb = 4 * PILOT
+            kb = np.repeat(unseen, mb)
+            fb = (np.tile(np.arange(mb), len(unseen)) + 0.5) / mb
+            rb = streams.rng(seed, streams.SHADOW_LIGHT, li, 3)
+            res = _shadow_samples(state, side, edges, kb, fb, rb.random((len(kb), side.width)) if side.width else None,
+                                  rb.random((len(kb), 2)))
+            mass = np.zeros(len(edges))
+            if res is not None:
+                np.add.at(mass, kb[res["used"]], np.abs(res["value"]).sum(axis=1))
+            mass = mass[unseen]
+            if mass.sum() > 0:
+                prob = 0.1 * prob + 0.9 * mass / mass.sum()
+                n_unseen += BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(mass))
+        parts.append((unseen, prob, n_unseen, 2))
     n_all = 0
     used = [0]
     film = Film(cam.width, cam.height, 1)
@@ -339,12 +365,14 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         rng = streams.rng(seed, streams.SHADOW_EDGE, li, part)
         j, frac = _stratified_on_lengths(prob, n, rng)
         u = streams.rng(seed, streams.SHADOW_LIGHT, li, part).random((n, side.width)) if side.width else None
+        ub = streams.rng(seed, streams.SHADOW_LIGHT, li, part + 10).random((n, 2)) if bounce else None
         k = sub[j]
         n_all += n
 
-        def work(c, k=k, j=j, frac=frac, u=u, prob=prob, n=n):
+        def work(c, k=k, j=j, frac=frac, u=u, ub=ub, prob=prob, n=n):
             sl = slice(c, c + settings.tile_samples)
-            res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl])
+            res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
+                                  None if ub is None else ub[sl])
             if res is None:
                 return None
             ju = j[sl][res["used"]]
@@ -362,11 +390,13 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     return out
 
 
-def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
+def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):
     """Shadow-edge integrand at points ``frac`` along edges ``k``, each cast from its own light
     point (:meth:`core.penumbra.LightSide.points`, from uniforms ``u``): image positions, the
     ``h``-free integrand ``|dπ/dA| L_lit ⟨V_rel, n_S⟩ |∂x/∂l| / pdf`` (per unit edge length),
-    the shadow curve's image length per unit edge length, and which samples were usable."""
+    the shadow curve's image length per unit edge length, and which samples were usable.  With
+    ``ub`` (uniforms (S,2) of a cosine direction at the receiver) the receivers are also seen
+    through one bounce (:func:`_through_bounce`; the bounce rows follow the camera rows)."""
     cam, geom, tracer = state.camera, state.geom, state.tracer
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     e_pt = A[k] + frac[:, None] * (B[k] - A[k])
@@ -393,15 +423,17 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
     lit &= src.ok & side.silhouette(geom, edges, k, src)
     # the receiver: continue the ray past the edge
     h = _first_hit_past(tracer, e_pt, dirs, f0, f1, outside=off)
-    ok = lit & h.hit
-    x = e_pt + np.where(ok, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
+    rec = lit & h.hit
+    x = e_pt + np.where(rec, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
     s, depth = cam.project(x)
-    ok &= (depth > 0) & (s[:, 0] > -1) & (s[:, 0] < cam.width + 1) & (s[:, 1] > -1) & (s[:, 1] < cam.height + 1)
+    ok = rec & (depth > 0) & _in_image(cam, s)
     j = np.flatnonzero(ok)
     ok[j] = _seen_from_camera(state, x[j], h.prim[j], np.full(len(j), -1))
-    i = np.flatnonzero(ok)
+    # with a bounce traced, every receiver counts: seen by the camera or through a bounce
+    i = np.flatnonzero(ok | rec) if ub is not None else np.flatnonzero(ok)
     if not len(i):
         return None
+    seen = ok[i]
     s_used = s[i]
     k, e_pt, x, prim = k[i], e_pt[i], x[i], h.prim[i]
     ea, eb, eq = edges.a[k], edges.b[k], edges.q[k]
@@ -449,13 +481,76 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None):
     ng = ng * flip
     ns = geom.shading_normal(prim, bary) * flip
     wi, Li = side.incident(src, i, x)                        # x is lit
-    wo = (cam.C - x) / np.linalg.norm(cam.C - x, axis=1, keepdims=True)
-    clo = state.shading.closures(prim, Dual(ns), Dual(ng), Dual(wo), labels=Dual(bary))
-    L_lit = (clo.eval_cos(wi) * Li).v
-    dpi = cam.dpi_dA(x, ng)
-    w = dpi * np.sum(V_rel * nS, axis=1) * dl * (np.abs(side_q) > 0)
-    ds_dl = np.linalg.norm(cam.image_velocity(x, tau), axis=1)
-    return {"s": s_used, "value": L_lit * w[:, None], "used": i, "ds_dl": ds_dl}
+    rate = np.sum(V_rel * nS, axis=1) * dl * (np.abs(side_q) > 0)
+    c = np.flatnonzero(seen)
+    wo = (cam.C - x[c]) / np.linalg.norm(cam.C - x[c], axis=1, keepdims=True)
+    clo = state.shading.closures(prim[c], Dual(ns[c]), Dual(ng[c]), Dual(wo), labels=Dual(bary[c]))
+    L_lit = (clo.eval_cos(wi[c]) * Li[c]).v
+    dpi = cam.dpi_dA(x[c], ng[c])
+    ds_dl = np.linalg.norm(cam.image_velocity(x[c], tau[c]), axis=1)
+    out = {"s": s_used[c], "value": L_lit * (dpi * rate[c])[:, None], "used": i[c], "ds_dl": ds_dl}
+    if ub is not None:
+        b = _through_bounce(state, x, prim, bary, -dirs[i] if point else -z0, wi, Li, rate, ub[i])
+        if b is not None:
+            out["s"] = np.concatenate([out["s"], b[0]])
+            out["value"] = np.concatenate([out["value"], b[1]])
+            out["used"] = np.concatenate([out["used"], i[b[2]]])
+    return out
+
+
+def _in_image(cam, s):
+    return (s[:, 0] > -1) & (s[:, 0] < cam.width + 1) & (s[:, 1] > -1) & (s[:, 1] < cam.height + 1)
+
+
+def _through_bounce(state, x2, prim2, bary2, to_light, wi, Li, rate, u):
+    """The shadow edge at receivers ``x2`` as seen through one bounce from a camera-seen point
+    ``x1`` (shadows on the first bounce vertex).  The receiver's boundary value ``B_2`` (its BSDF
+    towards ``x1`` instead of the camera) reaches pixel ``j`` as
+
+        ∫ dA_x1 h_j(π(x1)) |dπ/dA|(x1) f_1⟨n_s1, ω⟩ |cos_f2| / r² V(x1, x2) B_2(x2 → x1)
+          = ∫ ds h_j(s) f_1⟨n_s1, ω⟩ |cos_f2| / r² V B_2                (s = π(x1)),
+
+    estimated with one image point ``s`` uniform over the extended image (area ``A``) per
+    sample, its camera ray's hit ``x1`` connected to ``x2``: ``A f_1⟨n_s1, ω⟩ |cos_f2|/r² B_2``
+    splatted at ``s``.  Returns image positions, values and which of the rows were used (None
+    if none)."""
+    cam, geom, tracer = state.camera, state.geom, state.tracer
+    n2 = geom.face_normal[prim2]
+    n2 = n2 * np.where(vec_dot(n2, to_light) < 0, -1.0, 1.0)[:, None]       # the lit side
+    W, H = cam.width + 2, cam.height + 2
+    s1 = np.column_stack([u[:, 0] * W - 1.0, u[:, 1] * H - 1.0])
+    d = cam.ray_directions(s1)
+    o = np.ascontiguousarray(np.broadcast_to(cam.C, d.shape))
+    h = paths.camera_hits(state, o, d)
+    ok = h.hit
+    x1 = o + np.where(ok, h.t, 0.0)[:, None] * d
+    to = x1 - x2
+    r2 = vec_dot(to, to)
+    ok &= (vec_dot(n2, to) > 0) & (r2 > 0)
+    j = np.flatnonzero(ok)
+    o2 = tracer.spawn(x2[j], n2[j], prim2[j])
+    ok[j] = _seen_from(tracer, o2, x1[j], h.prim[j], np.full(len(j), -1), which="all")
+    r = np.flatnonzero(ok)
+    if not len(r):
+        return None
+    p1, X1 = h.prim[r], x1[r]
+    b1 = geom.barycentric(p1, X1)
+    ng1 = geom.face_normal[p1]
+    flip = np.where(vec_dot(ng1, d[r]) > 0, -1.0, 1.0)[:, None]
+    ng1 = ng1 * flip
+    ns1 = geom.shading_normal(p1, b1) * flip
+    w = -to[r] / np.sqrt(r2[r])[:, None]                                       # x1 → x2
+    clo1 = state.shading.closures(p1, Dual(ns1), Dual(ng1), Dual(-d[r]), labels=Dual(b1))
+    f1 = clo1.eval_cos(Dual(w)).v * (vec_dot(ng1, w) > 0)[:, None]
+    # x2's BSDF towards x1
+    ng2 = n2[r]
+    ns2 = geom.shading_normal(prim2[r], bary2[r])
+    ns2 = ns2 * np.where(vec_dot(ns2, ng2) < 0, -1.0, 1.0)[:, None]
+    clo2 = state.shading.closures(prim2[r], Dual(ns2), Dual(ng2), Dual(-w), labels=Dual(bary2[r]))
+    L2 = (clo2.eval_cos(wi[r]) * Li[r]).v
+    G = np.abs(vec_dot(ng2, w)) / r2[r]
+    val = (W * H) * f1 * L2 * (G * rate[r])[:, None]
+    return s1[r], np.where(np.isfinite(val), val, 0.0), r
 
 
 # ------------------------------------------------------------------ the estimator
@@ -485,12 +580,9 @@ def boundary_term(job) -> np.ndarray:
     if not secondary.needed(state, settings):
         job.left_out.append("bounce boundary: max_bounces = 0 and no world light")
     if settings.max_bounces > 1:
-        job.warnings.append("grad_boundary covers the visibility of the first bounce only: visibility changes"
-                            " between bounces after it (shadows on bounce vertices, later bounces) are not in it"
-                            " (fd shows the gap)")
-    elif settings.max_bounces == 1 and len(light_sides(state.lights)):
-        job.warnings.append("grad_boundary leaves out the shadows on bounce vertices (a light's shadow edge moving"
-                            " on a surface seen only through the bounce; fd shows the gap)")
+        job.warnings.append("grad_boundary covers the first bounce only (its visibility and the shadows on its"
+                            " vertex): visibility changes between bounces after it (shadows on later bounce"
+                            " vertices, the visibility of later bounces) are not in it (fd shows the gap)")
     stats["coverage"] = boundary_coverage(state, settings)
     job.sections["boundary"] = stats
     return img

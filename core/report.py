@@ -100,10 +100,9 @@ def boundary_coverage(state, settings) -> dict:
     if len(lights.world):
         covered.append("the world light's shadows on camera-seen receivers (with the first bounce's visibility)")
     if settings.max_bounces > 0 and named:
-        out.append("shadows on bounce vertices (a shadow edge or penumbra moving on a surface seen only"
-                   " through a bounce)")
+        covered.append("shadow edges and penumbrae on the first bounce vertex (seen through one bounce)")
     if settings.max_bounces > 1:
-        out.append("the visibility of bounces after the first")
+        out.append("the visibility of bounces after the first, and shadows on later bounce vertices")
     no_shadow = [f.names[k] for f in lights.families if f is not lights.world for k in range(len(f)) if not f.shadow[k]]
     if no_shadow:
         out.append(f"lights that cast no shadow ({', '.join(no_shadow)}): nothing to cover")
@@ -114,6 +113,9 @@ def boundary_coverage(state, settings) -> dict:
         approx.append("the penumbra of a soft-falloff point or spot light is cast from the disk facing the edge"
                       " point rather than each receiver point: exact as radius/distance → 0 (measured 3 % of"
                       " the gradient at radius/distance 0.15)")
+    if settings.max_bounces > 0 and named:
+        approx.append("a shadow edge on a bounce vertex is connected to one camera-seen point per sample"
+                      " (uniform over the image): unbiased, noisier than a shadow seen directly")
     if settings.max_bounces > 0 or len(lights.world):
         approx.append("the first bounce's visibility is sampled by one edge point per camera hit with a"
                       " length-based edge choice: unbiased, but noisy where many edges are silhouettes")

@@ -37,8 +37,9 @@ move (edges whose ends have a velocity: at a static edge ``ω̇_e − ω̇_b`` v
 behind or ``x`` moves, so they get a small share, never zero); a point uniform on it.  Rejected
 per sample: not a silhouette from ``x``, below ``x``'s surface, hidden from ``x``.  The value is
 multiplied by the path prefix's throughput (1 at the camera vertex) and splatted with
-``h_j(s)`` like the radiance.  Not covered: the secondary boundaries at vertices after the
-first bounce (shadows on bounce vertices, visibility of later bounces); the report says so.
+``h_j(s)`` like the radiance.  The shadows on the first bounce vertex are the penumbra term's
+(:func:`core.boundary._through_bounce`).  Not covered: the secondary boundaries at vertices
+after the first bounce (shadows there, the visibility of later bounces); the report says so.
 """
 from __future__ import annotations
 

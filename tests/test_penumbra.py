@@ -84,6 +84,6 @@ def test_report_says_what_the_boundary_term_covers_and_what_not():
     r = compute(sc.scene(), estimators=("TOTAL",), spp=1, max_bounces=2)
     cov = r.report["boundary"]["coverage"]
     assert "the visibility of the first bounce at camera hits" in cov["covered"]
-    assert "the visibility of bounces after the first" in cov["not_covered"]
-    assert any("shadows on bounce vertices" in c for c in cov["not_covered"])
+    assert any("the visibility of bounces after the first" in c for c in cov["not_covered"])
+    assert any("first bounce vertex" in c for c in cov["covered"])
     assert any("between bounces" in w for w in r.warnings)
