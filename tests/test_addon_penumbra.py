@@ -2,7 +2,8 @@
 the real bpy module (issue 12): every light type with a size (area, soft point, sphere, spot
 with a radius, sun with an angle, an emitting panel) with a moving occluder, lights whose size
 is animated (area size, point radius, sun angle), a moving emissive panel, and a one-bounce
-scene where a blocker is seen only through the bounce.
+scene where a blocker is seen only through the bounce (its shadow out of view, or on the wall the
+floor sees: a shadow on the bounce vertex).
 
 The occluder is hidden from the camera (Ray Visibility > Camera off) so that only its shadow
 (or, in the bounce scene, its silhouette seen from the floor) moves: ``grad_interior`` alone
@@ -11,7 +12,7 @@ Cycles renders at 4× the resolution and is filtered with the core's tent
 (``blender_util.render_cycles_tent``), both ends with the same seed; compared as the relative L2
 difference of 8×8-block sums (channel mean): ``grad_total`` within 10 % (20 % for the bounce),
 ``grad_interior`` at least 3× worse.  Measured (this file's print-out): 1–7 % for the direct
-cases, 10 % for the bounce; the interior alone 68–100 %.  The images are small (32×24) to keep
+cases, 8–12 % for the bounce cases; the interior alone 68–100 %.  The images are small (32×24) to keep
 the suite short.
 """
 import math
@@ -113,10 +114,11 @@ def _emissive_panel():
     return panel, "location", 0, 0.6, 0.05
 
 
-def _bounce_blocker():
+def _bounce_blocker(light_at=(0.0, 0.2, 2.5)):
     """p = the location x of a blocker (hidden from the camera) between a floor the camera sees
-    and a wall lit by a point light: it is seen only through the bounce, and its own shadow
-    falls out of view."""
+    and a wall lit by a point light: it is seen only through the bounce; its own shadow falls
+    out of view (on the floor behind it, or, with the light low in front, on the wall: a shadow
+    on the bounce vertex)."""
     bu.reset_scene(RES)
     bu.add_plane("Floor", 6.0, bu.diffuse_material("floor", (0.5, 0.5, 0.5)))
     wall = bu.add_plane("Wall", 6.0, bu.diffuse_material("wall", (0.9, 0.8, 0.7)), (0.0, 1.5, 3.0))
@@ -124,7 +126,7 @@ def _bounce_blocker():
     cube = bu.add_cube("Blocker", 0.5, bu.diffuse_material("blocker", (0.0, 0.0, 0.0)), (0.1, 1.0, 0.5))
     cube.visible_camera = False
     bu.add_camera((0.0, -2.0, 2.2), (0.0, -0.6, 0.0), lens=45.0)
-    light("POINT", (0.0, 0.2, 2.5), energy=600.0, shadow_soft_size=0.0)
+    light("POINT", light_at, energy=600.0, shadow_soft_size=0.0)
     return cube, "location", 0, 0.1, 0.05
 
 
@@ -136,16 +138,17 @@ CASES = {"area_occluder": _area_occluder,
                                 shadow_soft_size=0.4),
          "sun_angle": _sized("SUN", "angle", math.radians(2.0), rotation=(math.radians(15), math.radians(10), 0.0),
                              energy=3.0, angle=math.radians(15)),
-         "emissive_panel": _emissive_panel, "bounce_blocker": _bounce_blocker}
+         "emissive_panel": _emissive_panel, "bounce_blocker": _bounce_blocker,
+         "bounce_wall_shadow": lambda: _bounce_blocker((0.0, -0.5, 1.0))}
 #: one diffuse bounce: Cycles' indirect light is noisy, so more samples on both sides and the
 #: issue's 20 % tolerance
-BOUNCES = {"bounce_blocker": 1}
+BOUNCES = {"bounce_blocker": 1, "bounce_wall_shadow": 1}
 #: (ours, Cycles) samples per pixel: half for the cases whose error was below 4 % at the full
 #: count (suite time), the full count where the two estimates' noise is larger
-SPP = {"bounce_blocker": (512, 2048), **{c: (128, 512) for c in ("area_occluder", "point_soft_occluder",
+SPP = {"bounce_blocker": (256, 1024), "bounce_wall_shadow": (256, 1024), **{c: (128, 512) for c in ("area_occluder", "point_soft_occluder",
                                                                   "spot_occluder", "sun_angle_occluder",
                                                                   "area_size", "emissive_panel")}}
-TOLS = {"bounce_blocker": 0.20}
+TOLS = {"bounce_blocker": 0.20, "bounce_wall_shadow": 0.20}
 
 
 @pytest.mark.parametrize("case", list(CASES))
