@@ -48,6 +48,7 @@ import numpy as np
 from . import paths, streams, vec
 from .dual import Dual
 from .edges import Edges
+from .tracer import Hits
 
 #: how much likelier an edge that moves is than one that does not (edge choice)
 MOVING_WEIGHT = 20.0
@@ -135,32 +136,44 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     target = e[i] - (OUTSIDE_REL * r_e[i])[:, None] * m
     d = target - o
     d /= vec.norm(d)[:, None]
-    rand = streams.PathStreams(settings.seed, first, len(i), stream_base=streams.BOUNCE_EDGE_PATHS)
     hits = state.tracer.intersect(o, d)
     # something between x and the edge hides the ray behind it too: then nothing is seen past it
     front = hits.hit & (hits.t < r_e[i] * (1 - 1e-6) - tracer.face_offset[np.maximum(hits.prim, 0)])
-    hits, verts = paths.trace_paths(state, o, d, settings.max_bounces - 1, rand, hits=hits) \
-        if settings.max_bounces >= 1 else (hits, [])
+    # the paths behind: path g of the work item is its image sample g (its random numbers do not
+    # depend on which samples found an edge, nor on the work split)
+    rows = v0.sample[i]
     L = np.zeros((len(i), 3))
-    if verts and len(verts[0].sample):
-        L = paths.path_radiance(state, verts, len(i))
-        z = verts[0]
-        emitted = state.shading.emitted(z.sp.prim, None).v
-        mesh = state.lights.mesh
-        if mesh is not None and len(mesh):
-            nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
-            L[z.sample] -= emitted * nee[:, None]
+    zi = np.zeros(0, np.int64)
+    z = None
+    if settings.max_bounces >= 1:
+        of = np.zeros((n, 3))
+        df = np.tile([0.0, 0.0, 1.0], (n, 1))
+        of[rows], df[rows] = o, d
+        hf = Hits(np.full(n, -1, np.int64), np.full(n, np.inf))
+        hf.prim[rows], hf.t[rows] = hits.prim, hits.t
+        rand = streams.PathStreams(settings.seed, first, n, stream_base=streams.BOUNCE_EDGE_PATHS)
+        _, verts = paths.trace_paths(state, of, df, settings.max_bounces - 1, rand, hits=hf)
+        if verts and len(verts[0].sample):
+            L = paths.path_radiance(state, verts, n)[rows]
+            z = verts[0]
+            pos = np.full(n, -1, np.int64)
+            pos[rows] = np.arange(len(i))
+            zi = pos[z.sample]
+            emitted = state.shading.emitted(z.sp.prim, None).v
+            mesh = state.lights.mesh
+            if mesh is not None and len(mesh):
+                nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
+                L[zi] -= emitted * nee[:, None]
     miss = ~hits.hit
     L[miss] = state.lights.background(d[miss])
     L[front] = 0.0
     # velocities: the edge point, x (material), what is behind (material; a direction: fixed)
     Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
     rate = vec.dot(m, Ve[i] - Vx) / r_e[i]
-    if verts and len(verts[0].sample):
-        z = verts[0]
+    if z is not None:
         Vz = np.einsum("mk,mkd->md", z.sp.bary, geom.velocity[geom.triangles[z.sp.prim]])
-        r_z = vec.norm(z.sp.x - x[i][z.sample])
-        rate[z.sample] -= vec.dot(m[z.sample], Vz - Vx[z.sample]) / r_z
+        r_z = vec.norm(z.sp.x - x[i][zi])
+        rate[zi] -= vec.dot(m[zi], Vz - Vx[zi]) / r_z
     # F = f_r cos⁺ L along the ray; dl_ω/dl_e; 1/pdf per unit edge length
     clo = state.shading.closures(sp.prim[i], Dual(sp.ns[i]), Dual(ng[i]), Dual(-v0.d_in[i]), labels=Dual(sp.bary[i]))
     F = clo.eval_cos(Dual(d)).v * L

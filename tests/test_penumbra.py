@@ -87,3 +87,25 @@ def test_report_says_what_the_boundary_term_covers_and_what_not():
     assert any("the visibility of bounces after the first" in c for c in cov["not_covered"])
     assert any("first bounce vertex" in c for c in cov["covered"])
     assert any("between bounces" in w for w in r.warnings)
+
+
+def test_boundary_image_does_not_depend_on_threads_or_work_items():
+    """Penumbrae (direct and on the bounce vertex), the bounce visibility and the silhouettes
+    run in work items on the thread pool: the image is the same however the work is cut."""
+    sc = square_scene("occluder", width=16, height=16)
+    imgs = [compute(sc.scene(), estimators=("BOUNDARY",), spp=8, seed=4, max_bounces=1, threads=t,
+                    tile_samples=ts).passes["grad_boundary"] for t, ts in ((1, 1 << 16), (2, 500), (1, 777))]
+    assert np.abs(imgs[0]).max() > 0
+    for img in imgs[1:]:
+        np.testing.assert_allclose(img, imgs[0], rtol=0, atol=1e-5 * np.abs(imgs[0]).max())
+
+
+def test_bounce_boundary_does_not_depend_on_threads_or_work_items():
+    import os
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "bench"))
+    from bench_boundary import bounce_scene          # the bench's one-bounce blocker scene
+    imgs = [compute(bounce_scene(0.0, 16, 12), estimators=("BOUNDARY",), spp=4, seed=4, max_bounces=1, threads=t,
+                    tile_samples=ts).passes["grad_boundary"] for t, ts in ((1, 1 << 16), (2, 300))]
+    assert np.abs(imgs[0]).max() > 0
+    np.testing.assert_allclose(imgs[1], imgs[0], rtol=0, atol=1e-5 * np.abs(imgs[0]).max())
