@@ -280,6 +280,8 @@ PILOT = 8
 #: shadow-edge samples per spp of an edge whose shadow is seen only through a bounce (each
 #: sample is connected to one camera-seen point: noisier than a direct sample)
 BOUNCE_SHADOW_SPP = 16
+#: the bounce pilot's points over all edges at most (4 × PILOT per edge below that)
+BOUNCE_PILOT_MAX = 1 << 16
 
 
 def _shadow_of_light(state, side: LightSide, settings, li, stats):
@@ -344,7 +346,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
             # seen through a bounce, a shadow out of view still counts: a second pilot (random
             # light points, bounce connections) measures each edge's |contribution| there, and
             # the edges it saw get spp samples each, by a mixture of it (90 %) and length (10 %)
-            mb = 4 * PILOT
+            mb = int(np.clip(BOUNCE_PILOT_MAX // len(unseen), 1, 4 * PILOT))
             kb = np.repeat(unseen, mb)
             fb = (np.tile(np.arange(mb), len(unseen)) + 0.5) / mb
             rb = streams.rng(seed, streams.SHADOW_LIGHT, li, 3)
@@ -356,7 +358,9 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
             mass = mass[unseen]
             if mass.sum() > 0:
                 prob = 0.1 * prob + 0.9 * mass / mass.sum()
-                n_unseen += BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(mass))
+                # bounded by the image's own sample count (spp per px² of the extended image)
+                n_unseen += min(BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(mass)),
+                                max(1, spp) * (cam.width + 2) * (cam.height + 2))
         parts.append((unseen, prob, n_unseen, 2))
     n_all = 0
     used = [0]
