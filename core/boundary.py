@@ -44,7 +44,7 @@ import time
 import numpy as np
 
 from . import paths, secondary, streams
-from .dual import Dual, cross, dot, normalize, param
+from .dual import Dual, cross, dot, normalize
 from .vec import dot as vec_dot
 from .edges import silhouettes
 from .film import Film
@@ -562,7 +562,7 @@ def boundary_term(job) -> np.ndarray:
     """``grad_boundary``: primary silhouettes + shadow edges and penumbrae + the first bounce's
     visibility (its pass, made by the image driver), each only when something can move relative
     to something (DESIGN §8); says in the report what it does not cover."""
-    state, scene, settings, moves = job.state, job.scene, job.settings, job.moves
+    state, settings, moves = job.state, job.settings, job.moves
     H, W = state.camera.height, state.camera.width
     img = np.zeros((H, W, 3))
     stats = {}

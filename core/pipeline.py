@@ -117,8 +117,9 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     left_out = []
     if settings.max_bounces > 0 and {"PATHWARP", "INTERIOR", "TOTAL", "WARP"} & set(names):
         warnings.append("with max_bounces > 0, visibility changes between bounces are in grad_boundary for the first"
-                        " bounce only (its indirect visibility); shadows on bounce vertices and the visibility of"
-                        " later bounces are in no estimator but fd")
+                        " bounce only (its visibility and the shadows on its vertex)"
+                        + ("; the visibility of later bounces and the shadows on their vertices are in no estimator"
+                           " but fd" if settings.max_bounces > 1 else ""))
     warnings += light_warnings(scene, names)
     if "FD" not in names:
         left_out.append("fd renders: FD not asked")

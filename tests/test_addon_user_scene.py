@@ -143,7 +143,10 @@ def test_a_users_scene_runs_every_estimator_and_matches_cycles(tmp_path):
     # the seed's estimator is the interior term, to rounding (DESIGN §5)
     np.testing.assert_allclose(imgs["grad_pathwarp"], imgs["grad_interior"], rtol=1e-6,
                                atol=1e-9 * np.abs(imgs["grad_interior"]).max())
-    # honest about what no estimator but fd covers here: the penumbrae of the area and sphere lights
+    # honest about what the boundary term covers here (issue 12: the penumbrae of the area and
+    # sphere lights, the first bounce's visibility, the world's shadows) and says so, not as a gap
     warnings = " ".join(report["warnings"])
     print("[user scene] warnings:", report["warnings"])
-    assert "penumbra" in warnings, report["warnings"]
+    assert "penumbrae are not" not in warnings, report["warnings"]
+    cov = report["boundary"]["coverage"]
+    assert any("penumbrae" in c for c in cov["covered"]) and cov["not_covered"], cov

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from core.pipeline import compute
-from core.scene import AreaLight, PointLight
+from core.scene import AreaLight
 from core.softshadow import square_scene
 from core.analytic import ANALYTIC_SCENES
 
