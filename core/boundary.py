@@ -245,7 +245,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         if len(verts[0].sample):
             mp = MaterialPaths(state, verts, m)
             L_b = mp.radiance()
-            u_b[verts[0].sample] = np.column_stack([mp.sx.d[0], mp.sy.d[0]])
+            u_b[verts[0].sample] = np.column_stack([mp.sx.tangent(0), mp.sy.tangent(0)])
         miss = ~hits.hit
         L_b[miss] = state.lights.background(d_out[miss])
         if cam.turns and miss.any():
@@ -460,7 +460,7 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):
         xd = e_d + ray * mu.col()
     bary = geom.barycentric(prim, x)
     VR = np.einsum("mk,mkd->md", bary, geom.velocity[tri])
-    V_rel = xd.d[0] - VR
+    V_rel = xd.tangent(0) - VR
     # the shadow curve on the receiver plane: tangent per unit edge length, normal into shadow
     n0, ray0 = nR.v, ray.v
     de = (geom.vertices[eb] - geom.vertices[ea])

@@ -198,7 +198,7 @@ class LightSide:
             local = np.column_stack([u[:, 0], 2 * np.pi * u[:, 1]])
             w = one * 2 * np.pi * (1 - fam.cos_h[self.k])
             s = fam.vertex(light, local, Dual(e), PK).y
-            return Source(-s.v, -s.d[0], w, ok, local)
+            return Source(-s.v, -s.tangent(0), w, ok, local)
         elif isinstance(fam, MeshLights):
             j = np.minimum(np.searchsorted(fam.cdf, u[:, 0], side="right"), len(fam.cdf) - 1)
             prim = fam.prims[j]
@@ -209,7 +209,7 @@ class LightSide:
             y = fam.vertex(np.zeros(S, np.int64), local, Dual(e), PK).y
         else:
             raise TypeError(f"no light side for the light family {fam.kind!r}")
-        return Source(y.v, y.d[0], w, ok, local, prim)
+        return Source(y.v, y.tangent(0), w, ok, local, prim)
 
     def incident(self, src: Source, i: np.ndarray, x: np.ndarray):
         """``(ω_i, L̂_i)`` (values, as duals) at the receiver points ``x`` of samples ``i``:

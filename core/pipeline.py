@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as est
-from . import samples
+from . import samples, secondary
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
@@ -127,6 +127,9 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     moves = what_moves(scene)
     moves_anything = any(bool(v) for v in moves.values())
     image = [p for e in plan for p in e.image_passes]
+    if "grad_boundary_bounce" in image and not secondary.needed_for(scene, settings):
+        # no bounce and no world: the bounce boundary has nothing to do (DESIGN §8)
+        image = [p for p in image if p != "grad_boundary_bounce"]
     if any(e.motion for e in plan):
         image += list(MOTION_PASSES) + list(bounce_passes(settings.max_bounces))
     if not any(e.motion for e in plan):

@@ -62,6 +62,12 @@ def needed(state, settings) -> bool:
     return settings.max_bounces > 0 or len(state.lights.world) > 0
 
 
+def needed_for(scene, settings) -> bool:
+    """:func:`needed` from the scene itself (before its state is built: the pass planner)."""
+    from .lights import WorldLight
+    return settings.max_bounces > 0 or len(WorldLight(scene)) > 0
+
+
 class BounceEdges:
     """The candidate edges of the bounce boundary and their sampling distribution (built once
     per scene state)."""
