@@ -160,7 +160,7 @@ def test_soft_shadow_gradient_matches_cycles_finite_difference(case, tmp_path):
     kw = {"array_index": index} if index is not None else {}
     res, err = bu.run_operator(parameter="PROPERTY", target=ob, data_path=prefix + path, p0=float(v0), **kw,
                                spp=SPP.get(case, (OUR_SPP,))[0], estimators={"TOTAL", "INTERIOR"}, output_dir="",
-                               max_bounces=BOUNCES.get(case, 0))
+                               max_bounces=BOUNCES.get(case, 0), sample_split="SPP")
     assert res == {"FINISHED"}, err
     from path_warp_gradient.blender import images
     total, interior = images.get_image("grad_total"), images.get_image("grad_interior")
