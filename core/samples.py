@@ -146,7 +146,12 @@ def _auto_total(state, settings, image_passes, moves, counts, free, section):
     parts = {}
     if "image" in free:
         wanted = tuple(image_passes) or ("radiance",)
-        parts["image"] = lambda st: render_passes(state, st, wanted)["grad_interior"]
+        # the image samples carry the interior term and, with a bounce, the first bounce's
+        # visibility (grad_boundary_bounce): the variance of their sum is what the split trades
+        def image_part(st):
+            imgs = render_passes(state, st, wanted)
+            return sum(imgs[k] for k in ("grad_interior", "grad_boundary_bounce") if k in imgs)
+        parts["image"] = image_part
     if "primary" in free and (moves["meshes"] or moves["camera"]):
         parts["primary"] = lambda st: boundary.primary_boundary(state, st, {})
     if "shadow" in free:             # zero (so one sample) where no shadow edge moves

@@ -149,6 +149,9 @@ SPP = {"bounce_blocker": (256, 1024), "bounce_wall_shadow": (256, 1024), **{c: (
                                                                   "spot_occluder", "sun_angle_occluder",
                                                                   "area_size", "emissive_panel")}}
 TOLS = {"bounce_blocker": 0.20, "bounce_wall_shadow": 0.20}
+#: the bounce cases under the add-on's default AUTO split: its pilot counts the first bounce's
+#: visibility with the image samples that carry it
+SPLIT = {"bounce_blocker": "AUTO"}
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -160,7 +163,7 @@ def test_soft_shadow_gradient_matches_cycles_finite_difference(case, tmp_path):
     kw = {"array_index": index} if index is not None else {}
     res, err = bu.run_operator(parameter="PROPERTY", target=ob, data_path=prefix + path, p0=float(v0), **kw,
                                spp=SPP.get(case, (OUR_SPP,))[0], estimators={"TOTAL", "INTERIOR"}, output_dir="",
-                               max_bounces=BOUNCES.get(case, 0), sample_split="SPP")
+                               max_bounces=BOUNCES.get(case, 0), sample_split=SPLIT.get(case, "SPP"))
     assert res == {"FINISHED"}, err
     from path_warp_gradient.blender import images
     total, interior = images.get_image("grad_total"), images.get_image("grad_interior")
