@@ -1,7 +1,7 @@
 """The embedded default scene, built in code, and one gradient computation (issue 3 §7).
 
 A red cube keyframed across a grey floor (frames 1 → 21), a point light of radius 0 and a camera;
-black world.  Runs ``bpy.ops.pathwarp.compute_gradient()`` with every estimator (FD, PATHWARP,
+black world.  Runs ``bpy.ops.pathwarp.compute_gradient()`` with every estimator (FD, PATHWARP, WARP,
 INTERIOR, BOUNDARY, TOTAL) at p0 = frame 10 and writes ``<out>/<pass>.exr`` for every pass, PNG
 previews and ``report.json``.
 
@@ -100,7 +100,7 @@ def main(argv=None):
     s.p0 = 10.0
     s.fd_step = 0.5
     s.spp = args.spp
-    s.estimators = {"FD", "INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL"}
+    s.estimators = {"FD", "INTERIOR", "PATHWARP", "BOUNDARY", "TOTAL", "WARP"}
     s.output_dir = os.path.abspath(args.out)
     result = bpy.ops.pathwarp.compute_gradient()
     print(f"Path Warp Gradient: {result}, outputs in {s.output_dir}")

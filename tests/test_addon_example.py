@@ -18,10 +18,10 @@ def test_default_scene_example_writes_outputs(tmp_path):
                         "--out", str(out), "--spp", "4"], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    for f in ("radiance.exr", "grad_fd.exr", "radiance.png", "grad_fd.png", "report.json"):
+    for f in ("radiance.exr", "grad_fd.exr", "grad_warp.exr", "warp_field.exr", "radiance.png", "grad_fd.png", "report.json"):
         assert (out / f).exists(), f
     rep = json.loads((out / "report.json").read_text())
-    assert rep["settings"]["estimators"] == ["FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL"]
+    assert rep["settings"]["estimators"] == ["FD", "PATHWARP", "INTERIOR", "BOUNDARY", "TOTAL", "WARP"]
     assert rep["scene"]["moving_meshes"] == ["Cube"]
     assert rep["blender"]["seconds"]["export"] > 0
     from core import imageio
