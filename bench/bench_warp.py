@@ -38,30 +38,9 @@ from core import errorreport as er  # noqa: E402
 from core.analytic import ANALYTIC_SCENES  # noqa: E402
 from core.scene import FDStates  # noqa: E402
 from core.streams import REFERENCE_SEED_OFFSET  # noqa: E402
+from bench_error_time import default_scene  # noqa: E402  (the default scene with its fd states, cached)
 
 ESTIMATORS = ("FD", "PATHWARP", "TOTAL", "WARP")
-
-
-def default_scene(cache):
-    """The default scene with its fd states (as ``bench_error_time.default_scene``), cached as
-    .npz.  Saved by the add-on package's own scene file module: the exported objects are its
-    classes (``path_warp_gradient.core``), which the worktree's ``core`` does not recognise as
-    its own (a ``core.scenefile.save_scene`` of them writes the nested BSDFs as text)."""
-    from core.scenefile import load_scene
-    if os.path.exists(cache):
-        return load_scene(cache)
-    import bpy
-    sys.path.insert(0, os.path.join(REPO, "examples"))
-    from default_scene import build_default_scene
-    sc = build_default_scene()
-    from path_warp_gradient.core.scenefile import save_scene
-    from path_warp_gradient.operators import error_report
-    from bench_error_time import REFERENCE_STEP
-    s = sc.path_warp
-    s.parameter, s.p0, s.fd_step = "FRAME", 10.0, 0.5
-    s.estimators = {"FD"}
-    save_scene(cache, error_report.export_for_report(bpy.context, s, reference_step=REFERENCE_STEP))
-    return load_scene(cache)
 
 
 def cached_reference(scene, path, spp, threads):
