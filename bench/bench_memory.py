@@ -10,8 +10,8 @@ the scene and builds its state but renders nothing: its resident peak is printed
 ``tile_samples`` image samples, so the memory in flight is ``tile_samples × threads × bytes per
 sample`` however large the image or the spp; the images themselves (a few float32/float64
 planes per pass) grow with the pixel count only.  Printed per case: image samples, seconds,
-numpy's peak, the part the result images account for, the rest per sample in flight (tile ×
-threads), the resident peak, and the run's own cost estimate (``report["cost"]``) beside it.
+numpy's peak, the part the result images account for, the resident peak, and the run's own cost
+estimate (``report["cost"]``: work items in flight and the film's accumulators and images) beside it.
 """
 import argparse
 import importlib
@@ -90,17 +90,16 @@ def main():
     print(f"process peak before any sample (imports, scene, state): {base / 2**20:.0f} MiB; "
           f"tile_samples {tile:,}, {a.threads} thread(s)")
     print("| image | spp | estimators | image samples | seconds | numpy peak | of it: result images | "
-          "rest per sample in flight | process peak | the run's estimate |")
-    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+          "process peak | the run's estimate |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|")
     for (w, h), spp, est in cases:
         r = run(path, w, h, spp, est, a.threads, tile)       # no estimator: the radiance pass alone
-        in_flight = min(r["cost"]["image_samples"], tile) * a.threads
-        rest = (r["traced"] - r["pixels_bytes"]) / in_flight
         print(f"| {w}×{h} | {spp} | {', '.join(est) or 'radiance'} | {r['cost']['image_samples']:,} | "
               f"{r['seconds']:.1f} | {r['traced'] / 2**20:.0f} MiB | {r['pixels_bytes'] / 2**20:.0f} MiB | "
-              f"{rest:.0f} B | {r['peak'] / 2**20:.0f} MiB | "
+              f"{r['peak'] / 2**20:.0f} MiB | "
               f"{r['cost']['peak_bytes_estimate'] / 2**20:.0f} MiB, {r['cost']['estimated_seconds']:.0f} s |",
               flush=True)
+
 
 if __name__ == "__main__":
     main()

@@ -79,17 +79,24 @@ def check_estimators(names) -> tuple:
 
 
 def cost_estimate(scene: Scene, names, settings: Settings) -> dict:
-    """What a run will cost before it starts: image samples, work items, memory in flight and a
-    rough estimate of seconds (nominal rates; the report gives the measured ones)."""
+    """What a run will cost before it starts: image samples, work items, memory (the work items in
+    flight and the images) and a rough estimate of seconds (nominal rates; the report gives the
+    measured ones)."""
     cam = scene.camera
     samples = (int(cam.resolution_x) + 2) * (int(cam.resolution_y) + 2) * int(settings.image)
     plan = est.closure(names)
     weight = 1.0 + sum(e.cost for e in plan if e.image_passes) + sum(e.cost for e in plan if e.run)
     threads = settings.threads or 1
     in_flight = min(samples, settings.tile_samples) * min(threads, 64)
+    # what grows with the image: the film's float64 accumulators (three channels a pass and the
+    # filter weight, 2 px of margin) and the float32 result images, for every pass asked
+    passes = 1 + sum(len(e.image_passes) + len(e.extra_passes) for e in plan)
+    passes += len(MOTION_PASSES) if any(e.motion for e in plan) else 0
+    W, H = int(cam.resolution_x), int(cam.resolution_y)
+    image_bytes = (W + 4) * (H + 4) * (3 * passes + 1) * 8 + W * H * 3 * 4 * passes
     return {"image_samples": samples, "work_items": -(-samples // settings.tile_samples),
             "tile_samples": int(settings.tile_samples),
-            "peak_bytes_estimate": int(in_flight * BYTES_PER_SAMPLE),
+            "peak_bytes_estimate": int(in_flight * BYTES_PER_SAMPLE + image_bytes),
             "estimated_seconds": samples * SECONDS_PER_SAMPLE * weight * (1 + settings.max_bounces) / threads}
 
 

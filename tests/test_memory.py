@@ -31,11 +31,28 @@ def test_ordered_map_holds_a_window_of_results_in_order():
 def test_radiance_peak_does_not_grow_with_spp(threads):
     sc = scenes.lit_grid("static", 0.0, width=48, height=32)
     peaks = []
-    for spp in (4, 64):
+    for spp in (16, 256):          # both many work items: the window is full in each
         tracemalloc.start()
         try:
-            render_radiance(sc, spp=spp, threads=threads, tile_samples=4096)
+            render_radiance(sc, spp=spp, threads=threads, tile_samples=2048)
             peaks.append(tracemalloc.get_traced_memory()[1])
         finally:
             tracemalloc.stop()
     assert peaks[1] < 1.5 * peaks[0], [p / 2**20 for p in peaks]
+
+
+@pytest.mark.parametrize("size", [(48, 32), (320, 240)])
+def test_the_announced_memory_is_the_measured_one_within_a_factor_three(size):
+    """``report["cost"]["peak_bytes_estimate"]``: work items in flight + the film's accumulators
+    and images (what grows with the image), announced before the run."""
+    from core.pipeline import compute
+    sc = scenes.lit_grid("rotate", 0.0, width=size[0], height=size[1])
+    tracemalloc.start()
+    try:
+        res = compute(sc, estimators=("INTERIOR",), spp=4, threads=2, tile_samples=4096)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    est = res.report["cost"]["peak_bytes_estimate"]
+    print(f"\n[memory] {size}: measured {peak / 2**20:.1f} MiB, announced {est / 2**20:.1f} MiB")
+    assert 1 / 3 < peak / est < 3.0, (peak / 2**20, est / 2**20)
