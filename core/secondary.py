@@ -63,9 +63,21 @@ def needed(state, settings) -> bool:
 
 
 def needed_for(scene, settings) -> bool:
-    """:func:`needed` from the scene itself (before its state is built: the pass planner)."""
+    """:func:`needed` from the scene itself (before its state is built: the pass planner), and
+    only where some surface reflects light (DESIGN §8: black surfaces cast no visible shadow of
+    the world and send no bounce)."""
     from .lights import WorldLight
+    if not any(_reflects(m) for m in scene.materials):
+        return False
     return settings.max_bounces > 0 or len(WorldLight(scene)) > 0
+
+
+def _reflects(m) -> bool:
+    """A material reflects some light: a BSDF node of non-zero weight, or (without nodes) a
+    non-black diffuse colour (or one that changes with p)."""
+    if m.bsdfs:
+        return any(b.weight != 0 or b.d_weight != 0 for b in m.bsdfs)
+    return bool(np.any(m.albedo != 0) or np.any(m.d_albedo != 0))
 
 
 class BounceEdges:
