@@ -57,15 +57,16 @@ OUTSIDE_REL = 1e-5
 
 
 def needed(state, settings) -> bool:
-    """The bounce boundary has something to do: a bounce is traced, or the world lights the
-    camera hits (its shadows are this term)."""
+    """The bounce boundary has something to do: some surface reflects light, and a bounce is
+    traced or the world lights the camera hits (its shadows are this term)."""
+    if not any(_reflects(m) for m in state.scene.materials):
+        return False
     return settings.max_bounces > 0 or len(state.lights.world) > 0
 
 
 def needed_for(scene, settings) -> bool:
-    """:func:`needed` from the scene itself (before its state is built: the pass planner), and
-    only where some surface reflects light (DESIGN §8: black surfaces cast no visible shadow of
-    the world and send no bounce)."""
+    """:func:`needed` from the scene itself (before its state is built: the pass planner; DESIGN
+    §8: black surfaces cast no visible shadow of the world and send no bounce)."""
     from .lights import WorldLight
     if not any(_reflects(m) for m in scene.materials):
         return False
