@@ -302,6 +302,23 @@ def normalize(a) -> Dual:
     return Dual(u, d)
 
 
+def direction(w) -> tuple:
+    """``(w/|w|, 1/|w|²)`` over the last axis: the unit direction and inverse square distance of
+    a separation ``w``, with ``u̇ = (ẇ − ⟨ẇ,u⟩u)/r`` and ``(r⁻²)˙ = −2⟨ẇ,u⟩/r³`` (one projection
+    and one reciprocal instead of two general quotients: every light term and bounce has one)."""
+    w = lift(w)
+    inv_r = 1.0 / np.sqrt(np.einsum("...i,...i->...", w.v, w.v))
+    u = w.v * inv_r[..., None]
+    inv_r2 = inv_r * inv_r
+    if w.d is None:
+        return Dual(u), Dual(inv_r2)
+    wu = np.einsum("k...i,...i->k...", w.d, u)
+    du = w.d - wu[..., None] * u
+    du *= inv_r[..., None]
+    wu *= -2.0 * inv_r2 * inv_r
+    return Dual(u, du), Dual(inv_r2, wu)
+
+
 def absolute(a) -> Dual:
     a = lift(a)
     s = np.sign(a.v)

@@ -70,7 +70,7 @@ import numpy as np
 
 from . import terminator, vec
 from .divergence import face_divergence, tangential
-from .dual import Dual, absolute, cross, dot, lift, normalize, param, sqrt, where
+from .dual import Dual, absolute, cross, direction, dot, lift, normalize, param, sqrt, where
 from .scene import Scene, SpotLight
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -369,9 +369,8 @@ class PointLights:
 
     def incident(self, light: np.ndarray, x: Dual, pk=None):
         to = param(self.position[light], self.d_position[light], pk) - x
-        r2 = dot(to, to)
-        wi = to / sqrt(r2).col()
-        Li = param(self.intensity[light], self.d_intensity[light], pk) / r2.col()
+        wi, inv_r2 = direction(to)
+        Li = param(self.intensity[light], self.d_intensity[light], pk) * inv_r2.col()
         a = self.cone.att(light, -to, pk)
         return wi, (Li if a is None else Li * a.col())
 
@@ -627,8 +626,7 @@ class SphereLights:
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         w = lv.y - x
-        r2 = dot(w, w)
-        wi = w / sqrt(r2).col()
+        wi, inv_r2 = direction(w)
         cos_y = absolute(dot(lv.n, wi))
         rad = param(self.r[light], self.dr[light], pk)
         P = param(self.P[light], self.dP[light], pk)
@@ -639,7 +637,7 @@ class SphereLights:
         if a is not None:
             inside = ~self.soft[light] & (vec.norm(self.c[light] - x.v) <= self.r[light])
             Le = Le * where(inside, 1.0, a).col()
-        return wi, Le * (cos_y / r2).col()
+        return wi, Le * (cos_y * inv_r2).col()
 
 
 # ---------------------------------------------------------------------------------- area lights
@@ -858,8 +856,7 @@ class AreaLights:
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         w = lv.y - x
-        r2 = dot(w, w)
-        wi = w / sqrt(r2).col()
+        wi, inv_r2 = direction(w)
         cos_y = -dot(lv.n, wi)
         P = param(self.P[light], self.dP[light], pk)
         col = param(self.col[light], self.dcol[light], pk)
@@ -869,7 +866,7 @@ class AreaLights:
         if self.spreads[light].any():
             a = a * self._spread_att(light, cos_y, pk)
         Le = col * a.col()
-        return wi, Le * (where(cos_y.v > 0, cos_y, 0.0) / r2).col()
+        return wi, Le * (where(cos_y.v > 0, cos_y, 0.0) * inv_r2).col()
 
 
 # ---------------------------------------------------------------------------------- sun disks
@@ -1059,10 +1056,9 @@ class MeshLights:
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         prim = local[:, 0].astype(np.int64)
         w = lv.y - x
-        r2 = dot(w, w)
-        wi = w / sqrt(r2).col()
+        wi, inv_r2 = direction(w)
         cos_y = absolute(dot(lv.n, wi))
-        return wi, self.shading.emitted(prim, pk) * (cos_y / r2).col()
+        return wi, self.shading.emitted(prim, pk) * (cos_y * inv_r2).col()
 
 
 # ---------------------------------------------------------------------------------- the world
@@ -1423,6 +1419,12 @@ class LightSet:
 
     def background_dual(self, d: np.ndarray, pk) -> Dual:
         return self.world.radiance(d, pk) if len(self.world) else Dual(np.zeros((len(d), 3)))
+
+    @property
+    def light_vertices(self) -> bool:
+        """Some light has a size (a light vertex of the seed's route slides on it): otherwise
+        every light term is a delta light's, and its three seed slots would only carry zeros."""
+        return any(not f.delta for f in self.families)
 
     @property
     def background_varies(self) -> bool:

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import vec
 from .divergence import face_divergence
-from .dual import Dual, absolute, dot, normalize, sqrt
+from .dual import Dual, absolute, direction, dot, normalize
 from .geometry import Geometry
 from .surface import SurfaceVertex, surface_vertex
 
@@ -198,12 +198,10 @@ def contributions(state, verts, svs, pk, seed=None):
             C = E
         else:
             par = v.parent
-            w = sv.x - svs[k - 1].x[par]
-            r2 = dot(w, w)
-            w = w / sqrt(r2).col()
+            w, inv_r2 = direction(sv.x - svs[k - 1].x[par])
             cos_o = absolute(dot(sv.ng, w))
-            pdf_area = v.pdf_w * cos_o.v / r2.v
-            T = prev.take(par).eval_cos(w) * (cos_o / r2 * (1.0 / pdf_area)).col()
+            pdf_area = v.pdf_w * cos_o.v * inv_r2.v
+            T = prev.take(par).eval_cos(w) * (cos_o * inv_r2 * (1.0 / pdf_area)).col()
             P = T if P is None else P[par] * T
             C = P * E
         out.append(C)

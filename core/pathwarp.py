@@ -41,19 +41,24 @@ from .lights import SeedSlots
 from .paths import contributions, dual_vertices, index_to
 
 
-def kinds_for(n_vertices: int):
+def kinds_for(n_vertices: int, light_vertex: bool = True):
     """Tangent kinds of vertex ``i``: the Eulerian ``∂/∂p``, two slots per vertex, and three
-    slots for the light vertices (:func:`light_slots`), which no path vertex moves along."""
+    slots for the light vertices (:func:`light_slots`), which no path vertex moves along (none
+    when no light has a size: ``light_vertex`` False)."""
+    tail = ("none",) * 3 if light_vertex else ()
+
     def kinds(i):
-        return (("eulerian",) + ("none", "none") * i + ("t1", "t2") + ("none", "none") * (n_vertices - 1 - i)
-                + ("none",) * 3)
+        return ("eulerian",) + ("none", "none") * i + ("t1", "t2") + ("none", "none") * (n_vertices - 1 - i) + tail
     return kinds
 
 
-def light_slots(n_vertices: int) -> SeedSlots:
+def light_slots(n_vertices: int, light_vertex: bool = True) -> SeedSlots:
     """The slots of a light vertex (a sampled point on a light, or the light a bounce met): it
     slides along the last-but-one two and its divergence ``∇_y·(G v_y)`` lands in the last.  A
-    light term has exactly one light vertex, so all light terms share them."""
+    light term has exactly one light vertex, so all light terms share them.  Without lights
+    that have a size (``light_vertex`` False) there is none: ``slide`` and ``div`` are None."""
+    if not light_vertex:
+        return SeedSlots(eulerian=0, slide=None, div=None, n=1 + 2 * n_vertices)
     n = 1 + 2 * n_vertices + 3
     return SeedSlots(eulerian=0, slide=(n - 3, n - 2), div=n - 1, n=n)
 
@@ -63,9 +68,10 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
     ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass; None unless
     ``warp``); ``L`` the radiance of the paths."""
     nv = len(verts)
-    seed = light_slots(nv)
+    lv = state.lights.light_vertices
+    seed = light_slots(nv, lv)
     pk = np.zeros(seed.n); pk[0] = 1.0
-    svs = dual_vertices(state, verts, kinds_for(nv))
+    svs = dual_vertices(state, verts, kinds_for(nv, lv))
     C = contributions(state, verts, svs, pk, seed)
     x1 = svs[0].x
     sx, sy, dpi = state.camera.view_duals(x1, svs[0].ng, pk)
@@ -83,7 +89,7 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
         Ck, C[k] = C[k], None
         r = None if k == 0 else index_to(verts, k, 0)
         G = Ck * (dpi if k == 0 else dpi[r]).col()
-        div = G.tangent(seed.div).copy()                             # the light vertices' ∇·(G v_y)
+        div = np.zeros_like(G.v) if seed.div is None else G.tangent(seed.div).copy()  # the light vertices' ∇·(G v_y)
         for i in range(k + 1):
             to_i = None if k == i else index_to(verts, k, i)
             for j in range(2):
