@@ -305,7 +305,7 @@ class Closures:
         """(M,) True where some lobe has a non-zero weight (a path can continue)."""
         out = np.zeros(len(self), bool)
         for lobe, W in self.lobes:
-            nz = np.any(W.v > 0, axis=1)
+            nz = vec.any_positive(W.v)
             if lobe.idx is None:
                 out |= nz
             else:

@@ -128,6 +128,16 @@ def _smoothstep(t: Dual) -> Dual:
     return Dual(s * s * (3 - 2 * s), None if t.d is None else t.d * (6 * s * (1 - s)))
 
 
+def _rows(a: np.ndarray, idx) -> np.ndarray:
+    """The rows ``idx`` of ``a`` (all of them, without a copy, for None)."""
+    return a if idx is None else np.take(a, idx, axis=0)
+
+
+def _cat(parts: list) -> np.ndarray:
+    """``np.concatenate(parts)``, without a copy of a single part (one light family: the usual case)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 def power_heuristic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a²/(a² + b²)`` (1 where both are 0: the other strategy cannot make the sample)."""
     a2, b2 = a * a, b * b
@@ -1301,13 +1311,13 @@ class LightSet:
         traced from these points (from those of the mask ``mis`` (M,) if given), and the
         samples of lights it can hit carry their MIS weight."""
         M = len(x)
-        groups = []                                  # (fam, vertex, light, uniforms)
+        groups = []                                  # (fam, vertex (None: every point), light, uniforms)
         if self.every:
             col = 0
             for fam, k in self.slots:
                 uu = u[:, col:col + fam.width] if fam.width else None
                 col += fam.width
-                groups.append((fam, np.arange(M), np.full(M, k), uu))
+                groups.append((fam, None, np.full(M, k), uu))
         elif M:
             pick = self._choose(x, ns, u[:, 0])
             for fam in self.families:
@@ -1320,31 +1330,42 @@ class LightSet:
         lift = terminator.lift_at(tr.geom, prim, x, ng) if M else None
         draws = []
         for fam, vi, li, uu in groups:
-            d = fam.draw(li, x[vi], ng[vi], ns[vi], uu)
-            cos, ngl = vec.dot(ns[vi], d.wi), vec.dot(ng[vi], d.wi)
-            amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, lift[1][vi])
-            ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > off[vi])
+            nsv = _rows(ns, vi)
+            d = fam.draw(li, _rows(x, vi), _rows(ng, vi), nsv, uu)
+            cos, ngl = vec.dot(nsv, d.wi), vec.dot(_rows(ng, vi), d.wi)
+            amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, _rows(lift[1], vi))
+            ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > _rows(off, vi))
             draws.append((fam, vi, li, d, ok, amount))
         # one batch of shadow rays for every family
         rays = [(k, np.flatnonzero(ok & fam.shadow[li])) for k, (fam, vi, li, d, ok, _) in enumerate(draws)]
         if any(len(i) for _, i in rays):
-            vv = np.concatenate([draws[k][1][i] for k, i in rays])
-            o = tr.spawn(x[vv], ng[vv], prim[vv])
+            vv = _cat([i if draws[k][1] is None else draws[k][1][i] for k, i in rays])
+            xv = np.take(x, vv, axis=0)
+            o = tr.spawn(xv, np.take(ng, vv, axis=0), prim[vv])
             if lift is not None:      # from the smooth surface (Cycles' terminator offset)
-                o = o + np.concatenate([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
-            w = np.concatenate([draws[k][3].wi[i] for k, i in rays])
-            dist = np.concatenate([draws[k][3].dist[i] for k, i in rays])
-            extra = np.concatenate([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
-                                    if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
+                o += _cat([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
+            w = _cat([np.take(draws[k][3].wi, i, axis=0) for k, i in rays])
+            dist = _cat([draws[k][3].dist[i] for k, i in rays])
+            extra = _cat([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
+                          if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
             # towards a point at a finite distance: from the origin to that point
             fin = np.isfinite(dist)
-            z = x[vv[fin]] + w[fin] * dist[fin, None]
-            to = z - o[fin]
-            tm = dist.copy()
-            tm[fin] = vec.norm(to)
-            w[fin] = to / tm[fin, None]
-            tm[fin] -= tr.end_margin(z, tm[fin]) + extra[fin]
-            blocked = tr.occluded(o, np.ascontiguousarray(w), tm)
+            tm = dist                                # distant lights: the whole ray
+            if fin.all():
+                w *= dist[:, None]
+                z = np.add(xv, w, out=xv)
+                np.subtract(z, o, out=w)
+                tm = vec.norm(w)
+                w /= tm[:, None]
+                tm -= tr.end_margin(z, tm) + extra
+            elif fin.any():
+                tm = dist.copy()
+                z = xv[fin] + w[fin] * dist[fin, None]
+                to = z - o[fin]
+                tm[fin] = vec.norm(to)
+                w[fin] = to / tm[fin, None]
+                tm[fin] -= tr.end_margin(z, tm[fin]) + extra[fin]
+            blocked = tr.occluded(o, w, tm)
             at = 0
             for k, i in rays:
                 draws[k][4][i] &= ~blocked[at:at + len(i)]
@@ -1352,15 +1373,16 @@ class LightSet:
         out = []
         for fam, vi, li, d, ok, _ in draws:
             j = np.flatnonzero(ok)
-            ps = self._p_select(fam, li[j], x[vi[j]], ns[vi[j]])
+            vj = j if vi is None else vi[j]
+            ps = 1.0 if self.every else self._p_select(fam, li[j], x[vj], ns[vj])
             weight = None
             if not fam.delta:
                 weight = np.ones(len(j))
                 if closures is not None and len(j):
-                    on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vi[j]]
-                    pb = closures.take(vi[j]).pdf(d.wi[j])
+                    on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vj]
+                    pb = closures.take(vj).pdf(d.wi[j])
                     weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
-            out.append((fam, LightSamples(vi[j], li[j], d.pdf[j] * ps, weight,
+            out.append((fam, LightSamples(vj, li[j], d.pdf[j] * ps, weight,
                                           None if d.local is None else d.local[j])))
         return out
 

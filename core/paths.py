@@ -154,7 +154,7 @@ def _diffuse_only(clo) -> np.ndarray:
     for lobe, W in clo.lobes:
         if isinstance(lobe, (Lambert, OrenNayar)):
             continue
-        nz = np.any(W.v > 0, axis=1)
+        nz = vec.any_positive(W.v)
         if lobe.idx is None:
             out &= ~nz
         else:

@@ -40,6 +40,7 @@ import numpy as np
 
 from . import microfacet as mf
 from . import texture as tx
+from . import vec
 from .bsdf import Closures, Lambert, Microfacet, OrenNayar
 from .dual import Dual, clip, dot, lift, maximum, minimum, param, where
 from .geometry import Geometry
@@ -221,7 +222,7 @@ class Shading:
             for lobe, W, *sub in _LOBES[s.kind](s, mat[rows], ctx, sns, swo):
                 at = rows if not sub else rows[sub[0]]         # the lobe's points in the batch
                 # only the points where the lobe has a weight (or its derivative) evaluate it
-                nz = np.any(W.v != 0, axis=1)
+                nz = vec.any_nonzero(W.v)
                 if W.d is not None:
                     nz |= np.any(W.d != 0, axis=(0, 2))
                 if not nz.any():

@@ -103,7 +103,7 @@ class Tracer:
     def end_margin(z: np.ndarray, length: np.ndarray) -> np.ndarray:
         """How far short of an end point ``z`` (N,3) a ray of ``length`` (N,) stops: the float32
         rounding of ``z`` and of the ray's own length, in :data:`OFFSET_ULPS`."""
-        return OFFSET_ULPS * EPS32 * (np.max(np.abs(z), axis=-1) + length)
+        return OFFSET_ULPS * EPS32 * (vec.max_abs(z) + length)
 
     def intersect(self, o: np.ndarray, d: np.ndarray, tnear=None, tfar=None, which: str = "all") -> Hits:
         """Closest hit along unit directions ``d`` from origins ``o`` (both (N,3)), among the

@@ -28,3 +28,32 @@ def cross(a, b):
     np.multiply(a0, b1, out=o)
     o -= a1 * b0
     return out
+
+
+def max_abs(a):
+    """``max_i |a_i|`` over a last axis of length 3, by components (a reduction over a short
+    last axis costs numpy several times more than two elementwise maxima)."""
+    m = np.abs(a[..., 0])
+    np.maximum(m, np.abs(a[..., 1]), out=m)
+    np.maximum(m, np.abs(a[..., 2]), out=m)
+    return m
+
+
+def any_positive(a):
+    """``any(a_i > 0)`` over the last axis, by components when it is short (see :func:`max_abs`)."""
+    if a.shape[-1] > 3:
+        return np.any(a > 0, axis=-1)
+    out = a[..., 0] > 0
+    for i in range(1, a.shape[-1]):
+        out |= a[..., i] > 0
+    return out
+
+
+def any_nonzero(a):
+    """``any(a_i != 0)`` over the last axis, by components when it is short."""
+    if a.shape[-1] > 3:
+        return np.any(a != 0, axis=-1)
+    out = a[..., 0] != 0
+    for i in range(1, a.shape[-1]):
+        out |= a[..., i] != 0
+    return out
