@@ -123,7 +123,7 @@ class Geometry:
         self.uv = np.concatenate(uv) if uv else np.zeros((0, 3, 2))   # per-corner UVs (0 without)
         self.has_uv = np.concatenate([np.full(len(t), m.uv is not None) for t, m in zip(tris, scene.meshes)]) \
             if tris else np.zeros(0, bool)
-        self._any_smooth = bool(self.smooth.any())
+        self.any_smooth = bool(self.smooth.any())
         a, b, c = self.corners()
         cr = np.cross(b - a, c - a)
         self.area = 0.5 * np.linalg.norm(cr, axis=1)
@@ -152,11 +152,12 @@ class Geometry:
         return FaceTable(gphi, t1, t2, ndot, vec.cross(self.face_normal, ndot),
                          np.einsum("tkd,tkd->t", gphi, Vc), plane, slide)
 
-    def barycentric(self, prim: np.ndarray, X: np.ndarray):
+    def barycentric(self, prim: np.ndarray, X: np.ndarray, plane: np.ndarray = None):
         """Barycentric ``(b0, b1, b2)`` of points ``X`` (projected on the planes of triangles
         ``prim``): ``b_v = ⟨X − a, ∇φ_v⟩`` for ``v = 1, 2`` (:class:`FaceTable`; ``∇φ_v`` lies in
-        the plane, so the part of ``X − a`` along ``n_f`` drops out)."""
-        P = np.take(self.faces.plane, prim, axis=0)
+        the plane, so the part of ``X − a`` along ``n_f`` drops out).  ``plane``: the rows
+        ``faces.plane[prim]`` when the caller has them."""
+        P = np.take(self.faces.plane, prim, axis=0) if plane is None else plane
         w = X - P[:, 0:3]
         out = np.empty((len(X), 3))
         out[:, 1] = vec.dot(w, P[:, 6:9])
@@ -168,7 +169,7 @@ class Geometry:
     def shading_normal(self, prim: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """The interpolated corner normals, normalised; on flat triangles (all corners the face
         normal) that is the face normal, taken as it is."""
-        if not self._any_smooth:
+        if not self.any_smooth:
             return np.take(self.face_normal, prim, axis=0)
         n = np.einsum("nk,nkd->nd", bary, np.take(self.corner_normals, prim, axis=0))
         n /= vec.norm(n)[:, None]

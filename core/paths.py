@@ -50,14 +50,20 @@ class SurfacePoints:
 
 
 def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
+    """The hits of rays ``o + t d`` as surface points (float64 positions from the refined ``t``),
+    from the plane rows the tracer gathered (one gather per hit for all of it)."""
     idx = np.flatnonzero(hits.hit)
-    prim = hits.prim[idx]
-    x = o[idx] + hits.t[idx, None] * d[idx]
-    bary = geom.barycentric(prim, x)
-    ng = geom.face_normal[prim]
-    ns = geom.shading_normal(prim, bary)
-    flip = np.where(vec.dot(ng, d[idx]) > 0, -1.0, 1.0)[:, None]
-    return SurfacePoints(idx, prim, x, bary, ng * flip, ns * flip)
+    every = len(idx) == len(d)
+    prim = hits.prim if every else hits.prim[idx]
+    P = np.take(geom.faces.plane, prim, axis=0) if hits.plane is None else hits.plane
+    dh = d if every else np.take(d, idx, axis=0)
+    x = dh * (hits.t if every else hits.t[idx])[:, None]
+    x += o[0] if o.strides[0] == 0 else (o if every else np.take(o, idx, axis=0))
+    bary = geom.barycentric(prim, x, P)
+    flip = np.where(vec.dot(P[:, 3:6], dh) > 0, -1.0, 1.0)[:, None]
+    ng = P[:, 3:6] * flip
+    ns = ng.copy() if not geom.any_smooth else geom.shading_normal(prim, bary) * flip
+    return SurfacePoints(idx, prim, x, bary, ng, ns)
 
 
 @dataclass

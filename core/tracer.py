@@ -59,6 +59,7 @@ class Hits:
 
     prim: np.ndarray      # (N,) int, triangle index into the Geometry
     t: np.ndarray         # (N,) float64 distance along the unit direction (inf on a miss)
+    plane: np.ndarray = None  # (H,12) the hit triangles' ``Geometry.faces.plane`` rows, in ray order
 
     @property
     def hit(self) -> np.ndarray:
@@ -140,6 +141,7 @@ class Tracer:
                 t = t_h
             else:
                 t[h] = t_h
+            return Hits(prim, t, P)
         return Hits(prim, t)
 
     def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, which: str = "shadow") -> np.ndarray:
