@@ -302,18 +302,28 @@ def normalize(a) -> Dual:
     return Dual(u, d)
 
 
-def direction(w) -> tuple:
-    """``(w/|w|, 1/|w|²)`` over the last axis: the unit direction and inverse square distance of
-    a separation ``w``, with ``u̇ = (ẇ − ⟨ẇ,u⟩u)/r`` and ``(r⁻²)˙ = −2⟨ẇ,u⟩/r³`` (one projection
-    and one reciprocal instead of two general quotients: every light term and bounce has one)."""
-    w = lift(w)
-    inv_r = 1.0 / np.sqrt(np.einsum("...i,...i->...", w.v, w.v))
-    u = w.v * inv_r[..., None]
+def direction(a, b=None) -> tuple:
+    """``(w/|w|, 1/|w|²)`` of ``w = a − b`` (``a`` alone when ``b`` is None) over the last axis:
+    the unit direction and inverse square distance of a separation, with
+    ``u̇ = (ẇ − ⟨ẇ,u⟩u)/r`` and ``(r⁻²)˙ = −2⟨ẇ,u⟩/r³`` (one projection and one reciprocal
+    instead of two general quotients: every light term and bounce has one)."""
+    a = lift(a)
+    if b is None:
+        wv, wd = a.v, a.d
+    else:
+        b = lift(b)
+        wv = a.v - b.v
+        ndim = wv.ndim
+        da, db = _tan(a, ndim), _tan(b, ndim)
+        wd = da if db is None else (np.negative(db) if da is None else da - db)
+    inv_r = 1.0 / np.sqrt(np.einsum("...i,...i->...", wv, wv))
+    u = wv * inv_r[..., None]
     inv_r2 = inv_r * inv_r
-    if w.d is None:
+    if wd is None:
         return Dual(u), Dual(inv_r2)
-    wu = np.einsum("k...i,...i->k...", w.d, u)
-    du = w.d - wu[..., None] * u
+    wu = np.einsum("k...i,...i->k...", wd, u)
+    du = wu[..., None] * u
+    np.subtract(wd, du, out=du)
     du *= inv_r[..., None]
     wu *= -2.0 * inv_r2 * inv_r
     return Dual(u, du), Dual(inv_r2, wu)

@@ -133,6 +133,12 @@ def _rows(a: np.ndarray, idx) -> np.ndarray:
     return a if idx is None else np.take(a, idx, axis=0)
 
 
+def _per_light(table: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """``table[light]``: a family's per-light rows at its samples, the one row itself (broadcast)
+    when the family has a single light."""
+    return table[0] if len(table) == 1 else table[light]
+
+
 def _cat(parts: list) -> np.ndarray:
     """``np.concatenate(parts)``, without a copy of a single part (one light family: the usual case)."""
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
@@ -378,10 +384,10 @@ class PointLights:
         return Draw(ok, wi, r, one, one)
 
     def incident(self, light: np.ndarray, x: Dual, pk=None):
-        to = param(self.position[light], self.d_position[light], pk) - x
-        wi, inv_r2 = direction(to)
-        Li = param(self.intensity[light], self.d_intensity[light], pk) * inv_r2.col()
-        a = self.cone.att(light, -to, pk)
+        pos = param(_per_light(self.position, light), _per_light(self.d_position, light), pk)
+        wi, inv_r2 = direction(pos, x)
+        Li = param(_per_light(self.intensity, light), _per_light(self.d_intensity, light), pk) * inv_r2.col()
+        a = self.cone.att(light, x - pos, pk) if self.cone.any else None
         return wi, (Li if a is None else Li * a.col())
 
 

@@ -95,6 +95,7 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     if hits is None:
         hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
+    hits.plane = None                   # consumed (12 floats a hit the rest of the work item need not hold)
     lights, tracer = state.lights, state.tracer
     verts = [Vertex(sp, sp.idx, None, d[sp.idx], [])]
     for depth in range(max_bounces + 1):
