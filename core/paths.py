@@ -176,7 +176,7 @@ def _at(lights, rand, depth, sample):
 
 def dual_vertices(state, verts, kinds_of):
     """``surface_vertex`` of every path vertex; ``kinds_of(i)`` gives vertex i's tangent kinds."""
-    return [surface_vertex(state.geom, v.sp.prim, v.sp.bary, v.d_in, kinds_of(i)) for i, v in enumerate(verts)]
+    return [surface_vertex(state.geom, v.sp.prim, v.sp.bary, v.d_in, kinds_of(i), v.sp.x) for i, v in enumerate(verts)]
 
 
 def outgoing(state, verts, svs, k, pk):

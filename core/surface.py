@@ -67,8 +67,9 @@ class SurfaceVertex:
 
 
 def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming: np.ndarray,
-                   kinds=None) -> SurfaceVertex:
-    """The dual vertex of the hits ``(prim, bary)`` reached along directions ``incoming``.
+                   kinds=None, x: np.ndarray = None) -> SurfaceVertex:
+    """The dual vertex of the hits ``(prim, bary)`` reached along directions ``incoming``, at
+    ``x = Σ_v b_v X_v`` (or the caller's ``x``: the hit point ``bary`` was computed from).
 
     The tangents are written out per kind from the per-face quantities of
     :class:`core.geometry.FaceTable` (built once per scene state), with ``V_x = Σ_v b_v V_v``
@@ -88,12 +89,12 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     """
     M = len(prim)
     tri = np.take(geom.triangles, prim, axis=0)
-    X = np.take(geom.vertices, tri, axis=0)                   # (M,3 corners,3)
-    Vc = np.take(geom.velocity, tri, axis=0)
+    Vc = np.take(geom.velocity, tri, axis=0)                  # (M,3 corners,3)
     ft = geom.faces
     nf0 = np.take(geom.face_normal, prim, axis=0)
     flip = np.where(vec.dot(nf0, incoming) > 0, -1.0, 1.0)[:, None]
-    x = np.einsum("mk,mkd->md", bary, X)
+    if x is None:
+        x = np.einsum("mk,mkd->md", bary, np.take(geom.vertices, tri, axis=0))
     Vx = np.einsum("mk,mkd->md", bary, Vc)
     if kinds is None:
         ns = geom.shading_normal(prim, bary)
