@@ -83,6 +83,24 @@ def _sub_new(a, b):
     return a - b
 
 
+def _mul(a, b):
+    """``a * b`` (numpy broadcasting).  A trailing axis of 1 against one of 2–4 (a scalar field
+    times a vector field: ``x.col() * y``, the commonest product here) goes by components:
+    numpy's broadcast of a length-1 trailing axis is 2–3× slower than these three multiplies."""
+    if type(a) is np.ndarray and type(b) is np.ndarray and a.ndim and b.ndim:
+        na, nb = a.shape[-1], b.shape[-1]
+        if na != nb and (na == 1 or nb == 1):
+            if na == 1:
+                a, b, na = b, a, nb
+            if na <= 4:
+                out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+                bb = b[..., 0]
+                for c in range(na):
+                    np.multiply(a[..., c], bb, out=out[..., c])
+                return out
+    return a * b
+
+
 def _rows(idx):
     """An integer row index for ``np.take`` (3× faster than fancy indexing of rows), or None when
     ``idx`` is not a plain index array."""
@@ -143,30 +161,30 @@ class Dual:
 
     def __mul__(self, o):
         ov = _val(o)
-        v = self.v * ov
+        v = _mul(self.v, ov)
         da, db = _tan(self, v.ndim), _tan(o, v.ndim)
-        return Dual(v, _add_new(None if da is None else da * ov, None if db is None else db * self.v))
+        return Dual(v, _add_new(None if da is None else _mul(da, ov), None if db is None else _mul(db, self.v)))
 
     __rmul__ = __mul__
 
     def __truediv__(self, o):
         ov = _val(o)
         inv = 1.0 / ov
-        v = self.v * inv
+        v = _mul(self.v, inv)
         da, db = _tan(self, v.ndim), _tan(o, v.ndim)
         if da is None and db is None:
             return Dual(v)
-        q = None if db is None else db * (v * inv)
-        return Dual(v, _sub_new(None if da is None else da * inv, q))
+        q = None if db is None else _mul(db, _mul(v, inv))
+        return Dual(v, _sub_new(None if da is None else _mul(da, inv), q))
 
     def __rtruediv__(self, o):
         inv = 1.0 / self.v
-        v = _val(o) * inv
+        v = _mul(_val(o), inv)
         da, db = _tan(o, v.ndim), _tan(self, v.ndim)
         if da is None and db is None:
             return Dual(v)
-        q = None if db is None else db * (v * inv)
-        return Dual(v, _sub_new(None if da is None else da * inv, q))
+        q = None if db is None else _mul(db, _mul(v, inv))
+        return Dual(v, _sub_new(None if da is None else _mul(da, inv), q))
 
     def __getitem__(self, idx):
         rows = _rows(idx)
@@ -322,9 +340,9 @@ def direction(a, b=None) -> tuple:
     if wd is None:
         return Dual(u), Dual(inv_r2)
     wu = np.einsum("k...i,...i->k...", wd, u)
-    du = wu[..., None] * u
+    du = _mul(wu[..., None], u)
     np.subtract(wd, du, out=du)
-    du *= inv_r[..., None]
+    du = _mul(du, inv_r[..., None])
     wu *= -2.0 * inv_r2 * inv_r
     return Dual(u, du), Dual(inv_r2, wu)
 
