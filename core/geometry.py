@@ -44,9 +44,11 @@ class FaceTable:
     * ``rot`` (T,3): ``n_f × ṅ_f``, the face's rotation rate about its plane's tilt axes;
     * ``jdot`` (T,): ``J̇ = Σ_v ⟨V_v, ∇φ_v⟩`` (DESIGN §3-4);
     * ``plane`` (T,12): ``[a, n_f, ∇φ_1, ∇φ_2]`` packed, so a hit gathers them in one take;
-    * ``slide`` (T,12): what sliding along the frame changes, constant on a flat face:
-      ``[⟨∇φ_v, t1⟩, ⟨∇φ_v, t2⟩, (∇V) t1, (∇V) t2]`` with ``∇V = Σ_v V_v ∇φ_vᵀ`` (the labels'
-      and the velocity field's directional derivatives, :mod:`core.surface`).
+    * ``slide`` (2,3,T,3): what sliding along ``t_j`` (``j`` = 0, 1 for ``t1``, ``t2``) changes,
+      constant on a flat face: ``[t_j, ⟨∇φ_v, t_j⟩, (∇V) t_j]`` with ``∇V = Σ_v V_v ∇φ_vᵀ`` (the
+      position's, the labels' and the velocity field's directional derivatives,
+      :mod:`core.surface`), each a contiguous (T,3) table a hit's rows are taken from straight
+      into its tangent.
     """
 
     gphi: np.ndarray
@@ -148,7 +150,7 @@ class Geometry:
         ndot = -np.einsum("tk,tkd->td", vn, gphi)
         plane = np.concatenate([a, self.face_normal, gphi[:, 1], gphi[:, 2]], axis=1)
         g1, g2 = np.einsum("tkd,td->tk", gphi, t1), np.einsum("tkd,td->tk", gphi, t2)
-        slide = np.concatenate([g1, g2, np.einsum("tk,tkd->td", g1, Vc), np.einsum("tk,tkd->td", g2, Vc)], axis=1)
+        slide = np.stack([np.stack([t, g, np.einsum("tk,tkd->td", g, Vc)]) for t, g in ((t1, g1), (t2, g2))])
         return FaceTable(gphi, t1, t2, ndot, vec.cross(self.face_normal, ndot),
                          np.einsum("tkd,tkd->t", gphi, Vc), plane, slide)
 

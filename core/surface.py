@@ -108,7 +108,7 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     dl = np.zeros((K, M, 3)) if slides else None
     dV = np.zeros((K, M, 3)) if slides else None
     param_k = []
-    ndot = slide = gphi = None
+    ndot = gphi = None
     for k, kind in enumerate(kinds):
         if kind in ("material", "eulerian"):
             param_k.append(k)
@@ -129,12 +129,9 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
                 np.negative(np.einsum("mkd,md->mk", gphi, v), out=dl[k])
                 dV[k] = np.einsum("mk,mkd->md", dl[k], Vc)
         elif kind in ("t1", "t2"):
-            if slide is None:
-                slide = np.take(ft.slide, prim, axis=0)
-            j = 0 if kind == "t1" else 3
-            dx[k] = np.take(ft.t1 if kind == "t1" else ft.t2, prim, axis=0)
-            dl[k] = slide[:, j:j + 3]
-            dV[k] = slide[:, 6 + j:9 + j]
+            table = ft.slide[0 if kind == "t1" else 1]
+            for q, out in enumerate((dx, dl, dV)):
+                np.take(table[q], prim, axis=0, out=out[k], mode="clip")   # prim is valid: no check
         elif kind != "none":                                  # "none": another vertex's direction
             raise ValueError(f"unknown tangent kind {kind!r}")
     bl = Dual(bary, dl)
