@@ -1341,6 +1341,7 @@ class LightSet:
             cos, ngl = vec.dot(nsv, d.wi), vec.dot(_rows(ng, vi), d.wi)
             amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, _rows(lift[1], vi))
             ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > _rows(off, vi))
+            del cos, ngl, nsv                        # (memory in flight: the shadow rays come next)
             draws.append((fam, vi, li, d, ok, amount))
         # one batch of shadow rays for every family
         rays = [(k, np.flatnonzero(ok & fam.shadow[li])) for k, (fam, vi, li, d, ok, _) in enumerate(draws)]
@@ -1352,8 +1353,9 @@ class LightSet:
                 o += _cat([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
             w = _cat([np.take(draws[k][3].wi, i, axis=0) for k, i in rays])
             dist = _cat([draws[k][3].dist[i] for k, i in rays])
-            extra = _cat([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
-                          if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
+            extra = (_cat([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
+                           if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
+                     if any(draws[k][0] is self.mesh for k, _ in rays) else 0.0)
             # towards a point at a finite distance: from the origin to that point
             fin = np.isfinite(dist)
             tm = dist                                # distant lights: the whole ray
@@ -1370,7 +1372,7 @@ class LightSet:
                 to = z - o[fin]
                 tm[fin] = vec.norm(to)
                 w[fin] = to / tm[fin, None]
-                tm[fin] -= tr.end_margin(z, tm[fin]) + extra[fin]
+                tm[fin] -= tr.end_margin(z, tm[fin]) + (extra[fin] if np.ndim(extra) else extra)
             blocked = tr.occluded(o, w, tm)
             at = 0
             for k, i in rays:

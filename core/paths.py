@@ -47,6 +47,7 @@ class SurfacePoints:
     bary: np.ndarray       # (M,3)
     ng: np.ndarray         # (M,3) geometric normal, facing the incoming ray
     ns: np.ndarray         # (M,3) shading normal, flipped like ng
+    d: np.ndarray = None   # (M,3) the directions of the rays that hit
 
 
 def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
@@ -63,7 +64,7 @@ def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
     flip = np.where(vec.dot(P[:, 3:6], dh) > 0, -1.0, 1.0)[:, None]
     ng = P[:, 3:6] * flip
     ns = ng.copy() if not geom.any_smooth else geom.shading_normal(prim, bary) * flip
-    return SurfacePoints(idx, prim, x, bary, ng, ns)
+    return SurfacePoints(idx, prim, x, bary, ng, ns, dh)
 
 
 @dataclass
@@ -97,13 +98,14 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     sp = surface_points(state.geom, o, d, hits)
     hits.plane = None                   # consumed (12 floats a hit the rest of the work item need not hold)
     lights, tracer = state.lights, state.tracer
-    verts = [Vertex(sp, sp.idx, None, d[sp.idx], [])]
+    verts = [Vertex(sp, sp.idx, None, sp.d, [])]
     for depth in range(max_bounces + 1):
         v = verts[-1]
         if not len(v.sample):
             break
         last = depth == max_bounces
-        clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), Dual(-v.d_in), labels=Dual(v.sp.bary))
+        wo = Dual(-v.d_in) if state.shading.uses_wo else None
+        clo = state.shading.closures(v.sp.prim, Dual(v.sp.ns), Dual(v.sp.ng), wo, labels=Dual(v.sp.bary))
         # where the bounce after the last is traced: everywhere an emitter only bounces find
         # exists, else only at glossy points (at diffuse ones MIS buys little against the
         # light's own sampling: next-event estimation takes weight 1 there)
@@ -128,9 +130,9 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
         ew = lights.emission_weight(sp2.prim, v.sp.x[parent], v.sp.ns[parent], sp2.x, pdf[parent])
         if last:                     # the bounce after the last: keep the emitters it found
             e = np.flatnonzero(lights.emits[sp2.prim]) if lights.emits is not None else np.zeros(0, np.int64)
-            sp2 = SurfacePoints(sp2.idx[e], sp2.prim[e], sp2.x[e], sp2.bary[e], sp2.ng[e], sp2.ns[e])
+            sp2 = SurfacePoints(sp2.idx[e], sp2.prim[e], sp2.x[e], sp2.bary[e], sp2.ng[e], sp2.ns[e], sp2.d[e])
             parent, ew = parent[e], ew[e]
-        verts.append(Vertex(sp2, v.sample[parent], parent, w[parent], [], pdf[parent], ew, last))
+        verts.append(Vertex(sp2, v.sample[parent], parent, sp2.d, [], pdf[parent], ew, last))
         if last:
             break
     if verts[-1].terminal and not len(verts[-1].sample):
