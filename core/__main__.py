@@ -54,6 +54,9 @@ def main(argv=None) -> int:
                    help="fd reference: the finer step h/2, Richardson from h and h/2, or auto (the one"
                         " with the smaller estimated error)")
     e.add_argument("--fd-step", type=float, default=0.01, help="fd step h for --analytic scenes")
+    e.add_argument("--sample-split", default="SPP", choices=("SPP", "AUTO"), type=str.upper,
+                   help="each row's counts: SPP = every count at the row's spp; AUTO = the pilot's split "
+                        "(TOTAL from 16 spp; the rows say which counts it chose)")
     e.add_argument("--out", default="out")
     a = ap.parse_args(argv)
     try:
@@ -149,7 +152,7 @@ def _report(a) -> int:
                             progress=progress)
     print(f"reference ({ref.kind}): {ref.note}")
     rep = er.run(scene, est, spps, ref, seed=a.seed, threads=a.threads, max_bounces=a.max_bounces,
-                 progress=progress)
+                 progress=progress, sample_split=a.sample_split)
     rep.settings["source"] = source
     paths = er.write(rep, a.out, title=f"{source}: error against time (reference {ref.kind})")
     print(er.table_text(rep))

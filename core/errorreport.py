@@ -21,6 +21,11 @@ References, best first (:class:`Reference`):
   pixel over ±h — Richardson would amplify it ~2× — and truncation when they move about a pixel or
   more (the default scene at fd_step 0.5) — Richardson removes most of it.
 
+Sample counts: each row runs at its ``spp`` with the scene's ``sample_split`` (``"SPP"``: every
+count at spp; ``"AUTO"``: the pilot of :mod:`core.samples` splits them, from 16 spp, as a click
+on *Compute* would); the row's ``samples`` says which counts made it (image, silhouettes, shadow
+edges), so a ``TOTAL`` row's time and error are those of the split the user gets.
+
 Timing: every estimator is run on its own, ``core.pipeline.compute(scene, estimators=(e,))``.
 ``seconds`` is that call's wall time less the stand-alone radiance render at ``p0`` when the
 pipeline makes one apart from the estimator (the wall entry ``"radiance"``: ``fd`` does not need
@@ -59,7 +64,7 @@ from .scene import FDStates, Scene, SceneError
 from .streams import REFERENCE_SEED_OFFSET
 
 ROW_KEYS = ("estimator", "spp", "seconds", "rmse", "rel_rmse", "bias")   # the panel's 6 columns
-EXTRA_KEYS = ("seconds_with_radiance", "bias_stderr")
+EXTRA_KEYS = ("seconds_with_radiance", "bias_stderr", "samples")
 CSV_KEYS = ROW_KEYS + EXTRA_KEYS
 FILES = {"csv": "error_report.csv", "json": "error_report.json", "png": "error_report.png"}
 EXTRAPOLATE = 2.0        # equal-error times are extrapolated at most this factor in error beyond a series
@@ -302,11 +307,21 @@ def _own_seconds(result, wall_total: float) -> float:
     return max(wall_total - float(wall.get("radiance", 0.0)), 0.0)
 
 
+def _counts(result) -> str:
+    """``"image/silhouettes/shadow edges"`` samples per pixel that made a row (its report's
+    ``samples`` section)."""
+    s = result.report.get("samples", {})
+    return "/".join(str(s.get(k, "")) for k in ("image_spp", "primary_spp", "shadow_spp"))
+
+
 def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, threads=None,
-        max_bounces: int = 0, progress=None, cancel=None, baseline: str = "FD") -> Report:
+        max_bounces: int = 0, progress=None, cancel=None, baseline: str = "FD",
+        sample_split: str = "SPP") -> Report:
     """Run every estimator of ``estimators`` (each on its own) at every spp of ``spps`` and measure
     it against ``reference``.  ``spps``: a series for all, or ``{estimator: series}`` (key ``"*"``
-    for the others), e.g. a longer series for FD so equal-error speed-ups interpolate.  ``progress(fraction, message)``; ``cancel()`` → ``Cancelled``."""
+    for the others), e.g. a longer series for FD so equal-error speed-ups interpolate.
+    ``sample_split``: how each row's counts follow its spp (module docstring).
+    ``progress(fraction, message)``; ``cancel()`` → ``Cancelled``."""
     t_start = time.perf_counter()
     progress = progress or (lambda f, m: None)
     per = {str(k).strip().upper(): parse_spps(v) for k, v in spps.items()} if isinstance(spps, dict) else None
@@ -344,7 +359,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
             sub(0.0, "start")
             t0 = time.perf_counter()
             res = pipeline.compute(scene, estimators=(e,), spp=spp, seed=seed, max_bounces=max_bounces,
-                                   threads=threads, progress=sub, cancel=cancel)
+                                   threads=threads, progress=sub, cancel=cancel, sample_split=sample_split)
             wall = time.perf_counter() - t0
             name = estimator_table.PASS_OF[e]
             if name not in res.passes:
@@ -354,7 +369,8 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
             m = errors(res.passes[name], reference.image)
             rows.append({"estimator": e, "spp": int(spp), "seconds": _own_seconds(res, wall),
                          "rmse": m["rmse"], "rel_rmse": m["rel_rmse"], "bias": m["bias"],
-                         "seconds_with_radiance": wall, "bias_stderr": m["bias_stderr"]})
+                         "seconds_with_radiance": wall, "bias_stderr": m["bias_stderr"],
+                         "samples": _counts(res)})
             done += w
         progress(done / total, f"radiance alone at {spp} spp")
         t0 = time.perf_counter()
@@ -380,6 +396,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
         notes.append("the reference is exactly zero: rel_rmse is undefined (null)")
     report = Report(rows, reference, radiance, speed, summary, notes,
                     {"estimators": est, "spps": {e: series_of(e) for e in est} if per else spps,
+                     "sample_split": str(sample_split).upper(),
                      "seed": int(seed), "threads": threads,
                      "max_bounces": int(max_bounces), "baseline": baseline,
                      "resolution": [int(W), int(H)], "p0": float(scene.p0),
@@ -476,12 +493,12 @@ def csv_text(report: Report) -> str:
 def table_text(report: Report) -> str:
     """A plain-text (Markdown) table of the rows and the speed-ups, for logs and the README."""
     rel_ok = all(r["rel_rmse"] is not None for r in report.rows)
-    lines = ["| estimator | spp | seconds | RMSE | rel. RMSE | bias (± s.e.) |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| estimator | spp | seconds | RMSE | rel. RMSE | bias (± s.e.) | samples (image/silhouettes/shadow edges) |",
+             "|---|---:|---:|---:|---:|---:|---|"]
     for r in report.rows:
         lines.append(f"| {r['estimator']} | {r['spp']} | {r['seconds']:.3f} | {r['rmse']:.4g} | "
                      + (f"{r['rel_rmse']:.4f}" if rel_ok else "—")
-                     + f" | {r['bias']:+.2e} (± {r['bias_stderr']:.1e}) |")
+                     + f" | {r['bias']:+.2e} (± {r['bias_stderr']:.1e}) | {r.get('samples', '')} |")
     for e, s in report.summary.items():
         lines.append(f"\nequal-error speed-up of {e} over {s['baseline']}: {s['speedup']:.3g}x "
                      f"({s['points']} points, RMSE {s['rmse_range'][0]:.3g}–{s['rmse_range'][1]:.3g}"

@@ -83,6 +83,7 @@ class Prepared:
     threads: int | None
     out_dir: str
     extra: dict = field(default_factory=dict)
+    sample_split: str = "SPP"
 
 
 def check(context, s, spp_series="", reference_spp=0) -> tuple:
@@ -127,7 +128,7 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
     extra = {"file": bpy.data.filepath, "scene": context.scene.name, "version": bpy.app.version_string,
              "settings": dict(settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
     return Prepared(scene, asked, spps, ref_spp, reference_method.lower(), int(s.seed), int(s.max_bounces),
-                    preferences.threads(s, context), out, extra)
+                    preferences.threads(s, context), out, extra, str(s.sample_split))
 
 
 def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
@@ -141,7 +142,7 @@ def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
                             max_bounces=prep.max_bounces, method=prep.reference_method, cancel=cancel,
                             progress=lambda f, m: progress(share * f, m))
     rep = er.run(prep.scene, prep.estimators, prep.spps, ref, seed=prep.seed, threads=prep.threads,
-                 max_bounces=prep.max_bounces, cancel=cancel,
+                 max_bounces=prep.max_bounces, cancel=cancel, sample_split=prep.sample_split,
                  progress=lambda f, m: progress(share + (1 - share) * f, m))
     rep.settings["blender"] = prep.extra
     return rep

@@ -42,6 +42,10 @@ def test_error_report_headless_restores_the_scene_and_writes_everything(tmp_path
     assert [float(r["rmse"]) for r in rows] == [r["rmse"] for r in doc["rows"]]
     fd = [r["rmse"] for r in doc["rows"] if r["estimator"] == "FD"]
     assert fd[-1] < fd[0]                                  # more samples, less error
+    # the rows run with the scene's Sample Split (the add-on's default Auto; no TOTAL here, so
+    # every count is the row's spp) and say which counts made them
+    assert doc["settings"]["sample_split"] == s.sample_split == "AUTO"
+    assert [r["samples"].split("/")[0] for r in rows] == ["1", "2", "4"] * 2
     img = bpy.data.images["PathWarp error_report"]
     assert tuple(img.size) == (704, 506) and img.has_data
     panel = json.loads(s.report_json)["error_report"]

@@ -265,3 +265,22 @@ def test_cli_report_analytic_without_matplotlib(tmp_path):
     assert any("matplotlib is not available" in n for n in doc["notes"])
     assert sorted(os.listdir(tmp_path / "out")) == ["error_report.csv", "error_report.json"]
     assert doc["reference"]["kind"] == "exact" and len(doc["rows"]) == 2
+
+
+def test_rows_follow_the_sample_split():
+    """``sample_split="AUTO"``: a TOTAL row is the run a click would make — the pilot's counts
+    (the black square: the silhouettes are all of the error, so the image passes get far fewer
+    samples), said in the row; the error is that of all counts at spp within noise, the work is
+    less.  ``"SPP"``: every count at the row's spp."""
+    a = moving_square("occluder", 64, 48)
+    ref = er.exact_reference(a)
+    rows = {}
+    for split in ("SPP", "AUTO"):
+        rep = er.run(a.scene(), ("TOTAL",), [32], ref, seed=2, sample_split=split)
+        rows[split] = rep.rows[0]
+        assert rep.settings["sample_split"] == split
+    assert rows["SPP"]["samples"] == "32/32/32"
+    image, primary, shadow = (int(x) for x in rows["AUTO"]["samples"].split("/"))
+    assert image < 32 and primary >= 32, rows["AUTO"]
+    assert rows["AUTO"]["rel_rmse"] < 1.5 * rows["SPP"]["rel_rmse"], rows
+    assert "samples" in er.table_text(rep) and rows["AUTO"]["samples"] in er.table_text(rep)
