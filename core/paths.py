@@ -59,7 +59,7 @@ def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
     P = np.take(geom.faces.plane, prim, axis=0) if hits.plane is None else hits.plane
     dh = d if every else np.take(d, idx, axis=0)
     x = dh * (hits.t if every else hits.t[idx])[:, None]
-    x += o[0] if o.strides[0] == 0 else (o if every else np.take(o, idx, axis=0))
+    x += o[0] if len(o) and o.strides[0] == 0 else (o if every else np.take(o, idx, axis=0))
     bary = geom.barycentric(prim, x, P)
     flip = np.where(vec.dot(P[:, 3:6], dh) > 0, -1.0, 1.0)[:, None]
     ng = P[:, 3:6] * flip
