@@ -383,9 +383,13 @@ class PointLights:
         one = np.ones(len(x))
         return Draw(ok, wi, r, one, one)
 
-    def incident(self, light: np.ndarray, x: Dual, pk=None):
+    def incident(self, light: np.ndarray, x: Dual, pk=None, scale=None):
+        """``(ω_i, L̂_i)`` at ``x`` (duals; ``L̂_i`` times the values ``scale`` (S,) when given: the
+        estimator's weight, folded into the scalar falloff before it meets the colour)."""
         pos = param(_per_light(self.position, light), _per_light(self.d_position, light), pk)
         wi, inv_r2 = direction(pos, x)
+        if scale is not None:
+            inv_r2 = inv_r2 * scale
         Li = param(_per_light(self.intensity, light), _per_light(self.d_intensity, light), pk) * inv_r2.col()
         a = self.cone.att(light, x - pos, pk) if self.cone.any else None
         return wi, (Li if a is None else Li * a.col())
@@ -427,9 +431,11 @@ class SunLights:
         one = np.ones(len(x))
         return Draw(np.ones(len(x), bool), -self.dir[light], np.full(len(x), np.inf), one, one)
 
-    def incident(self, light: np.ndarray, x: Dual, pk=None):
+    def incident(self, light: np.ndarray, x: Dual, pk=None, scale=None):
+        """``(ω_i, E)`` (duals; times the values ``scale`` (S,) when given)."""
         wi = -param(self.dir[light], self.d_dir[light], pk)
-        return wi, param(self.irradiance[light], self.d_irradiance[light], pk)
+        E = param(self.irradiance[light], self.d_irradiance[light], pk)
+        return wi, (E if scale is None else E * scale[:, None])
 
 
 # ---------------------------------------------------------------------------------- sphere / disk
@@ -1483,8 +1489,8 @@ class LightSet:
             # the kept samples are above the geometric surface, but where the terminator offset
             # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
             if fam.delta:
-                wi, Li = fam.incident(s.light, xs, pk)
-                c = clo.eval_cos(wi, geometric=False) * Li * scale[:, None]
+                wi, Li = fam.incident(s.light, xs, pk, scale)
+                c = clo.eval_cos(wi, geometric=False) * Li
             else:
                 lv = fam.vertex(s.light, s.local, xs, pk, seed)
                 wi, G = fam.emission(s.light, s.local, lv, xs, pk)
