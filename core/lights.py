@@ -373,13 +373,12 @@ class PointLights:
         return to / np.where(r > 0, r, 1.0)[:, None], r
 
     def draw(self, light, x, ng, ns, u) -> Draw:
-        to = self.position[light] - x
+        to = _per_light(self.position, light) - x
         r = vec.norm(to)
         ok = r > 0
-        wi = to / np.where(ok, r, 1.0)[:, None]
-        a = self.cone.att(light, Dual(-to))
-        if a is not None:
-            ok &= a.v > 0
+        wi = vec.scale(to, 1.0 / np.where(ok, r, 1.0))
+        if self.cone.any:
+            ok &= self.cone.att(light, Dual(-to)).v > 0
         one = np.ones(len(x))
         return Draw(ok, wi, r, one, one)
 
@@ -1370,7 +1369,7 @@ class LightSet:
                 z = np.add(xv, w, out=xv)
                 np.subtract(z, o, out=w)
                 tm = vec.norm(w)
-                w /= tm[:, None]
+                vec.scale(w, 1.0 / tm, out=w)
                 tm -= tr.end_margin(z, tm) + extra
             elif fin.any():
                 tm = dist.copy()

@@ -98,7 +98,9 @@ class Tracer:
     def spawn(self, x: np.ndarray, n: np.ndarray, prim: np.ndarray) -> np.ndarray:
         """Origins for rays leaving triangles ``prim`` at ``x`` to the side of the unit normals
         ``n`` (± the face normal): ``x + δ_f n``."""
-        return x + self.face_offset[prim, None] * n
+        o = vec.scale(n, self.face_offset[prim])
+        o += x
+        return o
 
     @staticmethod
     def end_margin(z: np.ndarray, length: np.ndarray) -> np.ndarray:

@@ -30,6 +30,15 @@ def cross(a, b):
     return out
 
 
+def scale(a, s, out=None):
+    """``a * s[..., None]`` for vectors ``a`` (…,3) and scalars ``s`` (…), by components
+    (numpy's broadcast of a trailing axis of 1 costs about twice these three multiplies)."""
+    out = np.empty(np.broadcast_shapes(a.shape, s.shape + (3,))) if out is None else out
+    for c in range(3):
+        np.multiply(a[..., c], s, out=out[..., c])
+    return out
+
+
 def max_abs(a):
     """``max_i |a_i|`` over a last axis of length 3, by components (a reduction over a short
     last axis costs numpy several times more than two elementwise maxima)."""
