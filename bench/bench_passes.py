@@ -15,7 +15,8 @@ fastest run is the one least disturbed by others):
 * 2 threads against 1 (radiance and interior);
 * ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
   sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
-  ``compute`` of the radiance alone (1 thread);
+  ``compute`` of the radiance alone (1 thread), and 2 threads against 1 for the radiance,
+  ``TOTAL`` and its boundary term alone;
 * ``--clock cpu``: the timings in the process's CPU seconds (on a machine other jobs load, CPU
   seconds of a 1-thread run are far steadier than wall seconds; the 2-thread figures are then
   not speed-ups);
@@ -207,25 +208,37 @@ def main():
 
 
 def total(a):
-    """``TOTAL`` through the pipeline (every count at spp, and AUTO) against the radiance alone."""
+    """``TOTAL`` through the pipeline (every count at spp, and AUTO) against the radiance alone
+    (1 thread), and 2 threads against 1 for the radiance, ``TOTAL`` and its boundary term alone
+    (the wall seconds the report gives ``grad_boundary``)."""
     core = load_core(os.path.join(HERE, ".."), "core_this")
     pipeline = importlib.import_module(f"{core.__name__}.pipeline")
     scene = moving_scene(core, a.size)
     runs = {"radiance": dict(estimators=()), "TOTAL (SPP)": dict(estimators=("TOTAL",)),
             "TOTAL (AUTO)": dict(estimators=("TOTAL",), sample_split="AUTO")}
     pipeline.compute(scene, spp=1, threads=1, estimators=("TOTAL",))       # warm-up
-    t, counts = {k: [] for k in runs}, {}
+    t, counts, bnd = {}, {}, {}
     for _ in range(a.repeat):
-        for k, kw in runs.items():
-            t0 = CLOCK[0]()
-            r = pipeline.compute(scene, spp=a.spp, seed=0, threads=1, **kw)
-            t[k].append(CLOCK[0]() - t0)
-            s = r.report["samples"]
-            counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
-    print(f"{a.size}x{a.size} px, {a.spp} spp, 1 thread, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")
+        for threads in (1, 2):
+            for k, kw in runs.items():
+                if threads == 2 and k == "TOTAL (AUTO)":
+                    continue
+                t0 = CLOCK[0]()
+                r = pipeline.compute(scene, spp=a.spp, seed=0, threads=threads, **kw)
+                t.setdefault((k, threads), []).append(CLOCK[0]() - t0)
+                bnd.setdefault((k, threads), []).append(r.report["seconds"]["wall"].get("grad_boundary", 0.0))
+                s = r.report["samples"]
+                counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
+    print(f"{a.size}x{a.size} px, {a.spp} spp, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")
     for k in runs:
-        print(f"{k:>14}: {best(t[k]):7.3f} s  {best(t[k]) / best(t['radiance']):5.2f}× radiance   "
+        tk = best(t[(k, 1)])
+        print(f"{k:>14}: {tk:7.3f} s  {tk / best(t[('radiance', 1)]):5.2f}× radiance (1 thread)   "
               f"counts image / silhouettes / shadow edges {counts[k]}")
+    print("2 threads / 1 (goal ≥ 1.8×; the wall clock):")
+    for k in ("radiance", "TOTAL (SPP)"):
+        print(f"{k:>14}: {best(t[(k, 1)]) / best(t[(k, 2)]):5.2f}×")
+    b1, b2 = best(bnd[("TOTAL (SPP)", 1)]), best(bnd[("TOTAL (SPP)", 2)])
+    print(f"{'boundary term':>14}: {b1 / b2:5.2f}×  ({b1:.3f} s → {b2:.3f} s)")
 
 
 def memory(a):
