@@ -876,8 +876,7 @@ class AreaLights:
         return LightVertex(y, n, jdot, v, t, np.zeros(len(light)))
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
-        w = lv.y - x
-        wi, inv_r2 = direction(w)
+        wi, inv_r2 = direction(lv.y, x)
         cos_y = -dot(lv.n, wi)
         P = param(self.P[light], self.dP[light], pk)
         col = param(self.col[light], self.dcol[light], pk)
@@ -1025,7 +1024,6 @@ class MeshLights:
         return (0.5 * (lo + hi))[None], np.array([0.5 * np.linalg.norm(hi - lo)])
 
     def draw(self, light, x, ng, ns, u) -> Draw:
-        S = len(x)
         j = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.cdf) - 1)
         prim = self.prims[j]
         s1 = np.sqrt(u[:, 1])
@@ -1076,8 +1074,7 @@ class MeshLights:
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         prim = local[:, 0].astype(np.int64)
-        w = lv.y - x
-        wi, inv_r2 = direction(w)
+        wi, inv_r2 = direction(lv.y, x)
         cos_y = absolute(dot(lv.n, wi))
         return wi, self.shading.emitted(prim, pk) * (cos_y * inv_r2).col()
 
