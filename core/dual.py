@@ -84,20 +84,15 @@ def _sub_new(a, b):
 
 
 def _mul(a, b):
-    """``a * b`` (numpy broadcasting).  A trailing axis of 1 against one of 2–4 (a scalar field
-    times a vector field: ``x.col() * y``, the commonest product here) goes by components:
-    numpy's broadcast of a length-1 trailing axis is 2–3× slower than these three multiplies."""
+    """``a * b`` (numpy broadcasting); a trailing axis of 1 against one of 2–4 (a scalar field
+    times a vector field: ``x.col() * y``, the commonest product here) by :func:`core.vec.scale`."""
     if type(a) is np.ndarray and type(b) is np.ndarray and a.ndim and b.ndim:
         na, nb = a.shape[-1], b.shape[-1]
         if na != nb and (na == 1 or nb == 1):
             if na == 1:
                 a, b, na = b, a, nb
             if na <= 4:
-                out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-                bb = b[..., 0]
-                for c in range(na):
-                    np.multiply(a[..., c], bb, out=out[..., c])
-                return out
+                return vec.scale(a, b[..., 0])
     return a * b
 
 

@@ -31,10 +31,11 @@ def cross(a, b):
 
 
 def scale(a, s, out=None):
-    """``a * s[..., None]`` for vectors ``a`` (…,3) and scalars ``s`` (…), by components
-    (numpy's broadcast of a trailing axis of 1 costs about twice these three multiplies)."""
-    out = np.empty(np.broadcast_shapes(a.shape, s.shape + (3,))) if out is None else out
-    for c in range(3):
+    """``a * s[..., None]`` for vectors ``a`` (…,n), n ≤ 4, and scalars ``s`` (…), by components
+    (numpy's broadcast of a trailing axis of 1 costs 2–3× these n multiplies)."""
+    n = a.shape[-1]
+    out = np.empty(np.broadcast_shapes(a.shape, np.shape(s) + (n,))) if out is None else out
+    for c in range(n):
         np.multiply(a[..., c], s, out=out[..., c])
     return out
 
