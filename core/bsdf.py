@@ -318,16 +318,21 @@ class Closures:
             return ns.v, None if wo is None else wo.v
         return ns, wo
 
-    def eval_cos(self, wi, geometric: bool = True) -> Dual:
+    def eval_cos(self, wi, geometric: bool = True, weight=None) -> Dual:
         """``f(ω_o, ω_i) ⟨n_s, ω_i⟩⁺`` (M,3) on duals; 0 where ``ω_i`` is below the geometric
         surface (reflection only) unless ``geometric`` is False (next-event samples, whose
-        shadow rays decided that already: :meth:`core.lights.LightSet.sample`)."""
+        shadow rays decided that already: :meth:`core.lights.LightSet.sample`).  ``weight``: a
+        scalar field (M,) dual the result is multiplied by, applied to each lobe's scalar part
+        before its colour (one vector-field product fewer)."""
         M = len(self)
         wi = lift(wi)
         total = None
         for lobe, W in self.lobes:
             ns, wo = self._frame(lobe)
             c = lobe.eval_cos(ns, wo, _rows(wi, lobe.idx))
+            if weight is not None:
+                wl = weight if lobe.idx is None else weight[lobe.idx]
+                c = c * (wl if c.ndim == 1 else wl.col())
             c = W * (c.col() if c.ndim == 1 else c)
             if lobe.idx is None:
                 total = c if total is None else total + c

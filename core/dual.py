@@ -321,6 +321,7 @@ def direction(a, b=None) -> tuple:
     ``u̇ = (ẇ − ⟨ẇ,u⟩u)/r`` and ``(r⁻²)˙ = −2⟨ẇ,u⟩/r³`` (one projection and one reciprocal
     instead of two general quotients: every light term and bounce has one)."""
     a = lift(a)
+    sign = 1.0
     if b is None:
         wv, wd = a.v, a.d
     else:
@@ -328,17 +329,20 @@ def direction(a, b=None) -> tuple:
         wv = a.v - b.v
         ndim = wv.ndim
         da, db = _tan(a, ndim), _tan(b, ndim)
-        wd = da if db is None else (np.negative(db) if da is None else da - db)
+        if da is None and db is not None:
+            wd, sign = db, -1.0                 # ẇ = −ḃ: the projection of ḃ, negated once at the end
+        else:
+            wd = da if db is None else da - db
     inv_r = 1.0 / np.sqrt(np.einsum("...i,...i->...", wv, wv))
-    u = wv * inv_r[..., None]
+    u = vec.scale(wv, inv_r)
     inv_r2 = inv_r * inv_r
     if wd is None:
         return Dual(u), Dual(inv_r2)
     wu = np.einsum("k...i,...i->k...", wd, u)
-    du = _mul(wu[..., None], u)
+    du = vec.scale(u, wu)
     np.subtract(wd, du, out=du)
-    du = _mul(du, inv_r[..., None])
-    wu *= -2.0 * inv_r2 * inv_r
+    vec.scale(du, sign * inv_r, out=du)
+    wu *= (-2.0 * sign) * inv_r2 * inv_r
     return Dual(u, du), Dual(inv_r2, wu)
 
 

@@ -382,16 +382,22 @@ class PointLights:
         one = np.ones(len(x))
         return Draw(ok, wi, r, one, one)
 
-    def incident(self, light: np.ndarray, x: Dual, pk=None, scale=None):
-        """``(ω_i, L̂_i)`` at ``x`` (duals; ``L̂_i`` times the values ``scale`` (S,) when given: the
-        estimator's weight, folded into the scalar falloff before it meets the colour)."""
+    def incident(self, light: np.ndarray, x: Dual, pk=None):
+        """``(ω_i, L̂_i)`` at ``x`` (duals)."""
+        wi, I, f = self.incident_parts(light, x, pk)
+        return wi, I * f.col()
+
+    def incident_parts(self, light: np.ndarray, x: Dual, pk=None, scale=None):
+        """``(ω_i, I, f)`` with ``L̂_i = I f``: the colour ``I`` (per light) and the scalar falloff
+        ``f = a(ω)/r²`` (times the values ``scale`` (S,) when given), so an estimator multiplies
+        scalars before it meets a colour."""
         pos = param(_per_light(self.position, light), _per_light(self.d_position, light), pk)
-        wi, inv_r2 = direction(pos, x)
+        wi, f = direction(pos, x)
         if scale is not None:
-            inv_r2 = inv_r2 * scale
-        Li = param(_per_light(self.intensity, light), _per_light(self.d_intensity, light), pk) * inv_r2.col()
-        a = self.cone.att(light, x - pos, pk) if self.cone.any else None
-        return wi, (Li if a is None else Li * a.col())
+            f = f * scale
+        if self.cone.any:
+            f = f * self.cone.att(light, x - pos, pk)
+        return wi, param(_per_light(self.intensity, light), _per_light(self.d_intensity, light), pk), f
 
 
 class SunLights:
@@ -430,11 +436,14 @@ class SunLights:
         one = np.ones(len(x))
         return Draw(np.ones(len(x), bool), -self.dir[light], np.full(len(x), np.inf), one, one)
 
-    def incident(self, light: np.ndarray, x: Dual, pk=None, scale=None):
-        """``(ω_i, E)`` (duals; times the values ``scale`` (S,) when given)."""
+    def incident(self, light: np.ndarray, x: Dual, pk=None):
         wi = -param(self.dir[light], self.d_dir[light], pk)
-        E = param(self.irradiance[light], self.d_irradiance[light], pk)
-        return wi, (E if scale is None else E * scale[:, None])
+        return wi, param(self.irradiance[light], self.d_irradiance[light], pk)
+
+    def incident_parts(self, light: np.ndarray, x: Dual, pk=None, scale=None):
+        """``(ω_i, E, f)``: :meth:`PointLights.incident_parts` (``f`` = ``scale``, 1 without)."""
+        wi, E = self.incident(light, x, pk)
+        return wi, E, Dual(np.ones(len(light)) if scale is None else scale)
 
 
 # ---------------------------------------------------------------------------------- sphere / disk
@@ -1485,8 +1494,8 @@ class LightSet:
             # the kept samples are above the geometric surface, but where the terminator offset
             # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
             if fam.delta:
-                wi, Li = fam.incident(s.light, xs, pk, scale)
-                c = clo.eval_cos(wi, geometric=False) * Li
+                wi, Le, f = fam.incident_parts(s.light, xs, pk, scale)
+                c = clo.eval_cos(wi, geometric=False, weight=f) * Le
             else:
                 lv = fam.vertex(s.light, s.local, xs, pk, seed)
                 wi, G = fam.emission(s.light, s.local, lv, xs, pk)
