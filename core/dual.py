@@ -366,9 +366,11 @@ def where(mask, a, b) -> Dual:
 
 
 def positive_part(a) -> Dual:
-    """``max(0, a)``; its derivative is taken as 0 where ``a ≤ 0``."""
+    """``max(0, a)``; its derivative is taken as 0 where ``a ≤ 0`` (the tangents masked by a
+    product, not a select: the mask is along the value axes only)."""
     a = lift(a)
-    return where(a.v > 0, a, 0.0)
+    m = a.v > 0
+    return Dual(np.where(m, a.v, 0.0), None if a.d is None else a.d * m)
 
 
 def matvec_rows(X, M) -> Dual:
