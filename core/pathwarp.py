@@ -63,6 +63,12 @@ def light_slots(n_vertices: int, light_vertex: bool = True) -> SeedSlots:
     return SeedSlots(eulerian=0, slide=(n - 3, n - 2), div=n - 1, n=n)
 
 
+def _dG(C, ell, t):
+    """``(∂_t G)/|dπ/dA|`` of ``G = C |dπ/dA|`` along tangent ``t``: ``Ċ_t + C ℓ_t`` with
+    ``ℓ = d log|dπ/dA|`` (M,) per tangent."""
+    return (0.0 if C.d is None else C.d[t]) + vec.scale(C.v, ell[t])
+
+
 def pathwarp_terms(state, verts, n, warp: bool = True):
     """``(gx, gy, h, warp, L)`` per-sample values (N,3) of the seed's estimator; ``warp`` is the
     ``∇·(g v)`` part alone, ``(gx_w, gy_w, h_w)`` (the ``divergence_gv`` pass; None unless
@@ -81,36 +87,35 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
     for i, sv in enumerate(svs):
         vt.append([(vec.dot(sv.V.v, t), vec.dot(sv.V.d[1 + 2 * i + j], t)) for j, t in enumerate((sv.t1, sv.t2))])
     del svs, x1                                   # free the vertices' duals before the sums
-    # sums over the path prefixes, per camera hit (each path has one vertex per depth)
+    # sums over the path prefixes, per camera hit (each path has one vertex per depth), already
+    # divided by |dπ/dA|: with G = C |dπ/dA|, every tangent of G over |dπ/dA| is
+    # Ċ + C ℓ, ℓ = d log|dπ/dA| (so G itself is never formed)
     v1 = verts[0]
     M1 = len(v1.sample)
-    L1, Gv, Gd, div_all = (np.zeros((M1, 3)) for _ in range(4))
+    ell = dpi.d / dpi.v
+    L1, Gd, div_all = (np.zeros((M1, 3)) for _ in range(3))
     for k, v in enumerate(verts):
         Ck, C[k] = C[k], None
         r = None if k == 0 else index_to(verts, k, 0)
-        G = Ck * (dpi if k == 0 else dpi[r]).col()
-        div = np.zeros_like(G.v) if seed.div is None else G.tangent(seed.div).copy()  # the light vertices' ∇·(G v_y)
+        lk = ell if r is None else ell[:, r]
+        div = np.zeros_like(Ck.v) if seed.div is None else _dG(Ck, lk, seed.div)   # the light vertices' ∇·(G v_y)
         for i in range(k + 1):
             to_i = None if k == i else index_to(verts, k, i)
             for j in range(2):
                 # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩
                 w, dw = vt[i][j] if to_i is None else (vt[i][j][0][to_i], vt[i][j][1][to_i])
-                div += G.tangent(1 + 2 * i + j) * w[:, None]
-                div += G.v * dw[:, None]
-        for acc, val in ((L1, Ck.v), (Gv, G.v), (Gd, G.tangent(0)), (div_all, div)):
+                div += vec.scale(_dG(Ck, lk, 1 + 2 * i + j), w)
+                div += vec.scale(Ck.v, dw)
+        for acc, val in ((L1, Ck.v), (Gd, _dG(Ck, lk, 0)), (div_all, div)):
             if r is None:
                 acc += val
             else:
                 acc[r] += val
-        del G, Ck, div
-    inv = (1.0 / dpi.v)[:, None]
+        del Ck, div
     w1, w2 = vt[0][0][0], vt[0][1][0]
     wsx = (sx.d[1] * w1 + sx.d[2] * w2)[:, None]        # ∂s/∂t · v_1
     wsy = (sy.d[1] * w1 + sy.d[2] * w2)[:, None]
-    Gi = Gv * inv
-    div_all *= inv
-    Gd *= inv
     Gd += div_all
-    out = [(sx.d[0][:, None] + wsx) * Gi, (sy.d[0][:, None] + wsy) * Gi, Gd, L1]
+    out = [(sx.d[0][:, None] + wsx) * L1, (sy.d[0][:, None] + wsy) * L1, Gd, L1]
     gx, gy, h, L = (on_samples(n, v1, a) for a in out)
-    return gx, gy, h, (tuple(on_samples(n, v1, a) for a in (wsx * Gi, wsy * Gi, div_all)) if warp else None), L
+    return gx, gy, h, (tuple(on_samples(n, v1, a) for a in (wsx * L1, wsy * L1, div_all)) if warp else None), L
