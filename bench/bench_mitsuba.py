@@ -76,7 +76,7 @@ def find_libllvm():
         return os.environ["DRJIT_LIBLLVM_PATH"]
     found = []
     for d in ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib", "/usr/local/lib"):
-        for f in glob.glob(os.path.join(d, "libLLVM*.so*")) + glob.glob(f"/usr/lib/llvm-*/lib/libLLVM*.so*"):
+        for f in glob.glob(os.path.join(d, "libLLVM*.so*")) + glob.glob("/usr/lib/llvm-*/lib/libLLVM*.so*"):
             m = re.search(r"libLLVM[-.]?(?:so\.)?(\d+)", os.path.basename(f))
             if m and int(m.group(1)) >= 16:
                 found.append((int(m.group(1)), f))
