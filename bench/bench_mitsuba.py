@@ -27,7 +27,11 @@ Mitsuba's own finite difference agrees with ours (the same scene).  One finding:
 ``hdrfilm``'s ``sample_border=True`` Mitsuba 3.9.1's primary-silhouette term comes out scaled by
 exactly ``(W+2)(H+2)/(W·H)`` (1.074 at 64×48, 1.018 at 256×192: its wavefront covers the border
 but the estimate is normalised by the crop's pixel count), so the comparison uses
-``sample_border=False``: correct here, the square is far from the image border.
+``sample_border=False``: correct here, the square is far from the image border.  Measured
+(64×48 / 256×192): radiance relative RMSE 0.0019 / 0.0008 as is, 0.24 / 0.26 flipped in y,
+0.28 / 0.30 in x; gradient (``sppp`` 2×4096 / 2×1024) scale 1.0000 / 1.0001, relative RMSE
+0.0018 / 0.0015 against the exact (1.35 / 1.40 flipped in y, 2.0 negated); finite differences
+(h = 0.02) Mitsuba against ours 0.017 / 0.0065; ``sample_border=True`` scale 1.0746 / 1.0183.
 
 **Measured.**  Relative RMSE of the gradient against the exact reference, ``‖g − g_exact‖ /
 ‖g_exact‖`` over all pixels and channels (as bench_samples.py), RMS over ``--seeds`` seeds; time:
