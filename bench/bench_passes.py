@@ -41,7 +41,7 @@ MEMORY_SIZE = 128
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
-from bench_radiance import bench_scene, raw_embree, raw_scene  # noqa: E402
+from bench_radiance import bench_scene, raw_embree, raw_scene, rays_of_pass  # noqa: E402
 
 
 def load_core(root, name):
@@ -93,29 +93,11 @@ class Subject:
 
 
 def pass_rays(subject, spp):
-    """The radiance pass's own rays in float32: camera rays and one shadow ray per hit that faces
-    the light (the pass traces exactly these, occluded or not)."""
-    st = subject.state
+    """The radiance pass's own rays in float32 (:func:`bench_radiance.rays_of_pass`) with this
+    checkout's film."""
     film_mod = sys.modules[subject.core.__name__ + ".film"]
-    cam, tr = st.camera, st.tracer
-    z = st.scene.point_lights[0].position
-    film = film_mod.Film(cam.width, cam.height, spp, 0)
-    oc, dc, os_, ds, ts = [], [], [], [], []
-    for tile in film.tiles:
-        s = film.samples(tile)
-        d = cam.ray_directions(s)
-        o = np.broadcast_to(cam.C, d.shape)
-        h = tr.intersect(o, d)
-        x = o[h.hit] + h.t[h.hit, None] * d[h.hit]
-        n = st.geom.face_normal[h.prim[h.hit]]
-        n = n * np.where(np.sum(n * d[h.hit], axis=1) > 0, -1.0, 1.0)[:, None]
-        to = z - x
-        r = np.linalg.norm(to, axis=1)
-        up = np.sum(to * n, axis=1) > 0
-        oc.append(o); dc.append(d)
-        os_.append(x[up] + 1e-4 * n[up]); ds.append(to[up] / r[up, None]); ts.append(r[up])
-    f = lambda xs: np.ascontiguousarray(np.concatenate(xs), np.float32)  # noqa: E731
-    return f(oc), f(dc), f(os_), f(ds), f(ts)
+    cam = subject.state.camera
+    return rays_of_pass(subject.state, film_mod.Film(cam.width, cam.height, spp, 0))
 
 
 def peak_bytes(subject, which, spp, tile_samples):

@@ -55,22 +55,26 @@ def bench_scene(size):
 
 
 def rays_of_pass(state, film):
-    """The camera and shadow rays the radiance pass traces, in float32 (for raw embreex)."""
+    """The radiance pass's own rays in float32 (for raw embreex): camera rays and one shadow ray
+    per hit that faces the light (the pass traces exactly these, occluded or not)."""
     cam, tr = state.camera, state.tracer
-    light = state.scene.point_lights[0].position
-    o_all, d_all, o_sh, d_sh, t_sh = [], [], [], [], []
+    z = state.scene.point_lights[0].position
+    oc, dc, os_, ds, ts = [], [], [], [], []
     for tile in film.tiles:
         s = film.samples(tile)
         d = cam.ray_directions(s)
         o = np.broadcast_to(cam.C, d.shape)
         h = tr.intersect(o, d)
         x = o[h.hit] + h.t[h.hit, None] * d[h.hit]
-        to = light - x
+        n = state.geom.face_normal[h.prim[h.hit]]
+        n = n * np.where(np.sum(n * d[h.hit], axis=1) > 0, -1.0, 1.0)[:, None]
+        to = z - x
         r = np.linalg.norm(to, axis=1)
-        o_all.append(o); d_all.append(d)
-        o_sh.append(x); d_sh.append(to / r[:, None]); t_sh.append(r)
+        up = np.sum(to * n, axis=1) > 0
+        oc.append(o); dc.append(d)
+        os_.append(x[up] + 1e-4 * n[up]); ds.append(to[up] / r[up, None]); ts.append(r[up])
     f = lambda xs: np.ascontiguousarray(np.concatenate(xs), np.float32)  # noqa: E731
-    return f(o_all), f(d_all), f(o_sh), f(d_sh), f(t_sh)
+    return f(oc), f(dc), f(os_), f(ds), f(ts)
 
 
 def raw_scene(geom):
