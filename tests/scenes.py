@@ -180,3 +180,17 @@ def textured_glossy(kind: str, p: float, size=16.0, width=32, height=24) -> Scen
     mesh = Mesh("Grid", grid.vertices, grid.triangles, velocity=grid.velocity, uv=uv)
     return Scene(base.camera, [mesh], [Material("textured", bsdfs=[bsdf])], base.point_lights, base.sun_lights,
                  textures=[Texture("base", checker(), srgb=True), Texture("rough", rtex)], p0=p)
+
+
+def scaled(s: Scene, k: float) -> Scene:
+    """``s`` with positions, velocities and the camera scaled by ``k`` and point-light power by
+    ``k²`` (the same images: every tolerance of the core is relative or in pixels)."""
+    for m in s.meshes:
+        m.vertices = m.vertices * k
+        m.velocity = m.velocity * k
+    s.camera.matrix_world = s.camera.matrix_world.copy()
+    s.camera.matrix_world[:3, 3] *= k
+    for light in s.point_lights:
+        light.position = light.position * k
+        light.power *= k * k
+    return s

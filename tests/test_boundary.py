@@ -10,7 +10,7 @@ from core.fd import fd_gradient
 from core.geometry import Geometry
 from core.pipeline import compute
 from core.scene import Camera, FDStates, Material, Mesh, Scene
-from scenes import icosphere
+from scenes import icosphere, scaled
 
 SPPS = (16, 64, 256)
 
@@ -121,17 +121,6 @@ def test_report_says_what_boundary_does_not_cover():
 @pytest.mark.parametrize("k", [1e-4, 1e4])
 def test_scene_scale_does_not_change_the_gradient(k):
     """Positions, velocities and the camera scaled by k, light power by k²: the same images."""
-    def scaled(s, k):
-        for m in s.meshes:
-            m.vertices = m.vertices * k
-            m.velocity = m.velocity * k
-        s.camera.matrix_world = s.camera.matrix_world.copy()
-        s.camera.matrix_world[:3, 3] *= k
-        for l in s.point_lights:
-            l.position = l.position * k
-            l.power *= k * k
-        return s
-
     a = ANALYTIC_SCENES["shadow_square"]()
     est = ("TOTAL", "BOUNDARY", "PATHWARP")
     ref = compute(a.at(0.0), estimators=est, spp=4, seed=1)

@@ -13,7 +13,7 @@ from core.analytic import ANALYTIC_SCENES
 from core.pipeline import compute
 from core.scene import Camera, Material, Mesh, PointLight, Scene
 from core.state import SceneState
-from scenes import grid, icosphere, vertex_normals
+from scenes import grid, icosphere, scaled, vertex_normals
 
 SPPS = (8, 32, 128)
 
@@ -244,19 +244,9 @@ def test_huge_velocities_and_grazing_views_give_finite_passes():
 def test_scene_scale_does_not_change_the_warp(k):
     """Positions, velocities and the camera scaled by k, light power by k²: the same images (every
     tolerance of the construction is in pixels or relative)."""
-    def scaled(s):
-        for m in s.meshes:
-            m.vertices = m.vertices * k
-            m.velocity = m.velocity * k
-        s.camera.matrix_world = s.camera.matrix_world.copy()
-        s.camera.matrix_world[:3, 3] *= k
-        for light in s.point_lights:
-            light.position = light.position * k
-            light.power *= k * k
-        return s
     a = ANALYTIC_SCENES["shadow_square"]()
     ref = compute(a.at(0.0), estimators=("WARP",), spp=4, seed=1)
-    got = compute(scaled(a.at(0.0)), estimators=("WARP",), spp=4, seed=1)
+    got = compute(scaled(a.at(0.0), k), estimators=("WARP",), spp=4, seed=1)
     for name in ("grad_warp", "warp_field"):
         scale = np.abs(ref.passes[name]).max()
         assert scale > 0
