@@ -1,7 +1,6 @@
 """WARP: the primary boundary term as an area integral with a constructed warp (issue 14,
 :mod:`core.warp`): converges to the exact ``dI/dp`` of the analytic squares, agrees with the
 edge-sampled ``total`` where that is correct, and its warp meets the boundary condition."""
-import sys
 import time
 
 import numpy as np
