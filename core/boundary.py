@@ -203,30 +203,40 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     n = max(1, int(np.ceil(spp * total)))
     rng = streams.rng(seed, streams.PRIMARY_EDGE)
     k, frac = _stratified_on_lengths(lengths, n, rng)
-    e = sel[k]
-    tau = t0[e] + frac * (t1[e] - t0[e])
-    s = sA[e] + tau[:, None] * (sB[e] - sA[e])
-    # image parameter -> material parameter on the (near-clipped) world segment
-    ta = tau * zA2[e] / (tau * zA2[e] + (1 - tau) * zB2[e])
-    Xe = A2[e] + ta[:, None] * (B2[e] - A2[e])
-    tw = np.linalg.norm(Xe - A[e], axis=1) / np.maximum(np.linalg.norm(B[e] - A[e], axis=1), 1e-300)
-    Ve = (1 - tw)[:, None] * geom.velocity[edges.a[e]] + tw[:, None] * geom.velocity[edges.b[e]]
-    # image normal into the occluder: towards the projection of the opposite vertex
-    d = sB[e] - sA[e]
-    nB = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
-    sq, zq = cam.project(geom.vertices[edges.q[e]])
-    side = np.sum((sq - s) * nB, axis=1)
-    valid = (np.abs(side) > 1e-9) & (zq > 0)
-    nB *= np.sign(side)[:, None]
-    # the edge point must be seen by the camera
-    valid &= _seen_from_camera(state, Xe, edges.f0[e], edges.f1[e])
-    idx = np.flatnonzero(valid)
+
+    def edge_points(c):
+        """The drawn samples ``c …`` of a work item: image point, outward image normal, material
+        point and velocity of those the camera sees (per sample, so on the thread pool)."""
+        sl = slice(c, c + settings.tile_samples)
+        e, fr = sel[k[sl]], frac[sl]
+        tau = t0[e] + fr * (t1[e] - t0[e])
+        s = sA[e] + tau[:, None] * (sB[e] - sA[e])
+        # image parameter -> material parameter on the (near-clipped) world segment
+        ta = tau * zA2[e] / (tau * zA2[e] + (1 - tau) * zB2[e])
+        Xe = A2[e] + ta[:, None] * (B2[e] - A2[e])
+        tw = np.linalg.norm(Xe - A[e], axis=1) / np.maximum(np.linalg.norm(B[e] - A[e], axis=1), 1e-300)
+        Ve = (1 - tw)[:, None] * geom.velocity[edges.a[e]] + tw[:, None] * geom.velocity[edges.b[e]]
+        # image normal into the occluder: towards the projection of the opposite vertex
+        d = sB[e] - sA[e]
+        nB = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
+        sq, zq = cam.project(geom.vertices[edges.q[e]])
+        side = np.sum((sq - s) * nB, axis=1)
+        valid = (np.abs(side) > 1e-9) & (zq > 0)
+        nB *= np.sign(side)[:, None]
+        # the edge point must be seen by the camera
+        valid &= _seen_from_camera(state, Xe, edges.f0[e], edges.f1[e])
+        i = np.flatnonzero(valid)
+        return s[i], nB[i], Xe[i], Ve[i]
+    # the visible samples in drawing order (their index numbers their paths below: the same
+    # random numbers however the work is cut)
+    parts = list(ordered_map(edge_points, range(0, n, settings.tile_samples), settings.threads))
+    s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
+    del parts
     if stats is not None:
-        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(idx)),
+        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
                      silhouette_length_px=total)
-    if not len(idx):
+    if not len(s):
         return out
-    s, nB, Xe, Ve = s[idx], nB[idx], Xe[idx], Ve[idx]
     scale = total / n
 
     def work(c):
