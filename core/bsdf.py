@@ -63,10 +63,6 @@ def cosine_directions(ns: np.ndarray, u: np.ndarray) -> np.ndarray:
     return (r * np.cos(phi))[:, None] * t1 + (r * np.sin(phi))[:, None] * t2 + z[:, None] * ns
 
 
-def _rows(x, idx):
-    return x if idx is None or x is None else x[idx]
-
-
 class Lobe:
     """A lobe over some points of a batch: ``idx`` (positions in the :class:`Closures`) or None
     (all of them).  Per-point parameters are the attributes named in ``fields`` (rows aligned
@@ -313,7 +309,7 @@ class Closures:
         return out
 
     def _frame(self, lobe, values=False):
-        ns, wo = _rows(self.ns, lobe.idx), _rows(self.wo, lobe.idx)
+        ns, wo = vec.rows(self.ns, lobe.idx), vec.rows(self.wo, lobe.idx)
         if values:
             return ns.v, None if wo is None else wo.v
         return ns, wo
@@ -329,7 +325,7 @@ class Closures:
         total = None
         for lobe, W in self.lobes:
             ns, wo = self._frame(lobe)
-            c = lobe.eval_cos(ns, wo, _rows(wi, lobe.idx))
+            c = lobe.eval_cos(ns, wo, vec.rows(wi, lobe.idx))
             if weight is not None:
                 wl = weight if lobe.idx is None else weight[lobe.idx]
                 c = c * (wl if c.ndim == 1 else wl.col())

@@ -128,11 +128,6 @@ def _smoothstep(t: Dual) -> Dual:
     return Dual(s * s * (3 - 2 * s), None if t.d is None else t.d * (6 * s * (1 - s)))
 
 
-def _rows(a: np.ndarray, idx) -> np.ndarray:
-    """The rows ``idx`` of ``a`` (all of them, without a copy, for None)."""
-    return a if idx is None else np.take(a, idx, axis=0)
-
-
 def _per_light(table: np.ndarray, light: np.ndarray) -> np.ndarray:
     """``table[light]``: a family's per-light rows at its samples, the one row itself (broadcast)
     when the family has a single light."""
@@ -1347,11 +1342,11 @@ class LightSet:
         lift = terminator.lift_at(tr.geom, prim, x, ng) if M else None
         draws = []
         for fam, vi, li, uu in groups:
-            nsv = _rows(ns, vi)
-            d = fam.draw(li, _rows(x, vi), _rows(ng, vi), nsv, uu)
-            cos, ngl = vec.dot(nsv, d.wi), vec.dot(_rows(ng, vi), d.wi)
-            amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, _rows(lift[1], vi))
-            ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > _rows(off, vi))
+            nsv = vec.rows(ns, vi)
+            d = fam.draw(li, vec.rows(x, vi), vec.rows(ng, vi), nsv, uu)
+            cos, ngl = vec.dot(nsv, d.wi), vec.dot(vec.rows(ng, vi), d.wi)
+            amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, vec.rows(lift[1], vi))
+            ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > vec.rows(off, vi))
             del cos, ngl, nsv                        # (memory in flight: the shadow rays come next)
             draws.append((fam, vi, li, d, ok, amount))
         # one batch of shadow rays for every family

@@ -30,6 +30,14 @@ def cross(a, b):
     return out
 
 
+def rows(a, idx):
+    """The rows ``idx`` of ``a`` (an array, by ``np.take``, or anything indexable such as a
+    dual), ``a`` itself for ``idx`` None (every row, no copy) and None for ``a`` None."""
+    if idx is None or a is None:
+        return a
+    return np.take(a, idx, axis=0) if type(a) is np.ndarray else a[idx]
+
+
 def scale(a, s, out=None):
     """``a * s[..., None]`` for vectors ``a`` (…,n), n ≤ 4, and scalars ``s`` (…), by components
     (numpy's broadcast of a trailing axis of 1 costs 2–3× these n multiplies)."""
