@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     e.add_argument("--fd-step", type=float, default=0.01, help="fd step h for --analytic scenes")
     e.add_argument("--sample-split", default="SPP", choices=("SPP", "AUTO"), type=str.upper,
                    help="each row's counts: SPP = every count at the row's spp; AUTO = the pilot's split "
-                        "(TOTAL from 16 spp; the rows say which counts it chose)")
+                        "(TOTAL, where the pilot costs ≤ 1/8 of the image samples; the rows say which counts it chose)")
     e.add_argument("--out", default="out")
     a = ap.parse_args(argv)
     try:

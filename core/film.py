@@ -13,6 +13,14 @@ image width or ``spp``: a run of whole cells in raster order, or, when one cell 
 bounded by ``tile_samples``.  Each tile has its own seeded generator (:mod:`core.streams`), so
 the samples do not depend on how tiles are spread over threads: same seed and tile size, same
 image.
+
+A film may sample only some *rows* of the extended grid (``rows``: the sample-count pilot of
+:mod:`core.samples`).  Its cells are those rows' in order, and it splats each sample moved up or
+down by whole pixels so that the rows lie next to each other: the film is then an ordinary film
+of ``len(rows) − 2`` pixel rows (a mosaic of the image's), whose every pixel sums the
+contributions of independent cells with the tent weights they have in the image.  So its pixel
+variances, summed, estimate the image's over the same cells, in a work item of a fraction of the
+image's size.
 """
 from __future__ import annotations
 
@@ -58,11 +66,19 @@ class Tile:
 class Film:
     """Sample layout and splatting for a ``width × height`` image at ``spp`` samples/px²."""
 
-    def __init__(self, width: int, height: int, spp: int, seed: int = 0, tile_samples: int = TILE_SAMPLES):
+    def __init__(self, width: int, height: int, spp: int, seed: int = 0, tile_samples: int = TILE_SAMPLES,
+                 rows=None):
         if spp < 1:
             raise ValueError(f"spp must be at least 1, got {spp}")
         if tile_samples < 1:
             raise ValueError(f"tile_samples must be at least 1, got {tile_samples}")
+        #: the extended grid's rows sampled (increasing; None: all) and where each lies
+        self.rows = None
+        if rows is not None:
+            rows = np.asarray(rows, dtype=np.int64)
+            if len(rows) < 3 or np.any(np.diff(rows) <= 0) or rows[0] < 0 or rows[-1] >= int(height) + 2:
+                raise ValueError(f"rows must be at least 3 increasing rows of the {int(height) + 2}-row extended grid")
+            self.rows, height = rows, len(rows) - 2
         self.width, self.height, self.spp, self.seed = int(width), int(height), int(spp), int(seed)
         self.ew, self.eh = self.width + 2, self.height + 2
         cells = self.ew * self.eh
@@ -99,8 +115,19 @@ class Film:
         out[..., 0] += (cell % self.ew - 1.0)[:, None]
         np.add(u[..., 1], k // nx, out=out[..., 1])
         out[..., 1] *= 1.0 / ny
-        out[..., 1] += (cell // self.ew - 1.0)[:, None]
+        row = cell // self.ew if self.rows is None else self.rows[cell // self.ew]
+        out[..., 1] += (row - 1.0)[:, None]
         return out.reshape(nc * ns, 2)
+
+    def on_film(self, tile: Tile, s: np.ndarray) -> np.ndarray:
+        """Where the tile's samples ``s`` (image positions) are splatted: ``s`` itself, or, on a
+        film of some ``rows``, moved by whole pixels from grid row ``rows[v]`` to its row ``v``."""
+        if self.rows is None:
+            return s
+        v = np.repeat(np.arange(tile.cell0, tile.cell1) // self.ew, tile.k1 - tile.k0)
+        out = np.array(s, dtype=np.float64, copy=True)
+        out[:, 1] -= self.rows[v] - v
+        return out
 
     @property
     def stride(self) -> int:

@@ -170,9 +170,11 @@ def motion_terms(w: TileWork, names) -> dict:
     return out
 
 
-def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
+def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) -> dict:
     """Images (H, W, 3), top row first, of the ``wanted`` passes of ``state`` (``radiance``
-    always included); ``on_tile(done, total)`` after each work item."""
+    always included); ``on_tile(done, total)`` after each work item.  ``rows``: only these rows
+    of the extended sample grid, on a film of ``len(rows) − 2`` rows (:class:`core.film.Film`;
+    the sample-count pilot)."""
     settings = settings_of(settings)
     known = ALL_PASSES + bounce_passes(settings.max_bounces)
     unknown = set(wanted) - set(known)
@@ -180,7 +182,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None) -> dict:
         raise ValueError(f"unknown pass(es) {sorted(unknown)}")
     wanted = [p for p in known if p in set(wanted) | {"radiance"}]
     motion = [p for p in wanted if is_motion(p)]
-    film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples)
+    film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples, rows)
     nch = 3 * len(wanted) + 1
     cam, timer, seed = state.camera, state.timer, settings.seed
     warped = [p for p in wanted if p in WARP_PASSES]
@@ -237,7 +239,7 @@ def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
     tent weights and their gradients, and the filter weight in the last channel
     (:meth:`core.film.Film.splat_terms`)."""
     r0, r1 = film.tile_rows(tile)
-    return r0, r1, film.splat_terms(s, terms, r0 * film.stride, (r1 - r0) * film.stride)
+    return r0, r1, film.splat_terms(film.on_film(tile, s), terms, r0 * film.stride, (r1 - r0) * film.stride)
 
 
 def accumulate(film: Film, tile_fn, channels: int, settings, on_tile=None) -> np.ndarray:

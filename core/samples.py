@@ -32,12 +32,18 @@ with timing noise; square-ish film strata) and clamped to ``[1, 4·spp]``.
 **The pilot.**  Each part is rendered twice at ``p = max(1, spp // 16)`` with seeds independent
 of the run's: ``σ_i² = p · Σ_pixels (a − b)² / 2`` (the pixel variances of one render, times its
 count) and ``c_i`` the faster render's seconds over ``p`` (the first may build per-state
-tables).  It costs about ``2p/spp ≤ 1/8`` of a run at ``spp`` and is skipped below
-``PILOT_MIN_SPP``.  Stratified parts converge faster than ``1/n`` (the edge samples as
-``N^-1.13`` in RMSE), so a 1-spp pilot overstates their variance at ``n``: the split then leans
-towards them, on the safe side of the error.  The pilot's seconds are measured, so the chosen
-counts can differ between runs on a busy machine; the report records them (set them explicitly
-to reproduce a run).
+tables).  The image part samples only every ``k``-th row of the sample grid
+(:class:`core.film.Film` ``rows``; ``k ≤ PILOT_ROW_STRIDE``, at least ``PILOT_MIN_SAMPLES``
+samples) on a film of ``m − 2`` pixel rows for its ``m`` rows, whose pixels sum independent
+cells' contributions as the image's do: ``σ²`` of the image is ``H / (m − 2)`` times the film's
+and ``c`` ``(H + 2) / m`` times its seconds.  Rows spread over the whole image see what one
+band would miss, in one work item rather than ``m``.  The pilot
+costs ``2p / (k·spp)`` of the run's image samples and runs when that is at most
+``PILOT_SHARE`` (1/8: at 256×192, ``k = 8``, from 2 spp; a 64×48 image, ``k = 1``, from 16).
+Stratified parts converge faster than ``1/n`` (the edge samples as ``N^-1.13`` in RMSE), so a
+1-spp pilot overstates their variance at ``n``: the split then leans towards them, on the safe
+side of the error.  The pilot's seconds are measured, so the chosen counts can differ between
+runs on a busy machine; the report records them (set them explicitly to reproduce a run).
 """
 from __future__ import annotations
 
@@ -47,10 +53,14 @@ import numpy as np
 
 from .settings import Settings
 
-#: below this spp the pilot would cost too large a share of the run: every count is spp
-#: (bench/bench_samples.py at 8 spp: the pilot's two 1-spp renders and their fixed costs lost
-#: 30–43 % where the interior term is the error, more than the split won elsewhere)
-PILOT_MIN_SPP = 16
+#: the largest share of the run's image samples the pilot may cost, else every count is spp
+#: (bench/bench_samples.py at 8 spp: two whole 1-spp renders, a quarter, and their fixed costs
+#: lost 30–43 % where the interior term is the error, more than the split won elsewhere)
+PILOT_SHARE = 1 / 8
+#: the image pilot samples every k-th row of the grid, k at most this …
+PILOT_ROW_STRIDE = 8
+#: … and keeps at least this many samples (a work item's fixed cost, ≈ 0.5 ms, stays small)
+PILOT_MIN_SAMPLES = 4096
 #: pilot seeds are the run's plus this (independent of the run's samples)
 PILOT_SEED_OFFSET = 7_777_777
 #: the radiance-only preview of a BOUNDARY run under AUTO, as a fraction of spp
@@ -91,10 +101,21 @@ def predicted(spp: int, counts: dict, sigma2: dict, cost: dict) -> dict:
     return {"variance_ratio": v / v_spp if v_spp > 0 else 1.0, "time_ratio": t / t_spp if t_spp > 0 else 1.0}
 
 
+def pilot_rows(width: int, height: int, p: int) -> np.ndarray:
+    """The sample grid's rows (:class:`core.film.Film` ``rows``) the image pilot renders at
+    ``p`` spp: every ``k``-th of the ``H + 2``, ``k`` as large as :data:`PILOT_ROW_STRIDE` and
+    :data:`PILOT_MIN_SAMPLES` allow, the first at ``k // 2``."""
+    ew, eh = width + 2, height + 2
+    k = int(np.clip(ew * eh * p // PILOT_MIN_SAMPLES, 1, min(PILOT_ROW_STRIDE, eh // 3)))
+    return np.arange(k // 2, eh, k)
+
+
 def _pilot(state, settings: Settings, parts: dict, p: int) -> tuple:
-    """``(sigma2, cost)`` of each part of ``parts`` (name → render(settings) → image)."""
+    """``(sigma2, cost)`` of each part of ``parts`` (name → ``(render(settings) → image,
+    (variance share, cost share))``: the render's summed pixel variance and seconds are these
+    fractions of the part's)."""
     sigma2, cost = {}, {}
-    for name, render in parts.items():
+    for name, (render, (var_share, cost_share)) in parts.items():
         imgs, secs = [], []
         for k in range(2):
             st = settings.with_(seed=settings.seed + PILOT_SEED_OFFSET + k, spp=p, image_spp=p,
@@ -103,8 +124,8 @@ def _pilot(state, settings: Settings, parts: dict, p: int) -> tuple:
             imgs.append(np.asarray(render(st), dtype=np.float64))
             secs.append(time.perf_counter() - t0)
             settings.check_cancel()
-        sigma2[name] = p * float(np.sum((imgs[0] - imgs[1]) ** 2)) / 2.0
-        cost[name] = min(secs) / p
+        sigma2[name] = p * float(np.sum((imgs[0] - imgs[1]) ** 2)) / 2.0 / var_share
+        cost[name] = min(secs) / p / cost_share
     return sigma2, cost
 
 
@@ -123,8 +144,9 @@ def resolve(state, settings: Settings, names, image_passes, moves) -> tuple:
         if "TOTAL" in names:
             if not any(bool(v) for v in moves.values()):
                 section["why"] = "the parameter moves nothing (every gradient is 0): every count is spp"
-            elif spp < PILOT_MIN_SPP:
-                section["why"] = f"spp {spp} < {PILOT_MIN_SPP}: a pilot would cost too large a share; every count is spp"
+            elif "image" in free and pilot_share(state, spp) > PILOT_SHARE:
+                section["why"] = (f"spp {spp}: a pilot would cost {pilot_share(state, spp):.0%} of the run's"
+                                  f" image samples (> {PILOT_SHARE:.0%}); every count is spp")
             else:
                 counts, section = _auto_total(state, settings, image_passes, moves, counts, free, section)
         elif "BOUNDARY" in names and not image_passes and "image" in free:
@@ -139,29 +161,43 @@ def resolve(state, settings: Settings, names, image_passes, moves) -> tuple:
     return resolved, section
 
 
+def _pilot_count(spp: int) -> int:
+    return max(1, int(spp) // 16)
+
+
+def pilot_share(state, spp: int) -> float:
+    """The image pilot's two renders as a share of the run's image samples at ``spp``."""
+    cam, p = state.camera, _pilot_count(spp)
+    rows = pilot_rows(cam.width, cam.height, p)
+    return 2.0 * p * len(rows) / ((cam.height + 2) * spp)
+
+
 def _auto_total(state, settings, image_passes, moves, counts, free, section):
     from . import boundary          # the boundary term's two parts, each at its own count
     from .passes import render_passes
     spp = int(settings.spp)
+    p = _pilot_count(spp)
     parts = {}
+    rows = pilot_rows(state.camera.width, state.camera.height, p)
     if "image" in free:
         wanted = tuple(image_passes) or ("radiance",)
         # the image samples carry the interior term and, with a bounce, the first bounce's
         # visibility (grad_boundary_bounce): the variance of their sum is what the split trades
         def image_part(st):
-            imgs = render_passes(state, st, wanted)
+            imgs = render_passes(state, st, wanted, rows=rows)
             return sum(imgs[k] for k in ("grad_interior", "grad_boundary_bounce") if k in imgs)
-        parts["image"] = image_part
+        h = state.camera.height
+        parts["image"] = (image_part, ((len(rows) - 2) / h, len(rows) / (h + 2)))
     if "primary" in free and (moves["meshes"] or moves["camera"]):
-        parts["primary"] = lambda st: boundary.primary_boundary(state, st, {})
+        parts["primary"] = (lambda st: boundary.primary_boundary(state, st, {}), (1.0, 1.0))
     if "shadow" in free:             # zero (so one sample) where no shadow edge moves
-        parts["shadow"] = lambda st: boundary.shadow_boundary(state, st, {})
-    p = max(1, spp // 16)
+        parts["shadow"] = (lambda st: boundary.shadow_boundary(state, st, {}), (1.0, 1.0))
     t0 = time.perf_counter()
     sigma2, cost = _pilot(state, settings, parts, p)
     chosen = split(spp, sigma2, cost) if parts else {}
     counts = dict(counts, **chosen)
     section["pilot"] = {"spp": p, "seconds": time.perf_counter() - t0,
+                        "image_rows": [int(len(rows)), state.camera.height + 2],   # sampled, of the grid's
                         "sigma2": sigma2, "seconds_per_count": cost,
                         **(predicted(spp, chosen, sigma2, cost) if parts else {})}
     skipped = [k for k in free if k not in parts]

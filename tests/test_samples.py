@@ -7,8 +7,11 @@ import pytest
 from core import samples
 from core.analytic import moving_square, shadow_square
 from core.errors import SceneError
+from core.film import Film
+from core.passes import render_passes
 from core.pipeline import compute
 from core.settings import Settings
+from core.state import SceneState
 
 
 def _rel(g, ref):
@@ -87,6 +90,69 @@ def test_auto_puts_the_samples_where_the_error_is(name, where):
     assert s["pilot"]["time_ratio"] < 1.0           # the image passes at fewer samples, the boundary at spp
     assert s["passes"]["radiance"] == s["image_spp"]
     assert errs["AUTO"] <= 1.1 * errs["SPP"]
+
+
+def test_a_film_of_some_rows():
+    """A film of every row is the image's film (the same passes bit for bit); of some rows, its
+    samples lie in those rows of the image, its images have ``len(rows) − 2`` rows, and bad rows
+    are refused."""
+    st = SceneState(moving_square("x", 40, 30).scene())
+    full = render_passes(st, Settings(spp=2, seed=3), ("grad_interior",))
+    every = render_passes(st, Settings(spp=2, seed=3), ("grad_interior",), rows=np.arange(32))
+    for k in full:
+        np.testing.assert_array_equal(every[k], full[k])
+    rows = np.array([1, 5, 9, 13, 31])
+    f = Film(40, 30, 4, rows=rows, tile_samples=100)
+    s = np.concatenate([f.samples(t) for t in f.tiles])
+    assert len(s) == 4 * 42 * len(rows) and f.height == len(rows) - 2
+    assert set(np.floor(s[:, 1]).astype(int) + 1) == set(rows)      # grid row r holds image y in [r − 1, r)
+    moved = np.concatenate([f.on_film(t, f.samples(t)) for t in f.tiles])
+    assert set(np.floor(moved[:, 1]).astype(int) + 1) == set(range(len(rows)))
+    np.testing.assert_allclose(moved[:, 1] - np.floor(moved[:, 1]), s[:, 1] - np.floor(s[:, 1]), atol=1e-12)
+    np.testing.assert_array_equal(moved[:, 0], s[:, 0])
+    assert render_passes(st, Settings(spp=1), ("grad_interior",), rows=rows)["grad_interior"].shape == (3, 40, 3)
+    for bad in ([1, 2], [3, 2, 5], [0, 4, 32]):
+        with pytest.raises(ValueError, match="rows"):
+            Film(40, 30, 1, rows=bad)
+
+
+def test_the_pilot_on_some_rows_measures_the_whole_image():
+    """The image pilot on every 8th row of the sample grid (an eighth of the samples) estimates
+    the summed pixel variance of the whole image: over 6 seeds its mean is within 15 % of the
+    pilot on every row, on an emitter moving in x and one moving in depth (the interior term)."""
+    for a in (moving_square("x", 256, 192), moving_square("depth", 256, 192)):
+        st = SceneState(a.scene())
+        rows = samples.pilot_rows(256, 192, 1)
+        assert len(rows) == 24 and rows[0] == 4 and np.all(np.diff(rows) == 8)
+        h = 192
+        def part(r):
+            return lambda s: render_passes(st, s, ("grad_interior",), rows=r)["grad_interior"]
+        parts = {"every": (part(None), (1.0, 1.0)), "some": (part(rows), ((len(rows) - 2) / h, len(rows) / (h + 2)))}
+        est = {"every": [], "some": []}
+        for seed in range(6):
+            sigma2, _ = samples._pilot(st, Settings(spp=16, seed=seed), parts, 1)
+            for k in est:
+                est[k].append(sigma2[k])
+        ratio = np.mean(est["some"]) / np.mean(est["every"])
+        assert np.mean(est["every"]) > 0 and abs(ratio - 1) < 0.15, ratio
+
+
+def test_auto_at_low_spp_on_a_large_image():
+    """At 256×192 the pilot renders an eighth of the image's rows, so it runs from 2 spp: on the
+    black square at 4 spp it gives the image passes one sample and the silhouettes spp, at the
+    error of every count at spp (within 10 %)."""
+    a = moving_square("occluder", 256, 192)
+    exact = a.exact()
+    errs = {}
+    for split in ("SPP", "AUTO"):
+        r = compute(a.scene(), estimators=("TOTAL",), spp=4, seed=5, sample_split=split)
+        errs[split] = _rel(r.passes["grad_total"], exact)
+    s = r.report["samples"]
+    assert s["pilot"]["spp"] == 1 and s["pilot"]["image_rows"] == [24, 194]
+    assert (s["image_spp"], s["primary_spp"]) == (1, 4)
+    assert errs["AUTO"] <= 1.1 * errs["SPP"]
+    s = compute(a.scene(), estimators=("TOTAL",), spp=1, sample_split="AUTO").report["samples"]
+    assert "pilot" not in s and "25%" in s["why"]
 
 
 def test_auto_keeps_the_image_samples_where_the_interior_is_the_error():
