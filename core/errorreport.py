@@ -22,9 +22,9 @@ References, best first (:class:`Reference`):
   more (the default scene at fd_step 0.5) — Richardson removes most of it.
 
 Sample counts: each row runs at its ``spp`` with the scene's ``sample_split`` (``"SPP"``: every
-count at spp; ``"AUTO"``: the pilot of :mod:`core.samples` splits them where it costs at most 1/8 of the image
-samples (from 2 spp at 256×192, from 16 on small images), as a click
-on *Compute* would); the row's ``samples`` says which counts made it (image, silhouettes, shadow
+count at spp; ``"AUTO"``: the pilot of :mod:`core.samples` splits them wherever it costs at most
+1/8 of the image samples — from 2 spp at 256×192, from 16 on small images — as a click on
+*Compute* would); the row's ``samples`` says which counts made it (image, silhouettes, shadow
 edges), so a ``TOTAL`` row's time and error are those of the split the user gets.
 
 Timing: every estimator is run on its own, ``core.pipeline.compute(scene, estimators=(e,))``.
