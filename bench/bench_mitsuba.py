@@ -46,7 +46,8 @@ their codegen time (Dr.Jit traces and hashes the graph at every launch, cached o
 part of Mitsuba's running time, kept in it).  Large Mitsuba counts
 are split into launches of at most ``--max-wavefront`` samples (memory), averaged.
 Counts swept — ours: ``sample_split="AUTO"`` at ``spp = n`` (every count = ``spp`` where its
-pilot would cost more than 1/8 of the image samples: below 16 spp at 64×48, below 2 at 256×192), and the explicit split ``image_spp=1, primary_spp=n, shadow_spp=1``; Mitsuba:
+pilot would cost more than 1/8 of the image samples: below 16 spp at 64×48, below 2 at
+256×192), and the explicit split ``image_spp=1, primary_spp=n, shadow_spp=1``; Mitsuba:
 ``sppc = sppp = sppi = n`` (its default, every count = spp), ``sppc = sppp = n, sppi = 0``, and
 ``sppc = 1, sppp = n, sppi = 0`` (its ``sppc=0`` fails in ``render_forward``: "tried to
 forward-propagate derivatives across edge … outside of the current dr.isolate_grad() scope").
