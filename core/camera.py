@@ -189,13 +189,13 @@ class PinholeCamera:
         n = lift(n)
         Xc, dXc, q, dq = self._camera_dual(X, pk) if _cd is None else _cd
         a = vec.dot(Xc, n.v)
-        da = np.einsum("kmi,mi->km", dXc, n.v)
+        da = vec.dot_each(dXc, n.v)
         if n.d is not None:
-            da += np.einsum("mi,kmi->km", Xc, n.d)
+            da += vec.dot_each(n.d, Xc)
         b = -q[:, 2]
-        db = -dq[:, :, 2]
         f = (self.fx * self.fy) * np.abs(a) / (b * b * b)
-        dlog = da / a - 3.0 * db / b
+        dlog = np.multiply(da, 1.0 / a, out=da)
+        dlog += dq[:, :, 2] * (3.0 / b)               # − 3 ḃ/b with ḃ = −q̇_z
         if pk is not None and self.dlog_pixsize != 0:
             dlog -= np.multiply.outer(pk * (2.0 * self.dlog_pixsize), np.ones(len(a)))
         return Dual(f, dlog * f)
