@@ -1199,6 +1199,35 @@ class WorldLight:
 
 
 # ---------------------------------------------------------------------------------- the set
+#: a delta family's light terms are evaluated at every point of the batch (and zeroed where
+#: there is no sample) when at least this share of the points has one: the same time as
+#: gathering the points and their closures and scattering the terms back, and 70 bytes a
+#: sample less memory in flight (bench/bench_passes.py --memory-only)
+DENSE_SHARE = 0.75
+
+
+def _delta_terms_dense(fam, s: LightSamples, M: int, x, closures, pk, scale) -> Dual:
+    """:meth:`LightSet.reflected`'s delta-light terms of ``s`` at all ``M`` points: the same
+    numbers, row for row, at the points with a sample (``s.vertex``, increasing), and 0 at the
+    others (evaluated there for light 0 at scale 0 and thrown away: they may be anything)."""
+    light = np.zeros(M, np.int64)
+    light[s.vertex] = s.light
+    sc = np.zeros(M)
+    sc[s.vertex] = scale
+    with np.errstate(all="ignore"):
+        wi, Le, f = fam.incident_parts(light, x, pk, sc)
+        c = closures.eval_cos(wi, geometric=False, weight=f) * Le
+    none = np.ones(M, bool)
+    none[s.vertex] = False
+    none = np.flatnonzero(none)
+    if len(none):
+        # c is this function's own product (fresh arrays): zeroing its rows mutates nothing shared
+        c.v[none] = 0.0
+        if c.d is not None:
+            c.d[:, none] = 0.0
+    return c
+
+
 class LightSet:
     """Every light of a scene, by family; next-event estimation and the lights bounces meet."""
 
@@ -1372,6 +1401,7 @@ class LightSet:
                 tm = vec.norm(w)
                 vec.scale(w, 1.0 / tm, out=w)
                 tm -= tr.end_margin(z, tm) + extra
+                del z, xv                            # (memory in flight: the shadow rays come next)
             elif fin.any():
                 tm = dist.copy()
                 z = xv[fin] + w[fin] * dist[fin, None]
@@ -1483,9 +1513,13 @@ class LightSet:
         for fam, s in samples:
             if not len(s.vertex):
                 continue
+            scale = (1.0 if s.weight is None else s.weight) / s.pdf
+            if fam.delta and len(s.vertex) >= DENSE_SHARE * M and bool(np.all(np.diff(s.vertex) > 0)):
+                c = _delta_terms_dense(fam, s, M, x, closures, pk, scale)
+                total = c if total is None else total + c
+                continue
             xs = x[s.vertex]
             clo = closures.take(s.vertex)
-            scale = (1.0 if s.weight is None else s.weight) / s.pdf
             # the kept samples are above the geometric surface, but where the terminator offset
             # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
             if fam.delta:

@@ -63,7 +63,7 @@ def surface_points(geom: Geometry, o, d, hits) -> SurfacePoints:
     bary = geom.barycentric(prim, x, P)
     flip = np.where(vec.dot(P[:, 3:6], dh) > 0, -1.0, 1.0)[:, None]
     ng = P[:, 3:6] * flip
-    ns = ng.copy() if not geom.any_smooth else geom.shading_normal(prim, bary) * flip
+    ns = ng if not geom.any_smooth else geom.shading_normal(prim, bary) * flip   # (nothing writes into either)
     return SurfacePoints(idx, prim, x, bary, ng, ns, dh)
 
 

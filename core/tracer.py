@@ -41,6 +41,8 @@ EPS32 = 2.0 ** -24
 #: at 1e3…3e5 from the origin and of sizes 1e3…1e5, tilted at random: acne below 1 (0.5 for the
 #: size term alone), none from 1 on; 4 leaves a margin for Embree's own arithmetic.
 OFFSET_ULPS = 4.0
+#: shadow rays per Embree call (the float32 copies of a batch's rays are made a chunk at a time)
+SHADOW_CHUNK = 1 << 12
 
 
 def face_offsets(geom: Geometry) -> np.ndarray:
@@ -153,6 +155,12 @@ class Tracer:
         scene = self._subsets[which][0]
         if scene is None or n == 0:
             return np.zeros(n, bool)
-        dist = np.minimum(np.asarray(tmax, np.float64), 3.0e38)
-        r = scene.run(self._f32(o), self._f32(d), dists=self._f32(dist), query="OCCLUDED")
-        return np.asarray(r) >= 0
+        out = np.empty(n, bool)
+        tmax = np.broadcast_to(np.asarray(tmax, np.float64), (n,))
+        # in chunks: the float32 copies Embree needs stay a fixed size, not the batch's
+        for a in range(0, n, SHADOW_CHUNK):
+            b = min(a + SHADOW_CHUNK, n)
+            dist = np.minimum(tmax[a:b], 3.0e38)
+            r = scene.run(self._f32(o[a:b]), self._f32(d[a:b]), dists=self._f32(dist), query="OCCLUDED")
+            np.greater_equal(np.asarray(r), 0, out=out[a:b])
+        return out

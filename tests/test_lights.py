@@ -480,6 +480,42 @@ def test_one_light_chosen_per_vertex_matches_every_light(monkeypatch):
     assert abs(img.mean() / ref.mean() - 1) < 0.01
 
 
+def test_delta_lights_at_every_point_equal_the_gathered_terms(monkeypatch):
+    """Where most points have a delta light's sample, :meth:`LightSet.reflected` evaluates the
+    terms at every point and zeroes the others (``DENSE_SHARE``): every pass is the same bit for
+    bit as with the points gathered, on delta lights some points do not see (a spot's cone, the
+    box's shadow, a light below a tilted floor part) and with a bounce; and a point with no
+    sample where the terms are not finite (at the light itself) gets 0."""
+    import core.lights as L
+    d = np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0])
+    sc = floor_scene(point_lights=[PointLight("P", [1, -1, 2], 100, d_power=30), PointLight("Q", [-1, 1, 0.4], 60)],
+                     spot_lights=[SpotLight("S", [-1, 0, 2], 100, spot_size=0.6)], sun_lights=[SunLight("U", d, 1.0)])
+    sc.meshes[1].velocity = np.tile([0.3, 0.1, 0.05], (4, 1))
+    wanted = ["grad_interior", "grad_pathwarp", "flow", "velocity_path"]
+    out = {}
+    for share in (2.0, 0.0):                          # never dense, always dense
+        monkeypatch.setattr(L, "DENSE_SHARE", share)
+        out[share] = render_passes(SceneState(sc), Settings(spp=4, seed=3, max_bounces=1), wanted)
+    for k in out[0.0]:
+        np.testing.assert_array_equal(out[0.0][k], out[2.0][k], err_msg=k)
+    assert np.abs(out[0.0]["grad_interior"]).max() > 0
+    # the terms at a point on the light are inf/nan; it has no sample: 0, and the others as gathered
+    sc, prim = with_floor(Scene(Camera(), [], [Material("m")], point_lights=[PointLight("P", [0.0, 0.0, 1e-300], 10)]))
+    ls = light_set(sc)
+    x = np.array([[0.0, 0.0, 1e-300], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [1.0, 1.0, 0.0]])
+    n = np.tile(UP, (4, 1))
+    S = ls.sample(x, n, n, np.full(4, prim))
+    assert list(S[0][1].vertex) == [1, 2, 3]
+    clo = Closures(Dual(n), Dual(n), None, [(Diffuse, Dual(np.full((4, 3), np.pi)))])
+    monkeypatch.setattr(L, "DENSE_SHARE", 0.0)
+    dense = ls.reflected(S, Dual(x), clo, np.array([1.0]))
+    monkeypatch.setattr(L, "DENSE_SHARE", 2.0)
+    gathered = ls.reflected(S, Dual(x), clo, np.array([1.0]))
+    assert np.all(np.isfinite(dense.v)) and np.all(dense.v[0] == 0)
+    np.testing.assert_array_equal(dense.v, gathered.v)
+    np.testing.assert_array_equal(dense.d, gathered.d)
+
+
 def test_bad_lights_are_named():
     def bad(**kw):
         return Scene(Camera(), [], [Material()], **kw)
