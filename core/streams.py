@@ -15,6 +15,7 @@ else.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +45,16 @@ REFERENCE_SEED_OFFSET = 1_000_003
 
 
 def _key(seed: int, stream: int, keys) -> np.ndarray:
-    return np.random.SeedSequence([int(seed), int(stream), *(int(k) for k in keys)]).generate_state(2, np.uint64)
+    return _key_of(int(seed), int(stream), tuple(map(int, keys)))
+
+
+@functools.lru_cache(maxsize=4096)
+def _key_of(seed: int, stream: int, keys: tuple) -> np.ndarray:
+    """The Philox key of ``(seed, stream, *keys)``, made once: ``SeedSequence`` costs about 15 µs
+    of pure Python under the GIL, and every work item asks for the same few keys."""
+    key = np.random.SeedSequence([seed, stream, *keys]).generate_state(2, np.uint64)
+    key.flags.writeable = False          # shared by every caller (Philox copies it)
+    return key
 
 
 def uniforms(seed: int, stream: int, first: int, count: int, width: int = 1, keys=()) -> np.ndarray:
