@@ -49,7 +49,7 @@ from .vec import dot as vec_dot
 from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
-from .parallel import ordered_map
+from .parallel import ordered_map, spans
 from .penumbra import LightSide, light_sides
 from .report import boundary_coverage
 
@@ -164,8 +164,8 @@ def _splat(film: Film, s, values):
 # ------------------------------------------------------------------ primary silhouettes
 def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
-    pixel of silhouette length, traced in work items of ``settings.tile_samples`` on the
-    thread pool."""
+    pixel of silhouette length, traced in work items of at most ``settings.tile_samples`` on the
+    thread pool (:func:`core.parallel.spans`)."""
     spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     t_start = time.perf_counter()
     cam, geom = state.camera, state.geom
@@ -204,10 +204,10 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     rng = streams.rng(seed, streams.PRIMARY_EDGE)
     k, frac = _stratified_on_lengths(lengths, n, rng)
 
-    def edge_points(c):
-        """The drawn samples ``c …`` of a work item: image point, outward image normal, material
+    def edge_points(span):
+        """The drawn samples ``span`` of a work item: image point, outward image normal, material
         point and velocity of those the camera sees (per sample, so on the thread pool)."""
-        sl = slice(c, c + settings.tile_samples)
+        sl = slice(*span)
         e, fr = sel[k[sl]], frac[sl]
         tau = t0[e] + fr * (t1[e] - t0[e])
         s = sA[e] + tau[:, None] * (sB[e] - sA[e])
@@ -229,7 +229,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         return s[i], nB[i], Xe[i], Ve[i]
     # the visible samples in drawing order (their index numbers their paths below: the same
     # random numbers however the work is cut)
-    parts = list(ordered_map(edge_points, range(0, n, settings.tile_samples), settings.threads))
+    parts = list(ordered_map(edge_points, spans(n, settings.tile_samples), settings.threads))
     s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
     del parts
     if stats is not None:
@@ -239,10 +239,11 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         return out
     scale = total / n
 
-    def work(c):
+    def work(span):
         # one ray just outside the edge: radiance and image velocity of what it sees (path c + i
         # of the visible samples: the same random numbers however the work is cut)
-        sl = slice(c, c + settings.tile_samples)
+        c = span[0]
+        sl = slice(*span)
         ss, nb = s[sl], nB[sl]
         u_e = cam.image_velocity(Xe[sl], Ve[sl])
         d_out = cam.ray_directions(ss - OUTSIDE_PX * nb)
@@ -263,7 +264,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         w = scale * np.sum((u_e - u_b) * nb, axis=1)
         return _splat(film, ss, L_b * w[:, None])
     # work items of at most tile_samples edge samples on the thread pool, summed in order
-    for img in ordered_map(work, range(0, len(s), settings.tile_samples), settings.threads):
+    for img in ordered_map(work, spans(len(s), settings.tile_samples), settings.threads):
         settings.check_cancel()
         out += img
     state.timer.add("boundary_primary", t_start)
@@ -309,8 +310,8 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     Each estimate has its own random stream, so edges the pilot does not see (another object far
     away, say) change nothing in the first, and nothing at all where their shadows are not in
     view.  For a light with a size each sample draws its own light point (its own stream).  The
-    samples are cut into work items of at most ``tile_samples`` on the thread pool, summed in
-    order (the image does not depend on the thread count)."""
+    samples are cut into work items of at most ``tile_samples`` (:func:`core.parallel.spans`) on
+    the thread pool, summed in order (the image does not depend on the thread count)."""
     cam, geom = state.camera, state.geom
     spp, seed = settings.shadow, settings.seed
     out = np.zeros((cam.height, cam.width, 3))
@@ -383,8 +384,8 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         k = sub[j]
         n_all += n
 
-        def work(c, k=k, j=j, frac=frac, u=u, ub=ub, prob=prob, n=n):
-            sl = slice(c, c + settings.tile_samples)
+        def work(span, k=k, j=j, frac=frac, u=u, ub=ub, prob=prob, n=n):
+            sl = slice(*span)
             res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
                                   None if ub is None else ub[sl])
             if res is None:
@@ -392,7 +393,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
             ju = j[sl][res["used"]]
             weight = lw[k[sl][res["used"]]] / (n * prob[ju])      # 1 / (N pdf(e)) per unit edge length
             return len(res["s"]), _splat(film, res["s"], res["value"] * weight[:, None])
-        for r in ordered_map(work, range(0, n, settings.tile_samples), settings.threads):
+        for r in ordered_map(work, spans(n, settings.tile_samples), settings.threads):
             settings.check_cancel()
             if r is not None:
                 used[0] += r[0]

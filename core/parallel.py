@@ -12,6 +12,33 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+#: a batch of fewer than this many full work items is cut into this many equal ones (else 2)
+#: when each keeps MIN_ITEM samples: 22 756 primary samples were 16 384 + 6 372, one thread
+#: busy for 72 % of the run; larger batches keep full items (more, smaller ones cost more
+#: per-item set-up than the balance gains)
+BALANCE = 4
+#: samples below which a work item is not cut further (its per-item set-up would dominate)
+MIN_ITEM = 4096
+
+
+def spans(n: int, item: int) -> list:
+    """``[(start, stop), …]`` cutting ``n`` samples into work items of at most ``item`` samples:
+    runs of ``item`` (the last one shorter), or, for a batch of fewer than ``BALANCE`` full
+    items, ``BALANCE`` (else 2) equal ones when they keep ``MIN_ITEM`` samples each, so that
+    two or four threads share a small batch evenly.  The cut depends on ``n`` and ``item``
+    only, never on the thread count: results summed in item order are the same on any number
+    of threads."""
+    n, item = int(n), max(1, int(item))
+    if n <= 0:
+        return []
+    if n < BALANCE * item:
+        for k in (BALANCE, 2):
+            if n // k >= MIN_ITEM:
+                edges = [n * i // k for i in range(k + 1)]
+                return list(zip(edges[:-1], edges[1:]))
+    return [(c, min(c + item, n)) for c in range(0, n, item)]
+
+
 def ordered_map(fn, items, threads=None, window=None):
     """``fn`` over ``items`` on ``threads`` threads, results yielded in input order.
 
