@@ -33,7 +33,7 @@ def spans(n: int, item: int) -> list:
         return []
     if n < BALANCE * item:
         for k in (BALANCE, 2):
-            if n // k >= MIN_ITEM:
+            if n // k >= MIN_ITEM and -(-n // k) <= item:
                 edges = [n * i // k for i in range(k + 1)]
                 return list(zip(edges[:-1], edges[1:]))
     return [(c, min(c + item, n)) for c in range(0, n, item)]
