@@ -99,13 +99,19 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
         r = None if k == 0 else index_to(verts, k, 0)
         lk = ell if r is None else ell[:, r]
         div = np.zeros_like(Ck.v) if seed.div is None else _dG(Ck, lk, seed.div)   # the light vertices' ∇·(G v_y)
+        # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩ over |dπ/dA|, with
+        # ∂_t G/|dπ/dA| = Ċ_t + C ℓ_t: Σ Ċ_t w + C Σ (ℓ_t w + ẇ), the scalars summed first
+        coef = np.zeros(len(Ck.v))
         for i in range(k + 1):
             to_i = None if k == i else index_to(verts, k, i)
             for j in range(2):
-                # ∂_{t_j}⟨G v_i, t_j⟩ = ∂_{t_j}G ⟨v_i, t_j⟩ + G ∂_{t_j}⟨v_i, t_j⟩
                 w, dw = vt[i][j] if to_i is None else (vt[i][j][0][to_i], vt[i][j][1][to_i])
-                div += vec.scale(_dG(Ck, lk, 1 + 2 * i + j), w)
-                div += vec.scale(Ck.v, dw)
+                t = 1 + 2 * i + j
+                coef += lk[t] * w
+                coef += dw
+                if Ck.d is not None:
+                    div += vec.scale(Ck.d[t], w)
+        div += vec.scale(Ck.v, coef)
         for acc, val in ((L1, Ck.v), (Gd, _dG(Ck, lk, 0)), (div_all, div)):
             if r is None:
                 acc += val
