@@ -1201,8 +1201,8 @@ class WorldLight:
 # ---------------------------------------------------------------------------------- the set
 #: a delta family's light terms are evaluated at every point of the batch (and zeroed where
 #: there is no sample) when at least this share of the points has one: the same time as
-#: gathering the points and their closures and scattering the terms back, and 70 bytes a
-#: sample less memory in flight (bench/bench_passes.py --memory-only)
+#: gathering the points and their closures and scattering the terms back, and 28 (radiance)
+#: to 150 (pathwarp) bytes a sample less memory in flight (bench/bench_passes.py --memory-only)
 DENSE_SHARE = 0.75
 
 
