@@ -70,7 +70,7 @@ import numpy as np
 
 from . import terminator, vec
 from .divergence import face_divergence, tangential
-from .dual import Dual, absolute, cross, direction, dot, lift, normalize, param, sqrt, where
+from .dual import _distinct_increasing, Dual, absolute, cross, direction, dot, lift, normalize, param, sqrt, where
 from .scene import Scene, SpotLight
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -1514,7 +1514,7 @@ class LightSet:
             if not len(s.vertex):
                 continue
             scale = (1.0 if s.weight is None else s.weight) / s.pdf
-            if fam.delta and len(s.vertex) >= DENSE_SHARE * M and bool(np.all(np.diff(s.vertex) > 0)):
+            if fam.delta and len(s.vertex) >= DENSE_SHARE * M and _distinct_increasing(s.vertex):
                 c = _delta_terms_dense(fam, s, M, x, closures, pk, scale)
                 total = c if total is None else total + c
                 continue

@@ -110,6 +110,14 @@ def pilot_rows(width: int, height: int, p: int) -> np.ndarray:
     return np.arange(k // 2, eh, k)
 
 
+def row_shares(rows, height: int) -> tuple:
+    """``(variance share, cost share)`` of an image render on the sample grid's ``rows`` (a film
+    of ``len(rows) − 2`` pixel rows) against the whole ``height``-row image: ``(m − 2)/H`` of
+    its summed pixel variance, ``m/(H + 2)`` of its samples."""
+    m = len(rows)
+    return (m - 2) / height, m / (height + 2)
+
+
 def _pilot(state, settings: Settings, parts: dict, p: int) -> tuple:
     """``(sigma2, cost)`` of each part of ``parts`` (name → ``(render(settings) → image,
     (variance share, cost share))``: the render's summed pixel variance and seconds are these
@@ -186,8 +194,7 @@ def _auto_total(state, settings, image_passes, moves, counts, free, section):
         def image_part(st):
             imgs = render_passes(state, st, wanted, rows=rows)
             return sum(imgs[k] for k in ("grad_interior", "grad_boundary_bounce") if k in imgs)
-        h = state.camera.height
-        parts["image"] = (image_part, ((len(rows) - 2) / h, len(rows) / (h + 2)))
+        parts["image"] = (image_part, row_shares(rows, state.camera.height))
     if "primary" in free and (moves["meshes"] or moves["camera"]):
         parts["primary"] = (lambda st: boundary.primary_boundary(state, st, {}), (1.0, 1.0))
     if "shadow" in free:             # zero (so one sample) where no shadow edge moves

@@ -124,10 +124,9 @@ def test_the_pilot_on_some_rows_measures_the_whole_image():
         st = SceneState(a.scene())
         rows = samples.pilot_rows(256, 192, 1)
         assert len(rows) == 24 and rows[0] == 4 and np.all(np.diff(rows) == 8)
-        h = 192
         def part(r):
             return lambda s: render_passes(st, s, ("grad_interior",), rows=r)["grad_interior"]
-        parts = {"every": (part(None), (1.0, 1.0)), "some": (part(rows), ((len(rows) - 2) / h, len(rows) / (h + 2)))}
+        parts = {"every": (part(None), (1.0, 1.0)), "some": (part(rows), samples.row_shares(rows, 192))}
         est = {"every": [], "some": []}
         for seed in range(6):
             sigma2, _ = samples._pilot(st, Settings(spp=16, seed=seed), parts, 1)
