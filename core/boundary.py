@@ -109,7 +109,7 @@ def _seen_from_camera(state, x, f0, f1):
     cam = state.camera
     to = x - cam.C
     d = to / np.linalg.norm(to, axis=1, keepdims=True)
-    depth = to @ cam.forward
+    depth = vec_dot(to, cam.forward)
     seen = (depth >= cam.cam.clip_start) & (depth <= cam.cam.clip_end)
     tnear, _ = cam.clip_interval(d)
     j = np.flatnonzero(seen)

@@ -89,12 +89,12 @@ class PinholeCamera:
         ``t = depth / cos θ_c``); ``(None, None)`` when the camera does not clip."""
         if not self.cam.clips:
             return None, None
-        cos_c = np.maximum(d @ self.forward, 1e-300)
+        cos_c = np.maximum(vec.dot(d, self.forward), 1e-300)
         return self.cam.clip_start / cos_c, self.cam.clip_end / cos_c
 
     # ----------------------------------------------------------------- projection
     def to_camera(self, X: np.ndarray) -> np.ndarray:
-        return (X - self.C) @ self.R
+        return vec.apply(X - self.C, self.R)
 
     def project(self, X: np.ndarray):
         """Image points ``s`` (N,2) of world points ``X`` and their depth ``z = −q_z`` (N,)."""
@@ -112,8 +112,9 @@ class PinholeCamera:
         and likewise for ``s_y`` (sign flipped, rows go down).  Shift is taken as constant.
         """
         Xc = X - self.C
-        q = Xc @ self.R
-        qd = Xc @ self.dR + (V - self.dC) @ self.R
+        q = vec.apply(Xc, self.R)
+        qd = vec.apply(Xc, self.dR)
+        qd += vec.apply(V - self.dC, self.R)
         z, zd = -q[:, 2], -qd[:, 2]
         tx, ty = q[:, 0] / z, q[:, 1] / z
         txd = qd[:, 0] / z - tx * zd / z
@@ -131,7 +132,7 @@ class PinholeCamera:
         r2 = np.sum(Xc * Xc, axis=1)
         r = np.sqrt(r2)
         cos_s = np.abs(np.sum(Xc * n, axis=1)) / r
-        cos_c = -(Xc @ self.R[:, 2]) / r
+        cos_c = -vec.dot(Xc, self.R[:, 2]) / r
         return self.fx * self.fy * cos_s / (r2 * cos_c ** 3)
 
     # ----------------------------------------------------------------- on duals
@@ -150,10 +151,10 @@ class PinholeCamera:
         dXc = np.zeros((K,) + Xc.shape) if X.d is None else X.d
         if pk is not None and np.any(self.dC):
             dXc = dXc - np.multiply.outer(pk, self.dC)[:, None, :]
-        q = Xc @ self.R
-        dq = dXc @ self.R
+        q = vec.apply(Xc, self.R)
+        dq = vec.apply(dXc, self.R)
         if pk is not None and np.any(self.dR):
-            dq += np.multiply.outer(pk, Xc @ self.dR)
+            dq += np.multiply.outer(pk, vec.apply(Xc, self.dR))
         return Xc, dXc, q, dq
 
     def project_dual(self, X, pk, _cd=None):

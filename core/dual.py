@@ -376,10 +376,10 @@ def positive_part(a) -> Dual:
 def matvec_rows(X, M) -> Dual:
     """Row vectors ``X`` (N,3) times matrix ``M`` (3,3): ``X @ M``, either may be dual."""
     X, M = lift(X), lift(M)
-    v = X.v @ M.v
+    v = vec.apply(X.v, M.v)
     d = None
     if X.d is not None:
-        d = X.d @ M.v
+        d = vec.apply(X.d, M.v)
     if M.d is not None:
         dm = np.einsum("nj,kji->kni", X.v, M.d)
         d = dm if d is None else d + dm

@@ -99,9 +99,9 @@ def silhouettes(geom: Geometry, edges: Edges, point=None, direction=None) -> Edg
         return edges
     n = geom.face_normal
     if point is not None:
-        facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < n @ np.asarray(point, np.float64)
+        facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < vec.dot(n, np.asarray(point, np.float64))
     else:
-        facing = n @ direction < 0
+        facing = vec.dot(n, np.asarray(direction, np.float64)) < 0
     boundary = edges.f1 < 0
     f1 = np.where(boundary, 0, edges.f1)
     sil = boundary | (facing[edges.f0] != facing[f1])

@@ -996,7 +996,7 @@ class MeshLights:
         self.geom, self.shading = geom, shading
         sides = np.array([_SIDES.get(getattr(m, "emission_sampling", "AUTO"), 3) for m in materials], np.int64)
         em = shading.emission[geom.material] if len(geom) else np.zeros((0, 3))
-        lum = np.maximum(em, 0) @ LUMINANCE
+        lum = vec.dot(np.maximum(em, 0), LUMINANCE)
         self.emits = lum > 0                                   # (T,) every emitting triangle
         tri_sides = sides[geom.material] if len(geom) else np.zeros(0, np.int64)
         self.prims = np.flatnonzero(self.emits & (tri_sides > 0))
@@ -1121,7 +1121,7 @@ class WorldLight:
         if self.env is not None:
             img = self.env.image
             self.H, self.W = img.shape[:2]
-            lum = np.maximum(img, 0) @ LUMINANCE
+            lum = vec.dot(np.maximum(img, 0), LUMINANCE)
             pad = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
             pad = np.concatenate([pad[:, -1:], pad, pad[:, :1]], axis=1)
             dil = np.max([pad[i:i + self.H, j:j + self.W] for i in range(3) for j in range(3)], axis=0)
@@ -1309,7 +1309,7 @@ class LightSet:
                                 + r / np.maximum(dist, 1e-300), 0, 1), 1.0)
         W[:] = self._phi[None, :] * facing * emit / np.maximum(np.maximum(dist * dist, r * r), 1e-300)
         if far.any():
-            up = np.clip(ns @ self._dir[far].T + self._sin[far][None, :], 0, 1)
+            up = np.clip(vec.apply(ns, self._dir[far].T) + self._sin[far][None, :], 0, 1)
             W[:, far] = self._phi[far][None, :] * up
         W += 1e-3 * W.mean(axis=1, keepdims=True) + 1e-300
         return W

@@ -30,6 +30,7 @@ import functools
 
 import numpy as np
 
+from . import vec
 from .dual import Dual, clip, exp, lift, sqrt, where
 
 E_SIZE = 32          # ggx_E: 32 roughness × 32 cosines; ggx_Eavg: 32 roughness
@@ -168,7 +169,7 @@ def _albedo_integrals(rough: float, mu: float, etas=(), nxi=192, nphi=96):
     a2 = alpha * alpha
     H, w = _half_vector_nodes(alpha, nxi, nphi)
     v = np.array([np.sqrt(max(1.0 - mu * mu, 0.0)), 0.0, mu])
-    vh = H @ v
+    vh = vec.dot(H, v)
     wi = 2.0 * vh[:, None] * H - v
     ok = (vh > 0) & (wi[:, 2] > 0)
     lam_v = float(ggx_lambda(a2, mu).v)

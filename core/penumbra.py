@@ -131,13 +131,13 @@ class LightSide:
         if self.distant:
             s, sin_h = self.fam.cone()
             s, sin_h = s[self.k], sin_h[self.k]
-            d0, d1 = nf[edges.f0] @ s, nf[f1] @ s
+            d0, d1 = vec.dot(nf[edges.f0], s), vec.dot(nf[f1], s)
             far = ((d0 > sin_h) & (d1 > sin_h)) | ((d0 < -sin_h) & (d1 < -sin_h))
         else:
             p0 = geom.vertices[geom.triangles[:, 0]]
             off = vec.dot(nf, p0)
-            d0 = nf[edges.f0] @ self.centre - off[edges.f0]
-            d1 = nf[f1] @ self.centre - off[f1]
+            d0 = vec.dot(nf[edges.f0], self.centre) - off[edges.f0]
+            d1 = vec.dot(nf[f1], self.centre) - off[f1]
             r = self.radius
             far = ((d0 > r) & (d1 > r)) | ((d0 < -r) & (d1 < -r))
         flat = ~boundary & (vec.dot(nf[edges.f0], nf[f1]) > 1 - 1e-12)

@@ -1,11 +1,36 @@
 """Row-vector helpers for (…, 3) arrays.  ``np.einsum`` reduces the short last axis several
-times faster than ``np.sum(a * b, axis=-1)``, which matters on every hot path here."""
+times faster than ``np.sum(a * b, axis=-1)``, which matters on every hot path here.
+
+No product of per-sample (or per-edge, per-triangle) arrays is written with ``@``: numpy hands
+it to BLAS, which from a few thousand rows on runs it on BLAS's own threads (OpenBLAS: a
+matrix-vector product from ~3 000 rows of 3, a (N,3)@(3,3) from ~29 000), and those threads
+then spin for a while and take the cores from the thread pool (:mod:`core.parallel`).  Measured
+(issue 13): the boundary term on 2 threads ran 1.05× its 1-thread speed with ``@``, 1.6×
+without.  :func:`dot` against one vector and :func:`apply` (``@`` in small calls) are the
+replacements."""
 import numpy as np
 
 
 def dot(a, b):
     """``⟨a, b⟩`` over the last axis (broadcasting)."""
     return np.einsum("...i,...i->...", a, b)
+
+
+#: output values per BLAS call in :func:`apply`: far below where OpenBLAS starts its own threads
+BLAS_CALL = 1 << 16
+
+
+def apply(a, M):
+    """``a @ M`` for rows ``a`` (…, 3) and a matrix ``M`` (3, k): the same products, bit for bit,
+    as one ``@``, cut into calls of at most :data:`BLAS_CALL` output values so that BLAS stays
+    on the calling thread (see the module docstring)."""
+    M = np.asarray(M, dtype=np.float64)
+    flat = np.ascontiguousarray(a, dtype=np.float64).reshape(-1, a.shape[-1])
+    out = np.empty((len(flat), M.shape[1]))
+    rows = max(1, BLAS_CALL // M.shape[1])
+    for c in range(0, len(flat), rows):
+        np.matmul(flat[c:c + rows], M, out=out[c:c + rows])
+    return out.reshape(a.shape[:-1] + M.shape[1:])
 
 
 def dot_each(d, a):

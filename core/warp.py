@@ -148,7 +148,7 @@ class WarpEdges:
         n = geom.face_normal
         two = e.f1 >= 0
         f1 = np.where(two, e.f1, e.f0)
-        facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < n @ cam.C if len(n) else np.zeros(0, bool)
+        facing = vec.dot(n, geom.vertices[geom.triangles[:, 0]]) < vec.dot(n, cam.C) if len(n) else np.zeros(0, bool)
         sil = ~two | (facing[e.f0] != facing[f1])
         self.shadows = [ShadowEdges(state, fam, light) for fam, _, light in state.lights.delta_lights()]
         self.shadows = [sh for sh in self.shadows if len(sh)]

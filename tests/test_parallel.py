@@ -1,7 +1,14 @@
 """Work-item cuts and the in-order thread map (core.parallel)."""
-import numpy as np
+import os
+import threading
 
+import numpy as np
+import pytest
+
+from core import pipeline, vec
 from core.parallel import BALANCE, MIN_ITEM, ordered_map, spans
+from core.scene import Camera, Material, Mesh, PointLight, Scene
+from scenes import icosphere
 
 
 def _check_cover(n, item, sp):
@@ -40,3 +47,50 @@ def test_ordered_map_in_order_any_threads():
     ref = [fn(i) for i in range(23)]
     for threads in (1, 2, 3):
         assert list(ordered_map(fn, range(23), threads)) == ref
+
+
+def test_apply_is_matmul_bit_for_bit():
+    rng = np.random.default_rng(1)
+    R = rng.random((3, 3))
+    for shape in ((5, 3), (70_001, 3), (4, 30_000, 3)):
+        X = rng.random(shape)
+        assert np.array_equal(vec.apply(X, R), X @ R)
+    X, D = rng.random((40_000, 3)), rng.random((3, 7))
+    assert np.array_equal(vec.apply(X, D), X @ D)
+    assert np.array_equal(vec.apply(X[::2], R), X[::2] @ R)      # strided rows
+
+
+def _foreign_thread_cpu():
+    """CPU seconds of this process's OS threads that Python did not start (BLAS's own workers)."""
+    mine = {t.native_id for t in threading.enumerate()}
+    total = 0.0
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) in mine:
+            continue
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:                  # the thread ended
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")   # utime + stime
+    return total
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
+def test_no_blas_threads_in_a_run():
+    """The per-sample products never reach BLAS's own threads (core.vec): they would spin after
+    each call and take the cores from the thread pool.  Work items of 16k samples, silhouettes
+    and shadow edges of a moving 20k-triangle sphere, every gradient estimator."""
+    V, T = icosphere(5)
+    V = V + [0, 0, 1]
+    sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
+    floor = Mesh("Floor", [[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], [[0, 1, 2], [0, 2, 3]])
+    a = np.deg2rad(60)
+    m = np.eye(4)
+    m[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    m[:3, 3] = [0, -6, 4.5]
+    scene = Scene(Camera(resolution_x=96, resolution_y=96, matrix_world=m), [floor, sphere],
+                  [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
+    before = _foreign_thread_cpu()
+    pipeline.compute(scene, spp=8, seed=0, threads=2, estimators=("TOTAL", "PATHWARP", "WARP"))
+    assert _foreign_thread_cpu() - before < 0.05
