@@ -5,9 +5,13 @@ import threading
 import numpy as np
 import pytest
 
-from core import pipeline, vec
+from core import vec
+from core.boundary import primary_boundary, shadow_boundary
 from core.parallel import BALANCE, MIN_ITEM, ordered_map, spans
+from core.passes import ALL_PASSES, render_passes
 from core.scene import Camera, Material, Mesh, PointLight, Scene
+from core.settings import Settings
+from core.state import SceneState
 from scenes import icosphere
 
 
@@ -61,9 +65,10 @@ def test_apply_is_matmul_bit_for_bit():
 
 
 def _foreign_thread_cpu():
-    """CPU seconds of this process's OS threads that Python did not start (BLAS's own workers)."""
+    """CPU seconds per OS thread of this process that is not a Python thread (BLAS's own workers,
+    started when numpy is imported)."""
     mine = {t.native_id for t in threading.enumerate()}
-    total = 0.0
+    cpu = {}
     for tid in os.listdir("/proc/self/task"):
         if int(tid) in mine:
             continue
@@ -72,15 +77,15 @@ def _foreign_thread_cpu():
                 fields = f.read().rsplit(")", 1)[1].split()
         except OSError:                  # the thread ended
             continue
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")   # utime + stime
-    return total
+        cpu[tid] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")   # utime + stime
+    return cpu
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
 def test_no_blas_threads_in_a_run():
     """The per-sample products never reach BLAS's own threads (core.vec): they would spin after
-    each call and take the cores from the thread pool.  Work items of 16k samples, silhouettes
-    and shadow edges of a moving 20k-triangle sphere, every gradient estimator."""
+    each call and take the cores from the thread pool.  Every image pass and the boundary term
+    (silhouettes and shadow edges) of a moving 20k-triangle sphere, in work items of 16k samples."""
     V, T = icosphere(5)
     V = V + [0, 0, 1]
     sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
@@ -91,6 +96,14 @@ def test_no_blas_threads_in_a_run():
     m[:3, 3] = [0, -6, 4.5]
     scene = Scene(Camera(resolution_x=96, resolution_y=96, matrix_world=m), [floor, sphere],
                   [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
+    state = SceneState(scene)                # Embree builds its BVH on threads of its own
+    # edge samples enough for full work items: BLAS threads from 3 072 rows of 3 (see core.vec)
+    settings = Settings(spp=8, primary_spp=128, shadow_spp=128, seed=0, threads=2)
     before = _foreign_thread_cpu()
-    pipeline.compute(scene, spp=8, seed=0, threads=2, estimators=("TOTAL", "PATHWARP", "WARP"))
-    assert _foreign_thread_cpu() - before < 0.05
+    render_passes(state, settings, ALL_PASSES)
+    primary_boundary(state, settings)
+    shadow_boundary(state, settings)
+    after = _foreign_thread_cpu()
+    # threads there before and after only: a thread pool's thread that is ending is not Python's
+    # any more but is not BLAS's either
+    assert sum(after[t] - before[t] for t in before.keys() & after.keys()) < 0.05
