@@ -16,7 +16,8 @@ fastest run is the one least disturbed by others):
 * ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
   sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
   ``compute`` of the radiance alone (1 thread), and 2 threads against 1 for the radiance,
-  ``TOTAL`` and its boundary term alone;
+  ``TOTAL`` and its boundary term alone (also at ``--boundary-spp`` edge samples per px, default
+  256, and 1 image sample: at 16 spp the boundary term takes a few hundredths of a second);
 * ``--clock cpu``: the timings in the process's CPU seconds (on a machine other jobs load, CPU
   seconds of a 1-thread run are far steadier than wall seconds; the 2-thread figures are then
   not speed-ups);
@@ -132,6 +133,8 @@ def main():
                     help="cpu: the process's CPU seconds (all threads) instead of wall seconds; robust "
                          "to other jobs at 1 thread, meaningless for the 2-thread speed-up")
     ap.add_argument("--total", action="store_true", help="only the TOTAL / radiance timings of pipeline.compute")
+    ap.add_argument("--boundary-spp", type=int, default=256,
+                    help="--total: edge samples per px of the run that times the boundary term's threads")
     a = ap.parse_args()
     CLOCK[0] = time.process_time if a.clock == "cpu" else time.perf_counter
     print(f"clock: {a.clock} seconds")
@@ -192,12 +195,17 @@ def main():
 def total(a):
     """``TOTAL`` through the pipeline (every count at spp, and AUTO) against the radiance alone
     (1 thread), and 2 threads against 1 for the radiance, ``TOTAL`` and its boundary term alone
-    (the wall seconds the report gives ``grad_boundary``)."""
+    (the wall seconds the report gives ``grad_boundary``), the latter also at ``--boundary-spp``
+    edge samples (1 image sample per pixel), where the boundary term is not a few hundredths of
+    a second."""
     core = load_core(os.path.join(HERE, ".."), "core_this")
     pipeline = importlib.import_module(f"{core.__name__}.pipeline")
     scene = moving_scene(core, a.size)
     runs = {"radiance": dict(estimators=()), "TOTAL (SPP)": dict(estimators=("TOTAL",)),
-            "TOTAL (AUTO)": dict(estimators=("TOTAL",), sample_split="AUTO")}
+            "TOTAL (AUTO)": dict(estimators=("TOTAL",), sample_split="AUTO"),
+            # the boundary term where it is most of the run: 1 image sample per pixel
+            "boundary run": dict(estimators=("TOTAL",), image_spp=1, primary_spp=a.boundary_spp,
+                                 shadow_spp=a.boundary_spp)}
     pipeline.compute(scene, spp=1, threads=1, estimators=("TOTAL",))       # warm-up
     t, counts, bnd = {}, {}, {}
     for _ in range(a.repeat):
@@ -213,14 +221,17 @@ def total(a):
                 counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
     print(f"{a.size}x{a.size} px, {a.spp} spp, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")
     for k in runs:
+        if k == "boundary run":
+            continue
         tk = best(t[(k, 1)])
         print(f"{k:>14}: {tk:7.3f} s  {tk / best(t[('radiance', 1)]):5.2f}× radiance (1 thread)   "
               f"counts image / silhouettes / shadow edges {counts[k]}")
     print("2 threads / 1 (goal ≥ 1.8×; the wall clock):")
     for k in ("radiance", "TOTAL (SPP)"):
         print(f"{k:>14}: {best(t[(k, 1)]) / best(t[(k, 2)]):5.2f}×")
-    b1, b2 = best(bnd[("TOTAL (SPP)", 1)]), best(bnd[("TOTAL (SPP)", 2)])
-    print(f"{'boundary term':>14}: {b1 / b2:5.2f}×  ({b1:.3f} s → {b2:.3f} s)")
+    for k, what in (("TOTAL (SPP)", f"{a.spp} spp"), ("boundary run", f"{a.boundary_spp} spp, image 1 spp")):
+        b1, b2 = best(bnd[(k, 1)]), best(bnd[(k, 2)])
+        print(f"{'boundary term':>14}: {b1 / b2:5.2f}×  ({b1:.3f} s → {b2:.3f} s; edge samples at {what})")
 
 
 def memory(a):
