@@ -96,7 +96,7 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     if hits is None:
         hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
-    hits.plane = None                   # consumed (12 floats a hit the rest of the work item need not hold)
+    hits.plane = hits.t = None          # consumed (13 floats a hit the rest of the work item need not hold)
     lights, tracer = state.lights, state.tracer
     verts = [Vertex(sp, sp.idx, None, sp.d, [])]
     for depth in range(max_bounces + 1):
@@ -145,9 +145,10 @@ def _light_samples(lights, v, clo, u, bounce):
     MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
     if not len(lights):
         return []
-    r = np.flatnonzero(clo.reflective)
-    if len(r) == len(v.sample):
+    reflective = clo.reflective
+    if np.count_nonzero(reflective) == len(v.sample):
         return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce.any() else None, bounce)
+    r = np.flatnonzero(reflective)
     sp = v.sp
     out = lights.sample(sp.x[r], sp.ng[r], sp.ns[r], sp.prim[r], None if u is None else u[r],
                         clo.take(r) if bounce[r].any() else None, bounce[r])
