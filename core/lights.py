@@ -1392,9 +1392,14 @@ class LightSet:
             # light family, the batch's own arrays are used, not gathered copies)
             vv = _cat([i if draws[k][1] is None else draws[k][1][i] for k, i in rays])
             every = len(rays) == 1 and draws[0][1] is None and len(vv) == M      # all rows, in order
-            xv = x if every else np.take(x, vv, axis=0)
-            o = vec.scale(ng if every else np.take(ng, vv, axis=0), off if every else off[vv])
-            o += xv                                  # (tr.spawn's x + δ_f n, the offsets at hand)
+            if every:
+                o = vec.scale(ng, off)
+                o += x                               # (tr.spawn's x + δ_f n, the offsets at hand)
+            else:
+                o = np.take(ng, vv, axis=0)
+                vec.scale(o, off[vv], out=o)
+                for c in range(3):                   # (no gathered copy of x: a component at a time)
+                    o[:, c] += np.take(x[:, c], vv)
             if lift is not None:      # from the smooth surface (Cycles' terminator offset)
                 o += _cat([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
             dist = _cat([_rows(draws[k][3].dist, i) for k, i in rays])
@@ -1417,17 +1422,17 @@ class LightSet:
                 w *= dist[:, None]
                 zmax = np.zeros(len(w))
                 for c in range(3):
-                    z = xv[:, c] + w[:, c]
+                    z = (x[:, c] if every else np.take(x[:, c], vv)) + w[:, c]
                     np.subtract(z, o[:, c], out=w[:, c])
                     np.maximum(zmax, np.abs(z, out=z), out=zmax)
-                del z, xv
+                del z
                 tm = vec.norm(w)
                 vec.scale(w, 1.0 / tm, out=w)
                 tm -= tr.end_margin_of(zmax, tm) + extra
                 del zmax
             elif fin.any():
                 tm = dist.copy()
-                z = xv[fin] + w[fin] * dist[fin, None]
+                z = x[vv[fin]] + w[fin] * dist[fin, None]
                 to = z - o[fin]
                 tm[fin] = vec.norm(to)
                 w[fin] = to / tm[fin, None]

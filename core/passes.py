@@ -30,6 +30,12 @@ from .film import Film
 from .parallel import ordered_map
 from .settings import settings_of
 from .state import SceneState
+from .tracer import Hits
+
+#: image samples whose per-sample terms (the paths on duals, every pass's terms) are computed at
+#: once: a work item's samples are traced together, then evaluated this many at a time, so the
+#: duals' arrays and temporaries stay a fixed size (memory in flight, bench/bench_passes.py)
+SHADE_SAMPLES = 1 << 12
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
                    "grad_boundary_bounce")
@@ -86,6 +92,14 @@ class TileWork:
 
     def zeros(self, k=3):
         return tuple(np.zeros((self.n, 3)) for _ in range(k))
+
+    def part(self, s0: int, s1: int) -> "TileWork":
+        """The work of the image samples ``s0 ≤ i < s1`` alone (views of this one's arrays,
+        :func:`core.paths.sample_range`; itself when that is every sample)."""
+        if s0 == 0 and s1 == self.n:
+            return self
+        return TileWork(self.state, self.s[s0:s1], self.d[s0:s1], Hits(self.hits.prim[s0:s1], None),
+                        paths.sample_range(self.verts, s0, s1), self.dual)
 
 
 def radiance_terms(w: TileWork, L=None) -> dict:
@@ -195,6 +209,9 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
     if "grad_boundary_bounce" in wanted and secondary.needed(state, settings):
         bounce_edges = secondary.BounceEdges(state)
     dual = any(p not in ("radiance", "grad_boundary_bounce") for p in wanted)
+    # the terms the warp passes start from are made with the others (a part at a time)
+    interior_wanted = "grad_interior" in wanted or "grad_warp" in wanted
+    motion_wanted = motion + (["flow"] if "warp_field" in wanted and "flow" not in motion else [])
 
     def tile_fn(tile):
         t = time.perf_counter()
@@ -205,19 +222,24 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces, rand)
         w = TileWork(state, s, d, hits, verts, dual=dual, rand=rand)
         t = timer.add("radiance", t)         # tracing is the radiance pass's
-        terms, L = {}, None
-        if "grad_interior" in wanted:
-            terms.update(interior_terms(w))
-            t = timer.add("grad_interior", t)
-        if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-            pw, L = pathwarp_terms(w, "divergence_gv" in wanted)
-            terms.update(pw)
-            t = timer.add("grad_pathwarp", t)
-        if motion:
-            terms.update(motion_terms(w, motion))
-            t = timer.add("motion", t)
-        terms.update(radiance_terms(w, L))
-        t = timer.add("radiance", t)
+        terms = None
+        for s0 in range(0, max(w.n, 1), SHADE_SAMPLES):
+            part = w.part(s0, min(s0 + SHADE_SAMPLES, w.n))
+            got, L = {}, None
+            if interior_wanted:
+                got.update(interior_terms(part))
+                t = timer.add("grad_interior", t)
+            if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
+                pw, L = pathwarp_terms(part, "divergence_gv" in wanted)
+                got.update(pw)
+                t = timer.add("grad_pathwarp", t)
+            if motion_wanted:
+                got.update(motion_terms(part, motion_wanted))
+                t = timer.add("motion", t)
+            got.update(radiance_terms(part, L))
+            t = timer.add("radiance", t)
+            terms = got if part is w else _put_rows(terms, got, s0, w.n)
+            del part, got, L
         if warped:                           # reads the radiance of the samples it re-traces
             terms.update(warp_pass_terms(w, band, warped, terms, settings.max_bounces))
             t = timer.add("grad_warp", t)
@@ -226,12 +248,27 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
                  if bounce_edges is not None and w.has_hits else np.zeros((w.n, 3)))
             terms["grad_boundary_bounce"] = (None, None, b)
             t = timer.add("boundary_bounce", t)
-        acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
+        terms = [terms[name] for name in wanted]
+        del w, hits, verts, d, o             # (memory in flight: only the samples and their terms are splatted)
+        acc = splat_terms(film, tile, s, terms)
         timer.add("splat", t)
         return acc
 
     img = accumulate(film, tile_fn, nch, settings, on_tile)
     return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
+
+
+def _put_rows(terms: dict | None, part: dict, s0: int, n: int) -> dict:
+    """``terms`` (each pass's ``(gx, gy, h)`` over the ``n`` samples of a work item; made when
+    None) with the rows from ``s0`` on set to ``part``'s (the terms of the samples from ``s0``)."""
+    if terms is None:
+        terms = {name: tuple(None if a is None else np.empty((n,) + np.shape(a)[1:]) for a in parts)
+                 for name, parts in part.items()}
+    for name, parts in part.items():
+        for dst, a in zip(terms[name], parts):
+            if a is not None:
+                dst[s0:s0 + len(a)] = a
+    return terms
 
 
 def splat_terms(film: Film, tile, s: np.ndarray, terms: list):

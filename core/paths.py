@@ -140,6 +140,40 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     return hits, verts
 
 
+def sample_range(verts, s0: int, s1: int) -> list:
+    """The vertices of the paths of image samples ``s0 ≤ sample < s1`` (of one work item), as
+    vertices of a batch of ``s1 − s0`` samples: every array sliced to those paths (views), the
+    ``sample``, ``parent`` and light-sample ``vertex`` indices moved to the range.  Each vertex
+    holds at most one entry per path and :func:`trace_paths` appends them in sample order, so
+    every vertex's paths of the range are one contiguous run of its rows."""
+    out, lo_prev = [], 0
+    for v in verts:
+        lo, hi = np.searchsorted(v.sample, (s0, s1))
+        sp, sl = v.sp, slice(lo, hi)
+        sub = SurfacePoints(sp.idx[sl], sp.prim[sl], sp.x[sl], sp.bary[sl], sp.ng[sl], sp.ns[sl],
+                            None if sp.d is None else sp.d[sl])
+        lights = [(fam, _light_rows(ls, lo, hi)) for fam, ls in v.lights]
+        out.append(Vertex(sub, v.sample[sl] - s0, None if v.parent is None else v.parent[sl] - lo_prev,
+                          v.d_in[sl], [(f, ls) for f, ls in lights if len(ls)],
+                          None if v.pdf_w is None else v.pdf_w[sl],
+                          None if v.emission_weight is None else v.emission_weight[sl], v.terminal))
+        lo_prev = lo
+    return out                  # (as many vertices as the work item's: the tangent slots stay)
+
+
+def _light_rows(ls, lo: int, hi: int):
+    """The light samples (:class:`core.lights.LightSamples`) of vertex rows ``lo ≤ vertex < hi``,
+    their ``vertex`` moved to start at ``lo``."""
+    v = ls.vertex
+    if len(v) < 2 or bool(np.all(v[1:] >= v[:-1])):
+        a, b = np.searchsorted(v, (lo, hi))
+        rows = slice(a, b)
+    else:                                           # (lights met by a bounce: several per vertex)
+        rows = np.flatnonzero((v >= lo) & (v < hi))
+    pick = lambda a: None if a is None else a[rows]
+    return type(ls)(v[rows] - lo, ls.light[rows], ls.pdf[rows], pick(ls.weight), pick(ls.local))
+
+
 def _light_samples(lights, v, clo, u, bounce):
     """Next-event samples at the vertices that reflect light (a black surface needs none), with
     MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
