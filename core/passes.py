@@ -34,8 +34,10 @@ from .tracer import Hits
 
 #: image samples whose per-sample terms (the paths on duals, every pass's terms) are computed at
 #: once: a work item's samples are traced together, then evaluated this many at a time, so the
-#: duals' arrays and temporaries stay a fixed size (memory in flight, bench/bench_passes.py)
-SHADE_SAMPLES = 1 << 12
+#: duals' arrays and temporaries stay a fixed size (memory in flight, bench/bench_passes.py:
+#: 250–290 B a sample against 560–1090 for whole work items).  8k costs the gradient passes
+#: 0–4 % of their time, 4k about 8 % (the duals' per-call overhead)
+SHADE_SAMPLES = 1 << 13
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
                    "grad_boundary_bounce")

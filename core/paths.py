@@ -115,9 +115,13 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
             bounce = np.zeros(len(v.sample), bool)
         else:
             bounce = np.ones(len(v.sample), bool) if lights.bounce_only else ~_diffuse_only(clo)
-        v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
         if not bounce.any():
+            # no bounce from here: the light samples need no closures (MIS), only where they reflect
+            reflective = clo.reflective
+            del clo                              # (memory in flight: the shadow rays come next)
+            v.lights = _light_samples(lights, v, None, _at(lights, rand, depth, v.sample), bounce, reflective)
             break
+        v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
         u = rand.bounce(depth)[v.sample]
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective & bounce)
@@ -174,12 +178,14 @@ def _light_rows(ls, lo: int, hi: int):
     return type(ls)(v[rows] - lo, ls.light[rows], ls.pdf[rows], pick(ls.weight), pick(ls.local))
 
 
-def _light_samples(lights, v, clo, u, bounce):
-    """Next-event samples at the vertices that reflect light (a black surface needs none), with
-    MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
+def _light_samples(lights, v, clo, u, bounce, reflective=None):
+    """Next-event samples at the vertices that reflect light (a black surface needs none;
+    ``reflective`` (M,) bool, by default the closures ``clo``'s), with MIS weights where a bounce
+    is traced (``bounce`` (M,) bool; ``clo`` may be None where none is)."""
     if not len(lights):
         return []
-    reflective = clo.reflective
+    if reflective is None:
+        reflective = clo.reflective
     if np.count_nonzero(reflective) == len(v.sample):
         return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce.any() else None, bounce)
     r = np.flatnonzero(reflective)
