@@ -139,6 +139,14 @@ def _rows(a: np.ndarray, i: np.ndarray) -> np.ndarray:
     return a if len(i) == len(a) else a[i]
 
 
+def _pick(a: np.ndarray, j: np.ndarray, scale=1.0) -> np.ndarray:
+    """``a[j] · scale``; one value broadcast (read only) when ``a`` is one (a delta light's
+    density, the light of a one-light slot) and ``scale`` a number."""
+    if len(a) and a.ndim == 1 and a.strides[0] == 0 and np.ndim(scale) == 0:
+        return np.broadcast_to(a[:1] * scale if scale != 1.0 else a[:1], (len(j),))
+    return a[j] * scale if np.ndim(scale) or scale != 1.0 else a[j]
+
+
 def _cat(parts: list) -> np.ndarray:
     """``np.concatenate(parts)``, without a copy of a single part (one light family: the usual case)."""
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
@@ -1454,7 +1462,7 @@ class LightSet:
                     on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vj]
                     pb = closures.take(vj).pdf(d.wi[j])
                     weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
-            out.append((fam, LightSamples(vj, li[j], d.pdf[j] * ps, weight,
+            out.append((fam, LightSamples(vj, _pick(li, j), _pick(d.pdf, j, ps), weight,
                                           None if d.local is None else d.local[j])))
         return out
 

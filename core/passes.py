@@ -262,15 +262,26 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
 
 def _put_rows(terms: dict | None, part: dict, s0: int, n: int) -> dict:
     """``terms`` (each pass's ``(gx, gy, h)`` over the ``n`` samples of a work item; made when
-    None) with the rows from ``s0`` on set to ``part``'s (the terms of the samples from ``s0``)."""
+    None) with the rows from ``s0`` on set to ``part``'s (the terms of the samples from ``s0``).
+    A term that is one value a sample broadcast over its channels (``divergence``) stays one."""
     if terms is None:
-        terms = {name: tuple(None if a is None else np.empty((n,) + np.shape(a)[1:]) for a in parts)
+        terms = {name: tuple(None if a is None else
+                             np.broadcast_to(np.empty((n, 1)), (n,) + a.shape[1:]) if _one_value(a) else
+                             np.empty((n,) + a.shape[1:]) for a in parts)
                  for name, parts in part.items()}
     for name, parts in part.items():
         for dst, a in zip(terms[name], parts):
             if a is not None:
-                dst[s0:s0 + len(a)] = a
+                if not dst.flags.writeable:          # (the broadcast of the (n, 1) array it views)
+                    dst.base[s0:s0 + len(a)] = a[:, :1]
+                else:
+                    dst[s0:s0 + len(a)] = a
     return terms
+
+
+def _one_value(a: np.ndarray) -> bool:
+    """``a`` (N,C) is one value a row broadcast over the channels."""
+    return a.ndim == 2 and a.shape[1] > 1 and a.strides[1] == 0
 
 
 def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
