@@ -36,7 +36,8 @@ from .tracer import Hits
 #: once: a work item's samples are traced together, then evaluated this many at a time, so the
 #: duals' arrays and temporaries stay a fixed size (memory in flight, bench/bench_passes.py:
 #: 250–290 B a sample against 560–1090 for whole work items).  8k costs the gradient passes
-#: 0–4 % of their time, 4k about 8 % (the duals' per-call overhead)
+#: 0–4 % of their time, 4k about 8 % (the duals' per-call overhead).  The radiance pass alone
+#: is not split: 8k costs it 5 % for 264 → 241 B a sample
 SHADE_SAMPLES = 1 << 13
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
@@ -225,8 +226,9 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
         w = TileWork(state, s, d, hits, verts, dual=dual, rand=rand)
         t = timer.add("radiance", t)         # tracing is the radiance pass's
         terms = None
-        for s0 in range(0, max(w.n, 1), SHADE_SAMPLES):
-            part = w.part(s0, min(s0 + SHADE_SAMPLES, w.n))
+        step = SHADE_SAMPLES if dual else max(w.n, 1)       # (values alone: splitting costs them 5 %)
+        for s0 in range(0, max(w.n, 1), step):
+            part = w.part(s0, min(s0 + step, w.n))
             got, L = {}, None
             if interior_wanted:
                 got.update(interior_terms(part))
