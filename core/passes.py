@@ -3,7 +3,8 @@
 
 Per work item (:class:`core.film.Tile`, at most ``Settings.tile_samples`` samples): image
 samples → camera rays → paths (:func:`core.paths.trace_paths`) → the per-sample terms of every
-asked pass → one splat.  Every pass is a filtered per-pixel sum over the same samples,
+asked pass (:data:`SHADE_SAMPLES` samples at a time: each sample's terms depend on its own path
+only, so the split changes no number) → one splat.  Every pass is a filtered per-pixel sum over the same samples,
 normalised by the filter weight (:meth:`core.film.Film.finish`): a pass is a sum of terms
 ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` per sample; value passes (radiance, velocities, divergence)
 have only the ``h`` part.  Tiles run on a thread pool and are summed in tile order, so the image
