@@ -116,7 +116,7 @@ class MaterialPaths:
             name = "velocity_path" if k == 0 else f"velocity_path_b{k + 1}"
             out[name] = to_samples(n, v, tangential(sv.V.v, g.face_normal[v.sp.prim]))
             div[v.sample] += jd
-        out["divergence"] = np.broadcast_to(div[:, None], (n, 3))       # (read only: one value a sample)
+        out["divergence"] = np.repeat(div[:, None], 3, axis=1)
         return out
 
 

@@ -134,19 +134,6 @@ def _per_light(table: np.ndarray, light: np.ndarray) -> np.ndarray:
     return table[0] if len(table) == 1 else table[light]
 
 
-def _rows(a: np.ndarray, i: np.ndarray) -> np.ndarray:
-    """``a[i]`` for increasing indices ``i``: ``a`` itself (no copy) when ``i`` is every row."""
-    return a if len(i) == len(a) else a[i]
-
-
-def _pick(a: np.ndarray, j: np.ndarray, scale=1.0) -> np.ndarray:
-    """``a[j] · scale``; one value broadcast (read only) when ``a`` is one (a delta light's
-    density, the light of a one-light slot) and ``scale`` a number."""
-    if len(a) and a.ndim == 1 and a.strides[0] == 0 and np.ndim(scale) == 0:
-        return np.broadcast_to(a[:1] * scale if scale != 1.0 else a[:1], (len(j),))
-    return a[j] * scale if np.ndim(scale) or scale != 1.0 else a[j]
-
-
 def _cat(parts: list) -> np.ndarray:
     """``np.concatenate(parts)``, without a copy of a single part (one light family: the usual case)."""
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
@@ -387,7 +374,7 @@ class PointLights:
         wi = vec.scale(to, 1.0 / np.where(ok, r, 1.0))
         if self.cone.any:
             ok &= self.cone.att(light, Dual(-to)).v > 0
-        one = np.broadcast_to(1.0, (len(x),))    # (a delta light's density: read only)
+        one = np.ones(len(x))
         return Draw(ok, wi, r, one, one)
 
     def incident(self, light: np.ndarray, x: Dual, pk=None):
@@ -1217,8 +1204,6 @@ class WorldLight:
 #: gathering the points and their closures and scattering the terms back, and 28 (radiance)
 #: to 150 (pathwarp) bytes a sample less memory in flight (bench/bench_passes.py --memory-only)
 DENSE_SHARE = 0.75
-#: light samples evaluated at once on duals (the gathers and temporaries of a fixed size)
-REFLECT_CHUNK = 1 << 12
 
 
 def _delta_terms_dense(fam, s: LightSamples, M: int, x, closures, pk, scale) -> Dual:
@@ -1373,7 +1358,7 @@ class LightSet:
             for fam, k in self.slots:
                 uu = u[:, col:col + fam.width] if fam.width else None
                 col += fam.width
-                groups.append((fam, None, np.broadcast_to(np.int64(k), (M,)), uu))   # (read only)
+                groups.append((fam, None, np.full(M, k), uu))
         elif M:
             pick = self._choose(x, ns, u[:, 0])
             for fam in self.families:
@@ -1396,51 +1381,30 @@ class LightSet:
         # one batch of shadow rays for every family
         rays = [(k, np.flatnonzero(ok & fam.shadow[li])) for k, (fam, vi, li, d, ok, _) in enumerate(draws)]
         if any(len(i) for _, i in rays):
-            # (memory in flight: where the rays are all rows of the batch, as usual with one
-            # light family, the batch's own arrays are used, not gathered copies)
             vv = _cat([i if draws[k][1] is None else draws[k][1][i] for k, i in rays])
-            every = len(rays) == 1 and draws[0][1] is None and len(vv) == M      # all rows, in order
-            if every:
-                o = vec.scale(ng, off)
-                o += x                               # (tr.spawn's x + δ_f n, the offsets at hand)
-            else:
-                o = np.take(ng, vv, axis=0)
-                vec.scale(o, off[vv], out=o)
-                for c in range(3):                   # (no gathered copy of x: a component at a time)
-                    o[:, c] += np.take(x[:, c], vv)
+            xv = np.take(x, vv, axis=0)
+            o = tr.spawn(xv, np.take(ng, vv, axis=0), prim[vv])
             if lift is not None:      # from the smooth surface (Cycles' terminator offset)
                 o += _cat([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
-            dist = _cat([_rows(draws[k][3].dist, i) for k, i in rays])
+            w = _cat([np.take(draws[k][3].wi, i, axis=0) for k, i in rays])
+            dist = _cat([draws[k][3].dist[i] for k, i in rays])
             extra = (_cat([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
                            if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
                      if any(draws[k][0] is self.mesh for k, _ in rays) else 0.0)
-            # a delta family's own directions become the shadow rays' (nothing reads them later;
-            # MIS weights read those of lights with a size)
-            own = len(rays) == 1 and draws[0][0].delta
-            w = draws[0][3].wi if own and len(rays[0][1]) == len(draws[0][3].wi) else \
-                _cat([np.take(draws[k][3].wi, i, axis=0) for k, i in rays])
-            if own:
-                draws[0][3].wi = None
             # towards a point at a finite distance: from the origin to that point
             fin = np.isfinite(dist)
             tm = dist                                # distant lights: the whole ray
             if fin.all():
-                # the light point z = x + ω_i r, component by component (never held whole):
-                # the ray o → z and the margin of z's float32 rounding (Tracer.end_margin)
                 w *= dist[:, None]
-                zmax = np.zeros(len(w))
-                for c in range(3):
-                    z = (x[:, c] if every else np.take(x[:, c], vv)) + w[:, c]
-                    np.subtract(z, o[:, c], out=w[:, c])
-                    np.maximum(zmax, np.abs(z, out=z), out=zmax)
-                del z
+                z = np.add(xv, w, out=xv)
+                np.subtract(z, o, out=w)
                 tm = vec.norm(w)
                 vec.scale(w, 1.0 / tm, out=w)
-                tm -= tr.end_margin_of(zmax, tm) + extra
-                del zmax
+                tm -= tr.end_margin(z, tm) + extra
+                del z, xv                            # (memory in flight: the shadow rays come next)
             elif fin.any():
                 tm = dist.copy()
-                z = x[vv[fin]] + w[fin] * dist[fin, None]
+                z = xv[fin] + w[fin] * dist[fin, None]
                 to = z - o[fin]
                 tm[fin] = vec.norm(to)
                 w[fin] = to / tm[fin, None]
@@ -1462,7 +1426,7 @@ class LightSet:
                     on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vj]
                     pb = closures.take(vj).pdf(d.wi[j])
                     weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
-            out.append((fam, LightSamples(vj, _pick(li, j), _pick(d.pdf, j, ps), weight,
+            out.append((fam, LightSamples(vj, li[j], d.pdf[j] * ps, weight,
                                           None if d.local is None else d.local[j])))
         return out
 
@@ -1554,16 +1518,18 @@ class LightSet:
                 c = _delta_terms_dense(fam, s, M, x, closures, pk, scale)
                 total = c if total is None else total + c
                 continue
-            S = len(s.vertex)
-            if S <= REFLECT_CHUNK or not _distinct_increasing(s.vertex):
-                c = _sample_terms(fam, s, slice(None), x, closures, pk, scale, seed).scatter(s.vertex, M)
+            xs = x[s.vertex]
+            clo = closures.take(s.vertex)
+            # the kept samples are above the geometric surface, but where the terminator offset
+            # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
+            if fam.delta:
+                wi, Le, f = fam.incident_parts(s.light, xs, pk, scale)
+                c = clo.eval_cos(wi, geometric=False, weight=f) * Le
             else:
-                # a chunk at a time: the gathered points and closures and the evaluation's
-                # temporaries stay a fixed size, not the work item's (each row is its own sum)
-                c = None
-                for a in range(0, S, REFLECT_CHUNK):
-                    sl = slice(a, min(a + REFLECT_CHUNK, S))
-                    c = _set_rows_of(c, s.vertex[sl], _sample_terms(fam, s, sl, x, closures, pk, scale, seed), M)
+                lv = fam.vertex(s.light, s.local, xs, pk, seed)
+                wi, G = fam.emission(s.light, s.local, lv, xs, pk)
+                c = _with_jacobian(clo.eval_cos(wi, geometric=False) * G * scale[:, None], lv, pk, seed)
+            c = c.scatter(s.vertex, M)
             total = c if total is None else total + c
         return Dual(np.zeros((M, 3))) if total is None else total
 
@@ -1603,37 +1569,6 @@ class LightSet:
 
     def _family(self, kind):
         return next(f for f in self.families if f.kind == kind)
-
-
-def _sample_terms(fam, s: LightSamples, sl: slice, x: Dual, closures, pk, scale, seed) -> Dual:
-    """:meth:`LightSet.reflected`'s terms (S',3) of the samples ``s[sl]`` of one family, at
-    their own points (``scale``: the samples' ``weight / pdf``)."""
-    vert, light = s.vertex[sl], s.light[sl]
-    local = None if s.local is None else s.local[sl]
-    scale = scale[sl] if np.ndim(scale) else scale
-    xs = x[vert]
-    clo = closures.take(vert)
-    # the kept samples are above the geometric surface, but where the terminator offset
-    # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
-    if fam.delta:
-        wi, Le, f = fam.incident_parts(light, xs, pk, scale)
-        return clo.eval_cos(wi, geometric=False, weight=f) * Le
-    lv = fam.vertex(light, local, xs, pk, seed)
-    wi, G = fam.emission(light, local, lv, xs, pk)
-    return _with_jacobian(clo.eval_cos(wi, geometric=False) * G * scale[:, None], lv, pk, seed)
-
-
-def _set_rows_of(out: Dual | None, rows: np.ndarray, part: Dual, M: int) -> Dual:
-    """``out`` (M,…; zeros when None) with rows ``rows`` set to ``part`` (its tangents made when
-    the first part that has some comes)."""
-    if out is None:
-        out = Dual(np.zeros((M,) + part.v.shape[1:]))
-    out.v[rows] = part.v
-    if part.d is not None:
-        if out.d is None:
-            out.d = np.zeros(part.d.shape[:1] + out.v.shape)
-        out.d[:, rows] = part.d
-    return out
 
 
 def _with_jacobian(c: Dual, lv: LightVertex, pk, seed) -> Dual:

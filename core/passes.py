@@ -3,8 +3,7 @@
 
 Per work item (:class:`core.film.Tile`, at most ``Settings.tile_samples`` samples): image
 samples → camera rays → paths (:func:`core.paths.trace_paths`) → the per-sample terms of every
-asked pass (:data:`SHADE_SAMPLES` samples at a time: each sample's terms depend on its own path
-only, so the split changes no number) → one splat.  Every pass is a filtered per-pixel sum over the same samples,
+asked pass → one splat.  Every pass is a filtered per-pixel sum over the same samples,
 normalised by the filter weight (:meth:`core.film.Film.finish`): a pass is a sum of terms
 ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` per sample; value passes (radiance, velocities, divergence)
 have only the ``h`` part.  Tiles run on a thread pool and are summed in tile order, so the image
@@ -31,15 +30,6 @@ from .film import Film
 from .parallel import ordered_map
 from .settings import settings_of
 from .state import SceneState
-from .tracer import Hits
-
-#: image samples whose per-sample terms (the paths on duals, every pass's terms) are computed at
-#: once: a work item's samples are traced together, then evaluated this many at a time, so the
-#: duals' arrays and temporaries stay a fixed size (memory in flight, bench/bench_passes.py:
-#: 250–290 B a sample against 560–1090 for whole work items).  8k costs the gradient passes
-#: 0–4 % of their time, 4k about 8 % (the duals' per-call overhead).  The radiance pass alone
-#: is not split: 8k costs it 5 % for 264 → 241 B a sample
-SHADE_SAMPLES = 1 << 13
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
                    "grad_boundary_bounce")
@@ -96,14 +86,6 @@ class TileWork:
 
     def zeros(self, k=3):
         return tuple(np.zeros((self.n, 3)) for _ in range(k))
-
-    def part(self, s0: int, s1: int) -> "TileWork":
-        """The work of the image samples ``s0 ≤ i < s1`` alone (views of this one's arrays,
-        :func:`core.paths.sample_range`; itself when that is every sample)."""
-        if s0 == 0 and s1 == self.n:
-            return self
-        return TileWork(self.state, self.s[s0:s1], self.d[s0:s1], Hits(self.hits.prim[s0:s1], None),
-                        paths.sample_range(self.verts, s0, s1), self.dual)
 
 
 def radiance_terms(w: TileWork, L=None) -> dict:
@@ -213,9 +195,6 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
     if "grad_boundary_bounce" in wanted and secondary.needed(state, settings):
         bounce_edges = secondary.BounceEdges(state)
     dual = any(p not in ("radiance", "grad_boundary_bounce") for p in wanted)
-    # the terms the warp passes start from are made with the others (a part at a time)
-    interior_wanted = "grad_interior" in wanted or "grad_warp" in wanted
-    motion_wanted = motion + (["flow"] if "warp_field" in wanted and "flow" not in motion else [])
 
     def tile_fn(tile):
         t = time.perf_counter()
@@ -226,25 +205,19 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
         hits, verts = paths.trace_paths(state, o, d, settings.max_bounces, rand)
         w = TileWork(state, s, d, hits, verts, dual=dual, rand=rand)
         t = timer.add("radiance", t)         # tracing is the radiance pass's
-        terms = None
-        step = SHADE_SAMPLES if dual else max(w.n, 1)       # (values alone: splitting costs them 5 %)
-        for s0 in range(0, max(w.n, 1), step):
-            part = w.part(s0, min(s0 + step, w.n))
-            got, L = {}, None
-            if interior_wanted:
-                got.update(interior_terms(part))
-                t = timer.add("grad_interior", t)
-            if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
-                pw, L = pathwarp_terms(part, "divergence_gv" in wanted)
-                got.update(pw)
-                t = timer.add("grad_pathwarp", t)
-            if motion_wanted:
-                got.update(motion_terms(part, motion_wanted))
-                t = timer.add("motion", t)
-            got.update(radiance_terms(part, L))
-            t = timer.add("radiance", t)
-            terms = got if part is w else _put_rows(terms, got, s0, w.n)
-            del part, got, L
+        terms, L = {}, None
+        if "grad_interior" in wanted:
+            terms.update(interior_terms(w))
+            t = timer.add("grad_interior", t)
+        if "grad_pathwarp" in wanted or "divergence_gv" in wanted:
+            pw, L = pathwarp_terms(w, "divergence_gv" in wanted)
+            terms.update(pw)
+            t = timer.add("grad_pathwarp", t)
+        if motion:
+            terms.update(motion_terms(w, motion))
+            t = timer.add("motion", t)
+        terms.update(radiance_terms(w, L))
+        t = timer.add("radiance", t)
         if warped:                           # reads the radiance of the samples it re-traces
             terms.update(warp_pass_terms(w, band, warped, terms, settings.max_bounces))
             t = timer.add("grad_warp", t)
@@ -253,38 +226,12 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
                  if bounce_edges is not None and w.has_hits else np.zeros((w.n, 3)))
             terms["grad_boundary_bounce"] = (None, None, b)
             t = timer.add("boundary_bounce", t)
-        terms = [terms[name] for name in wanted]
-        del w, hits, verts, d, o             # (memory in flight: only the samples and their terms are splatted)
-        acc = splat_terms(film, tile, s, terms)
+        acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
         return acc
 
     img = accumulate(film, tile_fn, nch, settings, on_tile)
     return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
-
-
-def _put_rows(terms: dict | None, part: dict, s0: int, n: int) -> dict:
-    """``terms`` (each pass's ``(gx, gy, h)`` over the ``n`` samples of a work item; made when
-    None) with the rows from ``s0`` on set to ``part``'s (the terms of the samples from ``s0``).
-    A term that is one value a sample broadcast over its channels (``divergence``) stays one."""
-    if terms is None:
-        terms = {name: tuple(None if a is None else
-                             np.broadcast_to(np.empty((n, 1)), (n,) + a.shape[1:]) if _one_value(a) else
-                             np.empty((n,) + a.shape[1:]) for a in parts)
-                 for name, parts in part.items()}
-    for name, parts in part.items():
-        for dst, a in zip(terms[name], parts):
-            if a is not None:
-                if not dst.flags.writeable:          # (the broadcast of the (n, 1) array it views)
-                    dst.base[s0:s0 + len(a)] = a[:, :1]
-                else:
-                    dst[s0:s0 + len(a)] = a
-    return terms
-
-
-def _one_value(a: np.ndarray) -> bool:
-    """``a`` (N,C) is one value a row broadcast over the channels."""
-    return a.ndim == 2 and a.shape[1] > 1 and a.strides[1] == 0
 
 
 def splat_terms(film: Film, tile, s: np.ndarray, terms: list):

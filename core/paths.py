@@ -96,7 +96,7 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     if hits is None:
         hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
-    hits.plane = hits.t = None          # consumed (13 floats a hit the rest of the work item need not hold)
+    hits.plane = None                   # consumed (12 floats a hit the rest of the work item need not hold)
     lights, tracer = state.lights, state.tracer
     verts = [Vertex(sp, sp.idx, None, sp.d, [])]
     for depth in range(max_bounces + 1):
@@ -115,13 +115,9 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
             bounce = np.zeros(len(v.sample), bool)
         else:
             bounce = np.ones(len(v.sample), bool) if lights.bounce_only else ~_diffuse_only(clo)
-        if not bounce.any():
-            # no bounce from here: the light samples need no closures (MIS), only where they reflect
-            reflective = clo.reflective
-            del clo                              # (memory in flight: the shadow rays come next)
-            v.lights = _light_samples(lights, v, None, _at(lights, rand, depth, v.sample), bounce, reflective)
-            break
         v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
+        if not bounce.any():
+            break
         u = rand.bounce(depth)[v.sample]
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective & bounce)
@@ -144,51 +140,14 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     return hits, verts
 
 
-def sample_range(verts, s0: int, s1: int) -> list:
-    """The vertices of the paths of image samples ``s0 ≤ sample < s1`` (of one work item), as
-    vertices of a batch of ``s1 − s0`` samples: every array sliced to those paths (views), the
-    ``sample``, ``parent`` and light-sample ``vertex`` indices moved to the range.  Each vertex
-    holds at most one entry per path and :func:`trace_paths` appends them in sample order, so
-    every vertex's paths of the range are one contiguous run of its rows."""
-    out, lo_prev = [], 0
-    for v in verts:
-        lo, hi = np.searchsorted(v.sample, (s0, s1))
-        sp, sl = v.sp, slice(lo, hi)
-        sub = SurfacePoints(sp.idx[sl], sp.prim[sl], sp.x[sl], sp.bary[sl], sp.ng[sl], sp.ns[sl],
-                            None if sp.d is None else sp.d[sl])
-        lights = [(fam, _light_rows(ls, lo, hi)) for fam, ls in v.lights]
-        out.append(Vertex(sub, v.sample[sl] - s0, None if v.parent is None else v.parent[sl] - lo_prev,
-                          v.d_in[sl], [(f, ls) for f, ls in lights if len(ls)],
-                          None if v.pdf_w is None else v.pdf_w[sl],
-                          None if v.emission_weight is None else v.emission_weight[sl], v.terminal))
-        lo_prev = lo
-    return out                  # (as many vertices as the work item's: the tangent slots stay)
-
-
-def _light_rows(ls, lo: int, hi: int):
-    """The light samples (:class:`core.lights.LightSamples`) of vertex rows ``lo ≤ vertex < hi``,
-    their ``vertex`` moved to start at ``lo``."""
-    v = ls.vertex
-    if len(v) < 2 or bool(np.all(v[1:] >= v[:-1])):
-        a, b = np.searchsorted(v, (lo, hi))
-        rows = slice(a, b)
-    else:                                           # (lights met by a bounce: several per vertex)
-        rows = np.flatnonzero((v >= lo) & (v < hi))
-    pick = lambda a: None if a is None else a[rows]
-    return type(ls)(v[rows] - lo, ls.light[rows], ls.pdf[rows], pick(ls.weight), pick(ls.local))
-
-
-def _light_samples(lights, v, clo, u, bounce, reflective=None):
-    """Next-event samples at the vertices that reflect light (a black surface needs none;
-    ``reflective`` (M,) bool, by default the closures ``clo``'s), with MIS weights where a bounce
-    is traced (``bounce`` (M,) bool; ``clo`` may be None where none is)."""
+def _light_samples(lights, v, clo, u, bounce):
+    """Next-event samples at the vertices that reflect light (a black surface needs none), with
+    MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
     if not len(lights):
         return []
-    if reflective is None:
-        reflective = clo.reflective
-    if np.count_nonzero(reflective) == len(v.sample):
+    r = np.flatnonzero(clo.reflective)
+    if len(r) == len(v.sample):
         return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce.any() else None, bounce)
-    r = np.flatnonzero(reflective)
     sp = v.sp
     out = lights.sample(sp.x[r], sp.ng[r], sp.ns[r], sp.prim[r], None if u is None else u[r],
                         clo.take(r) if bounce[r].any() else None, bounce[r])

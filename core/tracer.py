@@ -60,8 +60,7 @@ class Hits:
     """Closest hits of a ray batch; ``prim = −1`` where the ray missed."""
 
     prim: np.ndarray      # (N,) int, triangle index into the Geometry
-    t: np.ndarray         # (N,) float64 distance along the unit direction (inf on a miss; None once
-                          # core.paths.trace_paths made the hits surface points)
+    t: np.ndarray         # (N,) float64 distance along the unit direction (inf on a miss)
     plane: np.ndarray = None  # (H,12) the hit triangles' ``Geometry.faces.plane`` rows, in ray order
 
     @property
@@ -109,12 +108,7 @@ class Tracer:
     def end_margin(z: np.ndarray, length: np.ndarray) -> np.ndarray:
         """How far short of an end point ``z`` (N,3) a ray of ``length`` (N,) stops: the float32
         rounding of ``z`` and of the ray's own length, in :data:`OFFSET_ULPS`."""
-        return Tracer.end_margin_of(vec.max_abs(z), length)
-
-    @staticmethod
-    def end_margin_of(zmax: np.ndarray, length: np.ndarray) -> np.ndarray:
-        """:meth:`end_margin` from ``max_axis |z_axis|`` (N,) of the end points."""
-        return OFFSET_ULPS * EPS32 * (zmax + length)
+        return OFFSET_ULPS * EPS32 * (vec.max_abs(z) + length)
 
     def intersect(self, o: np.ndarray, d: np.ndarray, tnear=None, tfar=None, which: str = "all") -> Hits:
         """Closest hit along unit directions ``d`` from origins ``o`` (both (N,3)), among the

@@ -516,34 +516,6 @@ def test_delta_lights_at_every_point_equal_the_gathered_terms(monkeypatch):
     np.testing.assert_array_equal(dense.d, gathered.d)
 
 
-def test_terms_a_part_of_a_work_item_at_a_time_equal_the_whole(monkeypatch):
-    """A work item's samples are traced together and their terms evaluated a part at a time
-    (``passes.SHADE_SAMPLES``; light samples ``lights.REFLECT_CHUNK`` at a time): each sample's
-    terms depend on its own path only, so every pass is the same bit for bit as evaluated whole,
-    with several light families, one light chosen per vertex, and a bounce."""
-    import core.lights as L
-    import core.passes as P
-    d = np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0])
-    M = np.eye(4); M[:3, 3] = [0.3, 0.2, 1.4]; M[:3, :3] = rotx(0.2)
-    sc = floor_scene(point_lights=[PointLight("P", [1, -1, 2], 100, d_power=30), PointLight("Q", [-1, 1, 0.4], 60)],
-                     spot_lights=[SpotLight("S", [-1, 0, 2], 100, spot_size=0.6)], sun_lights=[SunLight("U", d, 1.0)],
-                     area_lights=[AreaLight("A", M, power=100, d_power=100)])
-    sc.meshes[1].velocity = np.tile([0.3, 0.1, 0.05], (4, 1))
-    wanted = ["grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field", "flow", "divergence",
-              "velocity_path"]
-    for every in (32, 3):
-        monkeypatch.setattr(L, "EVERY_LIGHT_MAX", every)
-        st = SceneState(sc)
-        out = {}
-        for part, chunk in ((1 << 20, 1 << 20), (700, 100)):
-            monkeypatch.setattr(P, "SHADE_SAMPLES", part)
-            monkeypatch.setattr(L, "REFLECT_CHUNK", chunk)
-            out[part] = render_passes(st, Settings(spp=8, seed=3, max_bounces=1), wanted)
-        for k in out[700]:
-            np.testing.assert_array_equal(out[700][k], out[1 << 20][k], err_msg=f"{every}: {k}")
-        assert np.abs(out[700]["grad_pathwarp"]).max() > 0
-
-
 def test_bad_lights_are_named():
     def bad(**kw):
         return Scene(Camera(), [], [Material()], **kw)
