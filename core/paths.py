@@ -96,7 +96,7 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     if hits is None:
         hits = camera_hits(state, o, d)
     sp = surface_points(state.geom, o, d, hits)
-    hits.plane = None                   # consumed (12 floats a hit the rest of the work item need not hold)
+    hits.plane = hits.t = None          # consumed (13 floats a hit the rest of the work item need not hold)
     lights, tracer = state.lights, state.tracer
     verts = [Vertex(sp, sp.idx, None, sp.d, [])]
     for depth in range(max_bounces + 1):
@@ -115,9 +115,13 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
             bounce = np.zeros(len(v.sample), bool)
         else:
             bounce = np.ones(len(v.sample), bool) if lights.bounce_only else ~_diffuse_only(clo)
-        v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
         if not bounce.any():
+            # no bounce from here: the light samples need no closures (MIS), only where they reflect
+            reflective = clo.reflective
+            del clo                              # (memory in flight: the shadow rays come next)
+            v.lights = _light_samples(lights, v, None, _at(lights, rand, depth, v.sample), bounce, reflective)
             break
+        v.lights = _light_samples(lights, v, clo, _at(lights, rand, depth, v.sample), bounce)
         u = rand.bounce(depth)[v.sample]
         w, pdf = clo.sample(u)
         keep = np.flatnonzero((pdf > 0) & clo.reflective & bounce)
@@ -140,14 +144,17 @@ def trace_paths(state, o, d, max_bounces: int, rand, hits=None) -> tuple:
     return hits, verts
 
 
-def _light_samples(lights, v, clo, u, bounce):
-    """Next-event samples at the vertices that reflect light (a black surface needs none), with
-    MIS weights where a bounce is traced (``bounce`` (M,) bool)."""
+def _light_samples(lights, v, clo, u, bounce, reflective=None):
+    """Next-event samples at the vertices that reflect light (a black surface needs none;
+    ``reflective`` (M,) bool, by default the closures ``clo``'s), with MIS weights where a bounce
+    is traced (``bounce`` (M,) bool; ``clo`` may be None where none is)."""
     if not len(lights):
         return []
-    r = np.flatnonzero(clo.reflective)
-    if len(r) == len(v.sample):
+    if reflective is None:
+        reflective = clo.reflective
+    if np.count_nonzero(reflective) == len(v.sample):
         return lights.sample(v.sp.x, v.sp.ng, v.sp.ns, v.sp.prim, u, clo if bounce.any() else None, bounce)
+    r = np.flatnonzero(reflective)
     sp = v.sp
     out = lights.sample(sp.x[r], sp.ng[r], sp.ns[r], sp.prim[r], None if u is None else u[r],
                         clo.take(r) if bounce[r].any() else None, bounce[r])

@@ -60,7 +60,8 @@ class Hits:
     """Closest hits of a ray batch; ``prim = −1`` where the ray missed."""
 
     prim: np.ndarray      # (N,) int, triangle index into the Geometry
-    t: np.ndarray         # (N,) float64 distance along the unit direction (inf on a miss)
+    t: np.ndarray         # (N,) float64 distance along the unit direction (inf on a miss; None once
+                          # core.paths.trace_paths made the hits surface points)
     plane: np.ndarray = None  # (H,12) the hit triangles' ``Geometry.faces.plane`` rows, in ray order
 
     @property
