@@ -5,8 +5,8 @@ No product of per-sample (or per-edge, per-triangle) arrays is written with ``@`
 it to BLAS, which from a few thousand rows on runs it on BLAS's own threads (OpenBLAS: a
 matrix-vector product from ~3 000 rows of 3, a (N,3)@(3,3) from ~29 000), and those threads
 then spin for a while and take the cores from the thread pool (:mod:`core.parallel`).  Measured
-(issue 13): the boundary term on 2 threads ran 1.05× its 1-thread speed with ``@``, 1.6×
-without.  :func:`dot` against one vector and :func:`apply` (``@`` in small calls) are the
+(issue 13): the boundary term on 2 threads ran 1.0–1.3× its 1-thread speed with ``@``,
+1.6–1.7× without.  :func:`dot` against one vector and :func:`apply` (``@`` in small calls) are the
 replacements."""
 import numpy as np
 

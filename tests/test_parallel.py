@@ -1,5 +1,7 @@
 """Work-item cuts and the in-order thread map (core.parallel)."""
 import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -81,11 +83,10 @@ def _foreign_thread_cpu():
     return cpu
 
 
-@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
-def test_no_blas_threads_in_a_run():
-    """The per-sample products never reach BLAS's own threads (core.vec): they would spin after
-    each call and take the cores from the thread pool.  Every image pass and the boundary term
-    (silhouettes and shadow edges) of a moving 20k-triangle sphere, in work items of 16k samples."""
+def blas_cpu_of_a_run() -> float:
+    """CPU seconds BLAS's own threads take over every image pass and the boundary term
+    (silhouettes and shadow edges) of a moving 20k-triangle sphere, in work items of 16k samples
+    and on 2 threads."""
     V, T = icosphere(5)
     V = V + [0, 0, 1]
     sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
@@ -106,4 +107,17 @@ def test_no_blas_threads_in_a_run():
     after = _foreign_thread_cpu()
     # threads there before and after only: a thread pool's thread that is ending is not Python's
     # any more but is not BLAS's either
-    assert sum(after[t] - before[t] for t in before.keys() & after.keys()) < 0.05
+    return sum(after[t] - before[t] for t in before.keys() & after.keys())
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
+def test_no_blas_threads_in_a_run():
+    """The per-sample products never reach BLAS's own threads (core.vec): they would spin after
+    each call and take the cores from the thread pool.  In a fresh interpreter that imports the
+    core only, so that no other library's threads (Blender's, once bpy is imported) are counted."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.path.dirname(here), here]))
+    run = subprocess.run([sys.executable, "-c", "import test_parallel as t; print(t.blas_cpu_of_a_run())"],
+                         env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert float(run.stdout.split()[-1]) < 0.05
