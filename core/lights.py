@@ -69,7 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import terminator, vec
-from .divergence import face_divergence, tangential
+from .divergence import face_divergence
 from .dual import _distinct_increasing, Dual, absolute, cross, direction, dot, lift, normalize, param, sqrt, where
 from .scene import Scene, SpotLight
 
@@ -239,52 +239,49 @@ class Draw:
 class LightVertex:
     """A light sample as a path vertex on duals: ``y`` the point on the light (a unit direction
     for distant lights), ``n`` its normal (None for distant lights), ``jdot`` (S,) its
-    Jacobian's rate along the parameter; for the seed's route also ``v`` (S,3) its tangential
-    velocity, ``t`` the two slide directions and ``kappa_vn`` (S,) the curvature × normal
-    velocity (the area change of normal motion on a curved light; 0 on flat ones)."""
+    Jacobian's rate along the parameter; for the seed's route also ``kappa_vn`` (S,) the
+    curvature × normal velocity (the area change of normal motion on a curved light; 0 on flat
+    ones)."""
 
     y: Dual
     n: Dual = None
     jdot: np.ndarray = None
-    v: np.ndarray = None
-    t: tuple = None
     kappa_vn: np.ndarray = None
 
 
 @dataclass(frozen=True)
 class SeedSlots:
     """Where the seed's route (:mod:`core.pathwarp`) wants a light vertex's terms (tangent slot
-    indices): ``eulerian`` (∂/∂p: the vertex moves with the normal part of its velocity only),
-    ``slide`` (two slots along which it slides on the light: the directional derivatives of
-    seed §3.7) and ``div`` (which receives ``∇_y·(G v_y)``).  ``n`` is the number of slots."""
+    indices): ``eulerian`` (∂/∂p: the vertex moves with the normal part of its velocity only)
+    and ``along``, the slot in which every path vertex slides along its own path velocity
+    (seed §3.7): the light vertex slides there along its tangential velocity ``v_y`` and adds
+    ``c ∇·v_y``, so that slot of a light term ends up holding ``∇_y·(c v_y)`` on top of the
+    other vertices' ``⟨v_i, ∇_i c⟩``.  ``n`` is the number of slots."""
 
     eulerian: int
-    slide: tuple
-    div: int
+    along: int
     n: int
 
     def surface_kinds(self) -> tuple:
         """The :func:`core.surface.surface_vertex` kinds of a light vertex on a mesh."""
         kinds = ["none"] * self.n
         kinds[self.eulerian] = "eulerian"
-        kinds[self.slide[0]], kinds[self.slide[1]] = "t1", "t2"
+        kinds[self.along] = "velocity"
         return tuple(kinds)
 
 
 def _seed_vertex(y: Dual, n0: np.ndarray, seed: SeedSlots):
     """The seed's form of an analytic light vertex: its Eulerian tangent reduced to the normal
-    part (``n0``, values), slides along a frame of its tangent plane.  Returns
-    ``(y, v, (t1, t2), v_n)``."""
-    # a light that does not move is a constant (no tangents): it still slides
+    part (``n0``, values), the tangential part ``v`` its slide along ``seed.along``.  Returns
+    ``(y, v_n)``."""
+    # a light that does not move is a constant (no tangents): it neither moves nor slides
     d = np.zeros((seed.n,) + y.v.shape) if y.d is None else np.array(y.d, copy=True)
     DE = d[seed.eulerian]
     vn = vec.dot(DE, n0)
-    v = DE - vn[:, None] * n0
-    d[seed.eulerian] = vn[:, None] * n0
-    t1, t2 = frame(n0)
-    d[seed.slide[0]] = d[seed.slide[0]] + t1
-    d[seed.slide[1]] = d[seed.slide[1]] + t2
-    return Dual(y.v, d), v, (t1, t2), vn
+    normal = vec.scale(n0, vn)
+    d[seed.along] += DE - normal
+    d[seed.eulerian] = normal
+    return Dual(y.v, d), vn
 
 
 def _flags(lights, name):
@@ -644,10 +641,10 @@ class SphereLights:
             n = where(soft[:, None], nd, (y - c) / r.col())
             return LightVertex(y, n, jdot)
         n0 = np.where(soft[:, None], nd.v, local)
-        y, v, t, vn = _seed_vertex(y, n0, seed)
+        y, vn = _seed_vertex(y, n0, seed)
         n = where(soft[:, None], nd, (y - c) / r.col())      # on the sphere the normal turns as y slides
         kappa_vn = np.where(soft, 0.0, 2.0 / self.r[light] * vn)
-        return LightVertex(y, n, jdot, v, t, kappa_vn)
+        return LightVertex(y, n, jdot, kappa_vn)
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         w = lv.y - x
@@ -876,8 +873,8 @@ class AreaLights:
         jdot = self.jdot[light]
         if seed is None:
             return LightVertex(y, n, jdot)
-        y, v, t, _ = _seed_vertex(y, n.v, seed)
-        return LightVertex(y, n, jdot, v, t, np.zeros(len(light)))
+        y, _ = _seed_vertex(y, n.v, seed)
+        return LightVertex(y, n, jdot, np.zeros(len(light)))
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         wi, inv_r2 = direction(lv.y, x)
@@ -964,8 +961,8 @@ class SunDisks:
         jdot = np.sin(self.h[light]) * self.dh[light] / (1 - self.cos_h[light])
         if seed is None:
             return LightVertex(w, None, jdot)
-        w, v, t, _ = _seed_vertex(w, w.v, seed)
-        return LightVertex(w, None, jdot, v, t, np.zeros(len(light)))
+        w, _ = _seed_vertex(w, w.v, seed)
+        return LightVertex(w, None, jdot, np.zeros(len(light)))
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         h = param(self.h[light], self.dh[light], pk)
@@ -1073,8 +1070,7 @@ class MeshLights:
         jdot = face_divergence(sv.gphi, g.velocity[g.triangles[prim]]) if kinds is not None else np.zeros(len(prim))
         if seed is None:
             return LightVertex(sv.x, sv.ng, jdot)
-        v = tangential(sv.V.v, g.face_normal[prim])
-        return LightVertex(sv.x, sv.ng, jdot, v, (sv.t1, sv.t2), np.zeros(len(prim)))
+        return LightVertex(sv.x, sv.ng, jdot, np.zeros(len(prim)))
 
     def emission(self, light, local, lv: LightVertex, x: Dual, pk=None):
         prim = local[:, 0].astype(np.int64)
@@ -1487,12 +1483,6 @@ class LightSet:
         return self.world.radiance(d, pk) if len(self.world) else Dual(np.zeros((len(d), 3)))
 
     @property
-    def light_vertices(self) -> bool:
-        """Some light has a size (a light vertex of the seed's route slides on it): otherwise
-        every light term is a delta light's, and its three seed slots would only carry zeros."""
-        return any(not f.delta for f in self.families)
-
-    @property
     def background_varies(self) -> bool:
         """The background changes with ``p`` (its strength or colour is animated)."""
         w = self.world
@@ -1573,9 +1563,10 @@ class LightSet:
 
 def _with_jacobian(c: Dual, lv: LightVertex, pk, seed) -> Dual:
     """Add the light vertex's Jacobian: ``c·J̇`` along the parameter directions (material form),
-    or, on the seed's route, ``∇_y·(c v_y) = Σ_j ⟨v_y, t_j⟩ ∂_{t_j} c + c ∇·v_y`` into the
-    ``div`` slot with ``∇·v_y = J̇ − κ v_n`` (the area change of normal motion on a curved
-    light, ``κ v_n``, goes to ∂/∂p: the seed's formula is for flat faces)."""
+    or, on the seed's route, ``c ∇·v_y`` with ``∇·v_y = J̇ − κ v_n`` to the ``along`` slot,
+    which already holds ``⟨v_y, ∇_y c⟩`` (the vertex slid along ``v_y`` there:
+    :func:`_seed_vertex`), so that it holds ``∇_y·(c v_y)`` (the area change of normal motion
+    on a curved light, ``κ v_n``, goes to ∂/∂p: the seed's formula is for flat faces)."""
     if pk is None:
         return c
     jd = lv.jdot[:, None]
@@ -1588,6 +1579,10 @@ def _with_jacobian(c: Dual, lv: LightVertex, pk, seed) -> Dual:
     if seed is None:
         d += np.asarray(pk, float)[:, None, None] * (c.v * jd)[None]
         return Dual(c.v, d)
+    kv = (lv.kappa_vn if lv.kappa_vn is not None else np.zeros(len(lv.jdot)))[:, None]
+    d[seed.along] += c.v * (jd - kv)
+    d[seed.eulerian] += c.v * kv
+    return Dual(c.v, d)
     kv = (lv.kappa_vn if lv.kappa_vn is not None else np.zeros(len(lv.jdot)))[:, None]
     div = c.v * (jd - kv)
     if lv.v is not None:

@@ -8,10 +8,13 @@ Each tangent direction of the duals is one of
   only, so points do not slide along the surface (the material slides under them instead);
 * ``"t1"``, ``"t2"`` — the point slides along the face frame at fixed geometry (directional
   derivatives of the seed's §3.7, eq. 10): ``∂b_v/∂t = ⟨∇φ_v, t⟩``;
+* ``"velocity"`` — the point slides along its own path velocity ``v = V − ⟨V, n_f⟩ n_f``
+  (eq. 7) at fixed geometry: ``Σ_j ⟨V, t_j⟩`` times the ``t_j`` slides (the seed's route gives
+  every path vertex this one direction, :mod:`core.pathwarp`);
 * ``"none"`` — a direction that does not move this vertex (another path vertex's ``t1``/``t2``).
 
 The first two are *parameter* directions (lights, camera and materials move along them too);
-the last two are spatial.
+the others are spatial.
 
 Shading normals are fields carried by the material: ``n(x) = normalize(Σ_v b_v n_v)``, the
 corner normals ``n_v`` interpolated with the labels.  Where the scene gives their material
@@ -76,10 +79,11 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
     the velocity at the point and ``v`` its tangential part (eq. 7):
 
     * position: ``V_x`` (material), ``⟨V_x, n_f⟩ n_f`` (Eulerian), ``t`` (sliding along
-      ``t = t1, t2``: ``Σ_v X_v ⟨∇φ_v, t⟩ = t`` in the plane), 0 (none);
+      ``t = t1, t2``: ``Σ_v X_v ⟨∇φ_v, t⟩ = t`` in the plane; ``t = v`` for ``"velocity"``),
+      0 (none);
     * face normal: ``ṅ_f`` along both parameter kinds (the corners' normal motion is the same),
       0 along the spatial ones;
-    * labels: ``−⟨∇φ_v, v⟩`` (Eulerian), ``⟨∇φ_v, t⟩`` (sliding), 0 otherwise; the velocity
+    * labels: ``−⟨∇φ_v, v⟩`` (Eulerian), ``⟨∇φ_v, t⟩`` (sliding, ``t = v`` too), 0 otherwise; the velocity
       field ``V = Σ_v b_v V_v`` and the interpolated corner normals follow the labels;
     * shading normal: corner normals carried by the material and turned with the face's plane
       (module docstring): ``normalize(n_lin)`` with ``ṅ_lin = Σ_v ḃ_v n_v + (n_f × ṅ_f) × n_lin``
@@ -128,6 +132,14 @@ def surface_vertex(geom: Geometry, prim: np.ndarray, bary: np.ndarray, incoming:
                     gphi = np.take(ft.gphi, prim, axis=0)
                 np.negative(np.einsum("mkd,md->mk", gphi, v), out=dl[k])
                 dV[k] = np.einsum("mk,mkd->md", dl[k], Vc)
+        elif kind == "velocity":
+            # the Eulerian kind's slide of the material under the point, the other way round
+            vn = vec.dot(Vx, nf0)
+            np.subtract(Vx, vec.scale(nf0, vn), out=dx[k])
+            if gphi is None:
+                gphi = np.take(ft.gphi, prim, axis=0)
+            np.einsum("mkd,md->mk", gphi, dx[k], out=dl[k])
+            dV[k] = np.einsum("mk,mkd->md", dl[k], Vc)
         elif kind in ("t1", "t2"):
             table = ft.slide[0 if kind == "t1" else 1]
             for q, out in enumerate((dx, dl, dV)):

@@ -112,9 +112,9 @@ D_MIN = 1e-9
 BG_STEP = 1e-3
 
 #: the dual pass's tangents: 0 material (D/Dp: ṡ, D log|dπ/dA|), 1-2 the camera vertex sliding
-#: along its face frame, 3-5 the light vertices' slots (held, :class:`core.lights.SeedSlots`)
-SLOTS = SeedSlots(eulerian=0, slide=(3, 4), div=5, n=6)
-PK = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+#: along its face frame, 3 the light vertices' slide (held, :class:`core.lights.SeedSlots`)
+SLOTS = SeedSlots(eulerian=0, along=3, n=4)
+PK = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def borders_move(state) -> bool:
@@ -133,7 +133,7 @@ def borders_move(state) -> bool:
 
 
 def _kinds(i):
-    return ("material", "t1", "t2", "none", "none", "none") if i == 0 else ("material",) + ("none",) * 5
+    return ("material", "t1", "t2", "none") if i == 0 else ("material",) + ("none",) * 3
 
 
 class WarpEdges:
