@@ -269,14 +269,14 @@ def lift(x) -> Dual:
 
 
 def dot(a, b) -> Dual:
-    """``⟨a, b⟩`` over the last axis (einsum: several times faster than a sum of products)."""
+    """``⟨a, b⟩`` over the last axis, tangent ``⟨ȧ, b⟩ + ⟨a, ḃ⟩`` (by components: :func:`vec.dot`)."""
     a, b = lift(a), lift(b)
-    v = np.einsum("...i,...i->...", a.v, b.v)
+    v = vec.dot(a.v, b.v)
     d = None
     if a.d is not None:
-        d = np.einsum("k...i,...i->k...", a.d, b.v)
+        d = vec.dot(a.d, b.v)
     if b.d is not None:
-        d = _add_new(d, np.einsum("...i,k...i->k...", a.v, b.d))
+        d = _add_new(d, vec.dot(a.v, b.d))
     if d is not None and d.shape[1:] != v.shape:
         d = np.broadcast_to(d, d.shape[:1] + v.shape)
     return Dual(v, d)
@@ -306,11 +306,11 @@ def normalize(a) -> Dual:
     """``a / |a|`` over the last axis; tangent ``(I − u uᵀ) ȧ / |a|`` (one projection instead
     of the general quotient)."""
     a = lift(a)
-    inv = 1.0 / np.sqrt(np.einsum("...i,...i->...", a.v, a.v))[..., None]
+    inv = 1.0 / np.sqrt(vec.dot(a.v, a.v))[..., None]
     u = a.v * inv
     if a.d is None:
         return Dual(u)
-    d = a.d - np.einsum("k...i,...i->k...", a.d, u)[..., None] * u
+    d = a.d - vec.dot(a.d, u)[..., None] * u
     d *= inv
     return Dual(u, d)
 
@@ -333,12 +333,12 @@ def direction(a, b=None) -> tuple:
             wd, sign = db, -1.0                 # ẇ = −ḃ: the projection of ḃ, negated once at the end
         else:
             wd = da if db is None else da - db
-    inv_r = 1.0 / np.sqrt(np.einsum("...i,...i->...", wv, wv))
+    inv_r = 1.0 / np.sqrt(vec.dot(wv, wv))
     u = vec.scale(wv, inv_r)
     inv_r2 = inv_r * inv_r
     if wd is None:
         return Dual(u), Dual(inv_r2)
-    wu = np.einsum("k...i,...i->k...", wd, u)
+    wu = vec.dot(wd, u)
     du = vec.scale(u, wu)
     np.subtract(wd, du, out=du)
     vec.scale(du, sign * inv_r, out=du)

@@ -1,5 +1,6 @@
-"""Row-vector helpers for (…, 3) arrays.  ``np.einsum`` reduces the short last axis several
-times faster than ``np.sum(a * b, axis=-1)``, which matters on every hot path here.
+"""Row-vector helpers for (…, 3) arrays.  A reduction over the short last axis is written by
+components: numpy's ``np.sum(a * b, axis=-1)`` and even ``np.einsum`` loop over it once per
+output, several times slower than three elementwise operations on every hot path here.
 
 No product of per-sample (or per-edge, per-triangle) arrays is written with ``@``: numpy hands
 it to BLAS, which from a few thousand rows on runs it on BLAS's own threads (OpenBLAS: a
@@ -12,8 +13,17 @@ import numpy as np
 
 
 def dot(a, b):
-    """``⟨a, b⟩`` over the last axis (broadcasting)."""
-    return np.einsum("...i,...i->...", a, b)
+    """``⟨a, b⟩`` over the last axis (broadcasting), by components for a last axis of at most 4:
+    ``a₀b₀ + a₁b₁ + a₂b₂`` in three multiplies and two in-place adds is 2.5× faster than
+    ``einsum`` on (16 k, 3) rows (45 against 114 µs), which loops over the short axis per output."""
+    a, b = np.asarray(a), np.asarray(b)
+    n = a.shape[-1]
+    if n > 4 or n != b.shape[-1]:
+        return np.einsum("...i,...i->...", a, b)
+    out = a[..., 0] * b[..., 0]
+    for i in range(1, n):
+        out += a[..., i] * b[..., i]
+    return out
 
 
 #: output values per BLAS call in :func:`apply`: far below where OpenBLAS starts its own threads
