@@ -269,6 +269,7 @@ class Closures:
 
     def __init__(self, ns: Dual, ng: Dual, wo, lobes):
         self.ns, self.ng, self.wo, self.lobes = ns, ng, wo, list(lobes)
+        self._P = None                            # the lobe choice, made once (closures are not mutated)
         for lobe, _ in self.lobes:
             if lobe.needs_wo and wo is None:
                 raise ValueError(f"{type(lobe).__name__} lobe needs the outgoing direction ω_o")
@@ -342,7 +343,13 @@ class Closures:
         return where(above[:, None], total, 0.0)
 
     def _choice(self) -> np.ndarray:
-        """(M, L) probability of choosing each lobe: by its sampling weight."""
+        """(M, L) probability of choosing each lobe: by its sampling weight (computed once:
+        every light family's MIS weights and the bounce read it)."""
+        if self._P is None:
+            self._P = self._lobe_weights()
+        return self._P
+
+    def _lobe_weights(self) -> np.ndarray:
         M, L = len(self), len(self.lobes)
         w = np.zeros((M, L))
         for k, (lobe, W) in enumerate(self.lobes):

@@ -1420,7 +1420,11 @@ class LightSet:
                 weight = np.ones(len(j))
                 if closures is not None and len(j):
                     on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vj]
-                    pb = closures.take(vj).pdf(d.wi[j])
+                    if vi is None and len(j) >= DENSE_SHARE * M:
+                        # the BSDF's density at every point (no gathers of the closures), kept at j
+                        pb = closures.pdf(d.wi)[j]
+                    else:
+                        pb = closures.take(vj).pdf(d.wi[j])
                     weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
             out.append((fam, LightSamples(vj, li[j], d.pdf[j] * ps, weight,
                                           None if d.local is None else d.local[j])))
