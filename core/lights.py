@@ -1195,24 +1195,43 @@ class WorldLight:
 
 
 # ---------------------------------------------------------------------------------- the set
-#: a delta family's light terms are evaluated at every point of the batch (and zeroed where
-#: there is no sample) when at least this share of the points has one: the same time as
-#: gathering the points and their closures and scattering the terms back, and 28 (radiance)
-#: to 150 (pathwarp) bytes a sample less memory in flight (bench/bench_passes.py --memory-only)
+#: a family's light terms are evaluated at every point of the batch (and zeroed where there is
+#: no sample) when at least this share of the points has one: no gathers of the points and
+#: their closures and no scatter back, the same numbers row for row; 28 (radiance) to 150
+#: (pathwarp) bytes a sample less memory in flight for delta lights (bench/bench_passes.py
+#: --memory-only), and on a user's scene of sized lights the seed's route ~8 % less CPU (the
+#: radiance the same)
 DENSE_SHARE = 0.75
 
 
-def _delta_terms_dense(fam, s: LightSamples, M: int, x, closures, pk, scale) -> Dual:
-    """:meth:`LightSet.reflected`'s delta-light terms of ``s`` at all ``M`` points: the same
-    numbers, row for row, at the points with a sample (``s.vertex``, increasing), and 0 at the
-    others (evaluated there for light 0 at scale 0 and thrown away: they may be anything)."""
-    light = np.zeros(M, np.int64)
+def _terms(fam, light, local, x, closures, pk, seed, scale) -> Dual:
+    """The light terms ``f ⟨n_s, ω_i⟩ L_e G · scale`` of lights ``light`` (with their sample
+    coordinates ``local``) at points ``x`` with BSDF ``closures`` (:meth:`LightSet.reflected`).
+    The kept samples are above the geometric surface, but where the terminator offset let the
+    shadow ray decide (Cycles' BSDFs check the shading hemisphere only): no geometric test."""
+    if fam.delta:
+        wi, Le, f = fam.incident_parts(light, x, pk, scale)
+        return closures.eval_cos(wi, geometric=False, weight=f) * Le
+    lv = fam.vertex(light, local, x, pk, seed)
+    wi, G = fam.emission(light, local, lv, x, pk)
+    return _with_jacobian(closures.eval_cos(wi, geometric=False) * G * scale[:, None], lv, pk, seed)
+
+
+def _terms_dense(fam, s: LightSamples, M: int, x, closures, pk, seed, scale) -> Dual:
+    """:func:`_terms` of the samples ``s`` at all ``M`` points: the same numbers, row for row,
+    at the points with a sample (``s.vertex``, increasing), and 0 at the others (evaluated there
+    for the first sample's light and coordinates at scale 0 and thrown away: they may be
+    anything)."""
+    light = np.full(M, s.light[0])
     light[s.vertex] = s.light
+    local = None
+    if s.local is not None:
+        local = np.repeat(s.local[:1], M, axis=0)
+        local[s.vertex] = s.local
     sc = np.zeros(M)
     sc[s.vertex] = scale
     with np.errstate(all="ignore"):
-        wi, Le, f = fam.incident_parts(light, x, pk, sc)
-        c = closures.eval_cos(wi, geometric=False, weight=f) * Le
+        c = _terms(fam, light, local, x, closures, pk, seed, sc)
     none = np.ones(M, bool)
     none[s.vertex] = False
     none = np.flatnonzero(none)
@@ -1508,22 +1527,11 @@ class LightSet:
             if not len(s.vertex):
                 continue
             scale = (1.0 if s.weight is None else s.weight) / s.pdf
-            if fam.delta and len(s.vertex) >= DENSE_SHARE * M and _distinct_increasing(s.vertex):
-                c = _delta_terms_dense(fam, s, M, x, closures, pk, scale)
-                total = c if total is None else total + c
-                continue
-            xs = x[s.vertex]
-            clo = closures.take(s.vertex)
-            # the kept samples are above the geometric surface, but where the terminator offset
-            # let the shadow ray decide (Cycles' BSDFs check the shading hemisphere only)
-            if fam.delta:
-                wi, Le, f = fam.incident_parts(s.light, xs, pk, scale)
-                c = clo.eval_cos(wi, geometric=False, weight=f) * Le
+            if len(s.vertex) >= DENSE_SHARE * M and _distinct_increasing(s.vertex):
+                c = _terms_dense(fam, s, M, x, closures, pk, seed, scale)
             else:
-                lv = fam.vertex(s.light, s.local, xs, pk, seed)
-                wi, G = fam.emission(s.light, s.local, lv, xs, pk)
-                c = _with_jacobian(clo.eval_cos(wi, geometric=False) * G * scale[:, None], lv, pk, seed)
-            c = c.scatter(s.vertex, M)
+                c = _terms(fam, s.light, s.local, x[s.vertex], closures.take(s.vertex), pk, seed, scale)
+                c = c.scatter(s.vertex, M)
             total = c if total is None else total + c
         return Dual(np.zeros((M, 3))) if total is None else total
 
