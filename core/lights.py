@@ -134,11 +134,6 @@ def _per_light(table: np.ndarray, light: np.ndarray) -> np.ndarray:
     return table[0] if len(table) == 1 else table[light]
 
 
-def _cat(parts: list) -> np.ndarray:
-    """``np.concatenate(parts)``, without a copy of a single part (one light family: the usual case)."""
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-
 def power_heuristic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a²/(a² + b²)`` (1 where both are 0: the other strategy cannot make the sample)."""
     a2, b2 = a * a, b * b
@@ -1393,42 +1388,11 @@ class LightSet:
             ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > vec.rows(off, vi))
             del cos, ngl, nsv                        # (memory in flight: the shadow rays come next)
             draws.append((fam, vi, li, d, ok, amount))
-        # one batch of shadow rays for every family
-        rays = [(k, np.flatnonzero(ok & fam.shadow[li])) for k, (fam, vi, li, d, ok, _) in enumerate(draws)]
-        if any(len(i) for _, i in rays):
-            vv = _cat([i if draws[k][1] is None else draws[k][1][i] for k, i in rays])
-            xv = np.take(x, vv, axis=0)
-            o = tr.spawn(xv, np.take(ng, vv, axis=0), prim[vv])
-            if lift is not None:      # from the smooth surface (Cycles' terminator offset)
-                o += _cat([draws[k][5][i] for k, i in rays])[:, None] * lift[0][vv]
-            w = _cat([np.take(draws[k][3].wi, i, axis=0) for k, i in rays])
-            dist = _cat([draws[k][3].dist[i] for k, i in rays])
-            extra = (_cat([tr.face_offset[draws[k][3].local[i, 0].astype(np.int64)]
-                           if draws[k][0] is self.mesh else np.zeros(len(i)) for k, i in rays])
-                     if any(draws[k][0] is self.mesh for k, _ in rays) else 0.0)
-            # towards a point at a finite distance: from the origin to that point
-            fin = np.isfinite(dist)
-            tm = dist                                # distant lights: the whole ray
-            if fin.all():
-                w *= dist[:, None]
-                z = np.add(xv, w, out=xv)
-                np.subtract(z, o, out=w)
-                tm = vec.norm(w)
-                vec.scale(w, 1.0 / tm, out=w)
-                tm -= tr.end_margin(z, tm) + extra
-                del z, xv                            # (memory in flight: the shadow rays come next)
-            elif fin.any():
-                tm = dist.copy()
-                z = xv[fin] + w[fin] * dist[fin, None]
-                to = z - o[fin]
-                tm[fin] = vec.norm(to)
-                w[fin] = to / tm[fin, None]
-                tm[fin] -= tr.end_margin(z, tm[fin]) + (extra[fin] if np.ndim(extra) else extra)
-            blocked = tr.occluded(o, w, tm)
-            at = 0
-            for k, i in rays:
-                draws[k][4][i] &= ~blocked[at:at + len(i)]
-                at += len(i)
+        # each family's shadow rays on their own: one family's rays in flight, not every family's
+        for fam, vi, li, d, ok, amount in draws:
+            i = np.flatnonzero(ok & fam.shadow[li])
+            if len(i):
+                ok[i] &= ~self._occluded(x, ng, prim, lift, fam, vi, d, amount, i)
         out = []
         for fam, vi, li, d, ok, _ in draws:
             j = np.flatnonzero(ok)
@@ -1448,6 +1412,41 @@ class LightSet:
             out.append((fam, LightSamples(vj, li[j], d.pdf[j] * ps, weight,
                                           None if d.local is None else d.local[j])))
         return out
+
+    def _occluded(self, x, ng, prim, lift, fam, vi, d, amount, i) -> np.ndarray:
+        """Whether the shadow rays of the samples ``i`` of ``fam``'s draw ``d`` (at the points
+        ``vi[i]``, every point for ``vi`` None) are blocked: from the local offset of
+        :meth:`core.tracer.Tracer.spawn` (lifted by the terminator ``amount`` along ``lift``) to
+        the light point, short of it by :meth:`core.tracer.Tracer.end_margin` and, for an
+        emitting triangle, by its own spawn offset; the whole ray towards distant lights."""
+        tr = self.tracer
+        vv = i if vi is None else vi[i]
+        xv = np.take(x, vv, axis=0)
+        o = tr.spawn(xv, np.take(ng, vv, axis=0), prim[vv])
+        if lift is not None:      # from the smooth surface (Cycles' terminator offset)
+            o += amount[i][:, None] * lift[0][vv]
+        w = np.take(d.wi, i, axis=0)
+        dist = d.dist[i]
+        extra = tr.face_offset[d.local[i, 0].astype(np.int64)] if fam is self.mesh else 0.0
+        # towards a point at a finite distance: from the origin to that point
+        fin = np.isfinite(dist)
+        tm = dist                                # distant lights: the whole ray
+        if fin.all():
+            w *= dist[:, None]
+            z = np.add(xv, w, out=xv)
+            np.subtract(z, o, out=w)
+            tm = vec.norm(w)
+            vec.scale(w, 1.0 / tm, out=w)
+            tm -= tr.end_margin(z, tm) + extra
+            del z, xv                            # (memory in flight: the shadow rays come next)
+        elif fin.any():
+            tm = dist.copy()
+            z = xv[fin] + w[fin] * dist[fin, None]
+            to = z - o[fin]
+            tm[fin] = vec.norm(to)
+            w[fin] = to / tm[fin, None]
+            tm[fin] -= tr.end_margin(z, tm[fin]) + (extra[fin] if np.ndim(extra) else extra)
+        return tr.occluded(o, w, tm)
 
     # ------------------------------------------------------------------ bounces meeting lights
     def hits(self, x, ns, d, t_surf, vertex, pdf_b) -> list:
