@@ -1,15 +1,20 @@
 """The image passes against raw embreex, side by side in one run (issue 13).
 
     python bench/bench_passes.py [--size 512] [--spp 16] [--repeat 3] [--baseline /path/to/checkout]
+    python bench/bench_passes.py --scene bench/scenes/user_scene.npz --size 256x192 --bounces 1
 
 Scene: :func:`bench_radiance.bench_scene` (a floor and a 20k-triangle UV sphere under a point
-light) with the sphere moving and growing, so every derivative is non-zero.  In one process,
-interleaved and repeated (the best of the repeats quoted: on a shared machine the
-fastest run is the one least disturbed by others):
+light) with the sphere moving and growing, so every derivative is non-zero; or ``--scene``, a
+core scene file at ``--size`` px (``bench/scenes/user_scene.npz``, written by
+``bench/export_user_scene.py``: a user's scene with area, sphere, mesh and world lights, rough
+metal, a texture and a moving ball).  In one process, interleaved and repeated (the best of the
+repeats quoted: on a shared machine the fastest run is the one least disturbed by others):
 
-* raw embreex on the radiance pass's own rays (camera rays + one shadow ray per lit hit, float32,
-  chunks of 65 536 on a thread pool) against the radiance pass, at 1 and 2 threads: the pass's
-  rays/s as a share of Embree's;
+* raw embreex on the radiance pass's own rays against the radiance pass, at 1 and 2 threads:
+  the pass's rays/s as a share of Embree's.  On the bench scene the rays are rebuilt (camera
+  rays + one shadow ray per lit hit, float32, chunks of 65 536 on a thread pool); with
+  ``--scene`` every ray batch one render hands to Embree is recorded (camera rays, every
+  light's shadow rays, bounces) and replayed on the same BVHs in chunks of 65 536;
 * each gradient / motion pass (``grad_interior``, ``grad_pathwarp``, the motion passes) with its
   radiance, as a multiple of the radiance pass alone at the same spp (1 thread);
 * 2 threads against 1 (radiance and interior);
@@ -24,15 +29,18 @@ fastest run is the one least disturbed by others):
 * memory in flight: the peak traced by ``tracemalloc`` over one render at several
   ``tile_samples`` (1 thread); its slope is the bytes per image sample of a work item.
 
-``--baseline DIR`` also loads ``DIR/core`` (another checkout, e.g. main) as a second package and
-measures it in the same run, interleaved with this checkout's, for before/after figures.
+``--baseline DIR`` (repeatable) also loads ``DIR/core`` (another checkout, e.g. main) as another
+package and measures it in the same run, interleaved with this checkout's, for before/after
+figures; the subjects are named by the checkouts' directories.
 """
 import argparse
+import dataclasses
 import importlib.util
 import os
 import sys
 import time
 import tracemalloc
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -73,6 +81,23 @@ def moving_scene(core, size):
     return S.Scene(cam, meshes, mats, lights)
 
 
+def file_scene(core, path, size):
+    """The scene file ``path`` read by ``core``'s own reader, its camera at ``size`` (w, h) px."""
+    scene = importlib.import_module(core.__name__ + ".scenefile").load_scene(path)
+    cam = dataclasses.replace(scene.camera, resolution_x=size[0], resolution_y=size[1])
+    return dataclasses.replace(scene, camera=cam)
+
+
+def parse_size(text):
+    """``"512"`` → (512, 512), ``"256x192"`` → (256, 192)."""
+    w, _, h = text.partition("x")
+    return int(w), int(h or w)
+
+
+#: the scene file (``--scene``) and bounces (``--bounces``) every Subject renders
+SCENE = {"path": None, "bounces": None}
+
+
 class Subject:
     """One checkout's core: its scene state and a timed render of a pass set."""
 
@@ -81,12 +106,16 @@ class Subject:
         self.passes = sys.modules[core.__name__ + ".passes"]
         self.Settings = sys.modules[core.__name__ + ".settings"].Settings
         state_mod = sys.modules[core.__name__ + ".state"]
-        self.state = state_mod.SceneState(moving_scene(core, size))
+        size = (size, size) if isinstance(size, int) else size
+        scene = file_scene(core, SCENE["path"], size) if SCENE["path"] else moving_scene(core, size[0])
+        self.state = state_mod.SceneState(scene)
         self.sets = {"radiance": ("radiance",), "interior": ("grad_interior",),
                      "pathwarp": ("grad_pathwarp",), "motion": tuple(self.passes.MOTION_PASSES)}
 
     def render(self, which, spp, threads, tile_samples=None):
         kw = {} if tile_samples is None else {"tile_samples": tile_samples}
+        if SCENE["bounces"] is not None:
+            kw["max_bounces"] = SCENE["bounces"]
         st = self.Settings(spp=spp, seed=0, threads=threads, **kw)
         t0 = CLOCK[0]()
         out = self.passes.render_passes(self.state, st, self.sets[which])
@@ -99,6 +128,49 @@ def pass_rays(subject, spp):
     film_mod = sys.modules[subject.core.__name__ + ".film"]
     cam = subject.state.camera
     return rays_of_pass(subject.state, film_mod.Film(cam.width, cam.height, spp, 0))
+
+
+class _Recorder:
+    """An Embree scene that keeps a float32 copy of every ray batch it is asked to trace."""
+
+    def __init__(self, scene, calls):
+        self.scene, self.calls = scene, calls
+
+    def run(self, o, d, dists=None, query="INTERSECT"):
+        self.calls.append((self.scene, o.copy(), d.copy(), None if dists is None else dists.copy(), query))
+        return self.scene.run(o, d, dists=dists, query=query)
+
+
+def recorded_rays(subject, spp):
+    """Every ray batch one radiance render at ``spp`` (1 thread) hands to Embree, as
+    ``(scene, origins, directions, distances, query)``: the pass's own rays on any scene."""
+    tracer = subject.state.tracer
+    saved = dict(tracer._subsets)
+    calls = []
+    try:
+        for k, (sc, prims) in saved.items():
+            tracer._subsets[k] = (None if sc is None else _Recorder(sc, calls), prims)
+        subject.render("radiance", spp, 1)
+    finally:
+        tracer._subsets.clear()
+        tracer._subsets.update(saved)
+    return calls
+
+
+def replay(calls, threads, chunk=1 << 16):
+    """Raw embreex on recorded ray batches (:func:`recorded_rays`), cut into chunks of at most
+    ``chunk`` rays, on ``threads`` threads; wall seconds."""
+    jobs = [(sc, o[a:a + chunk], d[a:a + chunk], None if t is None else t[a:a + chunk], q)
+            for sc, o, d, t, q in calls for a in range(0, len(o), chunk)]
+
+    def work(job):
+        sc, o, d, t, q = job
+        sc.run(o, d, dists=t, query=q)
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(threads) as ex:
+        list(ex.map(work, jobs))
+    return time.perf_counter() - t0
 
 
 def peak_bytes(subject, which, spp, tile_samples):
@@ -123,10 +195,13 @@ def best(xs):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--size", type=parse_size, default=(512, 512), help="px: 512 or 256x192")
+    ap.add_argument("--scene", default=None, help="a core scene file (.npz) instead of the bench scene")
+    ap.add_argument("--bounces", type=int, default=None, help="max_bounces (default: the core's)")
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--baseline", default=None, help="another checkout whose core/ is measured in the same run")
+    ap.add_argument("--baseline", action="append", default=[],
+                    help="another checkout whose core/ is measured in the same run (repeatable)")
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--memory-only", action="store_true")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
@@ -137,19 +212,33 @@ def main():
                     help="--total: edge samples per px of the run that times the boundary term's threads")
     a = ap.parse_args()
     CLOCK[0] = time.process_time if a.clock == "cpu" else time.perf_counter
+    SCENE.update(path=a.scene, bounces=a.bounces)
     print(f"clock: {a.clock} seconds")
 
     if a.total:
         return total(a)
     subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
-    if a.baseline:
-        subjects["baseline"] = Subject(load_core(a.baseline, "core_base"), a.size)
+    for k, root in enumerate(a.baseline):
+        subjects[os.path.basename(os.path.normpath(root))[:9]] = Subject(load_core(root, f"core_base{k}"), a.size)
     this = subjects["this"]
-    rays = pass_rays(this, a.spp)
-    sc = raw_scene(this.state.geom)
-    n_rays = len(rays[0]) + len(rays[2])
+    if a.scene:
+        calls = recorded_rays(this, a.spp)
+        n_rays = sum(len(c[1]) for c in calls)
+        what = (f"{n_rays:,} rays in {len(calls)} batches ({n_rays / (a.size[0] * a.size[1] * a.spp):.2f} per sample), "
+                f"max_bounces {this.Settings().max_bounces if a.bounces is None else a.bounces}")
+
+        def raw(threads):
+            return replay(calls, threads)
+    else:
+        rays = pass_rays(this, a.spp)
+        sc = raw_scene(this.state.geom)
+        n_rays = len(rays[0]) + len(rays[2])
+        what = f"{len(rays[0]):,} camera + {len(rays[2]):,} shadow rays"
+
+        def raw(threads):
+            return raw_embree(sc, rays, threads)
     load0 = os.getloadavg()
-    print(f"{a.size}x{a.size} px, {a.spp} spp: {len(rays[0]):,} camera + {len(rays[2]):,} shadow rays, "
+    print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp: {what}, "
           f"{len(this.state.geom):,} triangles, {os.cpu_count()} cores, load average {load0[0]:.2f}")
     for s in subjects.values():                      # warm up (face tables, BVH, caches)
         for w in s.sets:
@@ -162,7 +251,7 @@ def main():
     for r in range(a.repeat):
         for threads in (1, 2):
             c0 = CLOCK[0]()
-            wall = raw_embree(sc, rays, threads)
+            wall = raw(threads)
             emb[threads].append(wall if CLOCK[0] is time.perf_counter else CLOCK[0]() - c0)
             for name, s in subjects.items():
                 for w in (("radiance", "interior") if threads == 2 else s.sets):
@@ -200,7 +289,7 @@ def total(a):
     a second."""
     core = load_core(os.path.join(HERE, ".."), "core_this")
     pipeline = importlib.import_module(f"{core.__name__}.pipeline")
-    scene = moving_scene(core, a.size)
+    scene = file_scene(core, a.scene, a.size) if a.scene else moving_scene(core, a.size[0])
     runs = {"radiance": dict(estimators=()), "TOTAL (SPP)": dict(estimators=("TOTAL",)),
             "TOTAL (AUTO)": dict(estimators=("TOTAL",), sample_split="AUTO"),
             # the boundary term where it is most of the run: 1 image sample per pixel
@@ -214,12 +303,15 @@ def total(a):
                 if threads == 2 and k == "TOTAL (AUTO)":
                     continue
                 t0 = CLOCK[0]()
+                if a.bounces is not None:
+                    kw = dict(kw, max_bounces=a.bounces)
                 r = pipeline.compute(scene, spp=a.spp, seed=0, threads=threads, **kw)
                 t.setdefault((k, threads), []).append(CLOCK[0]() - t0)
                 bnd.setdefault((k, threads), []).append(r.report["seconds"]["wall"].get("grad_boundary", 0.0))
                 s = r.report["samples"]
                 counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
-    print(f"{a.size}x{a.size} px, {a.spp} spp, best of {a.repeat} interleaved; load {os.getloadavg()[0]:.2f}")
+    print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp, best of {a.repeat} interleaved; "
+          f"load {os.getloadavg()[0]:.2f}")
     for k in runs:
         if k == "boundary run":
             continue
@@ -238,8 +330,8 @@ def memory(a):
     """Peak traced memory over work-item sizes on a 128×128 image (its accumulators and output
     images are small and fixed; the slope over the sizes is what a work item's samples cost)."""
     subjects = {"this": Subject(sys.modules["core_this"], MEMORY_SIZE)}
-    if "core_base" in sys.modules:
-        subjects["baseline"] = Subject(sys.modules["core_base"], MEMORY_SIZE)
+    for k, root in enumerate(a.baseline):
+        subjects[os.path.basename(os.path.normpath(root))[:9]] = Subject(sys.modules[f"core_base{k}"], MEMORY_SIZE)
     spp = a.spp
     sizes = (8192, 16384, 32768, 65536)
     print(f"\nmemory in flight ({MEMORY_SIZE}x{MEMORY_SIZE} px, {spp} spp, tracemalloc peak of one render, 1 thread; "

@@ -189,6 +189,39 @@ def test_directional_derivatives_match_finite_differences_on_the_surface():
         np.testing.assert_allclose(L.d[k], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
 
 
+def test_sliding_along_the_path_velocity_is_the_weighted_face_frame_slides():
+    """The ``"velocity"`` kind (the seed's route slides every vertex along its own path velocity
+    in one tangent) is ``Σ_j ⟨V, t_j⟩`` times the ``t_j`` slides in every field of the vertex
+    and in the shaded radiance, and matches moving the point along ``v`` on the surface."""
+    v, f = icosphere(1)
+    n = v[f] / np.linalg.norm(v[f], axis=2, keepdims=True)
+    vel = np.cross(v, [0.2, 0.5, 1.0]) + 0.3 * v                 # turning and growing
+    ball = Mesh("Ball", v, f, corner_normals=n, smooth=np.ones(len(f), bool), velocity=vel)
+    m = np.eye(4); m[2, 3] = 4
+    scene = Scene(Camera(resolution_x=8, resolution_y=8, matrix_world=m), [ball], [Material()],
+                  [PointLight("L", [1, 2, 3], 100)])
+    st = SceneState(scene)
+    prim = np.array([3, 7, 15])
+    bary = np.array([[0.3, 0.3, 0.4], [0.6, 0.1, 0.3], [0.2, 0.5, 0.3]])
+    inc = -st.geom.face_normal[prim]
+    sv = surface_vertex(st.geom, prim, bary, inc, ("eulerian", "t1", "t2", "velocity"))
+    w1, w2 = (np.einsum("md,md->m", sv.V.v, t)[:, None] for t in (sv.t1, sv.t2))
+    assert np.abs(w1).min() > 0.05 and np.abs(w2).min() > 0.05    # a slide with both directions
+    for field in (sv.x, sv.labels, sv.V, sv.ns):
+        np.testing.assert_allclose(field.d[3], w1 * field.d[1] + w2 * field.d[2], rtol=0, atol=1e-14)
+    L = shade(st, prim, sv.x, sv.ng, sv.ns, np.array([1.0, 0, 0, 0]))
+    np.testing.assert_allclose(L.d[3], w1 * L.d[1] + w2 * L.d[2], rtol=1e-12, atol=1e-14)
+    vt = tangential(sv.V.v, st.geom.face_normal[prim])
+    eps = 1e-6
+    vals = []
+    for sgn in (1, -1):
+        x = sv.x.v + sgn * eps * vt
+        b = st.geom.barycentric(prim, x)
+        ns = st.geom.shading_normal(prim, b) * sv.flip
+        vals.append(shade(st, prim, Dual(x), Dual(sv.ng.v), Dual(ns)).v)
+    np.testing.assert_allclose(L.d[3], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
+
+
 # ---------------------------------------------------------------- interior vs exact and fd
 def _rel(g, ref):
     return float(np.sqrt(np.mean((g - ref) ** 2) / np.mean(ref ** 2)))
