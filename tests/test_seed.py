@@ -178,15 +178,20 @@ def test_directional_derivatives_match_finite_differences_on_the_surface():
     inc = -st.geom.face_normal[prim]
     sv = surface_vertex(st.geom, prim, bary, inc, ("eulerian", "t1", "t2"))
     L = shade(st, prim, sv.x, sv.ng, sv.ns, np.array([1.0, 0, 0]))
-    eps = 1e-6
     for k, t in ((1, sv.t1), (2, sv.t2)):
-        vals = []
-        for sgn in (1, -1):
-            x = sv.x.v + sgn * eps * t
-            b = st.geom.barycentric(prim, x)
-            ns = st.geom.shading_normal(prim, b) * sv.flip
-            vals.append(shade(st, prim, Dual(x), Dual(sv.ng.v), Dual(ns)).v)
-        np.testing.assert_allclose(L.d[k], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(L.d[k], _shade_moved_along(st, prim, sv, t), rtol=1e-6, atol=1e-9)
+
+
+def _shade_moved_along(st, prim, sv, t, eps=1e-6):
+    """The central difference of the shaded radiance when the points of ``sv`` move along ``t``
+    on their faces (the shading normal read again at the moved barycentrics)."""
+    vals = []
+    for sgn in (1, -1):
+        x = sv.x.v + sgn * eps * t
+        b = st.geom.barycentric(prim, x)
+        ns = st.geom.shading_normal(prim, b) * sv.flip
+        vals.append(shade(st, prim, Dual(x), Dual(sv.ng.v), Dual(ns)).v)
+    return (vals[0] - vals[1]) / (2 * eps)
 
 
 def test_sliding_along_the_path_velocity_is_the_weighted_face_frame_slides():
@@ -212,14 +217,7 @@ def test_sliding_along_the_path_velocity_is_the_weighted_face_frame_slides():
     L = shade(st, prim, sv.x, sv.ng, sv.ns, np.array([1.0, 0, 0, 0]))
     np.testing.assert_allclose(L.d[3], w1 * L.d[1] + w2 * L.d[2], rtol=1e-12, atol=1e-14)
     vt = tangential(sv.V.v, st.geom.face_normal[prim])
-    eps = 1e-6
-    vals = []
-    for sgn in (1, -1):
-        x = sv.x.v + sgn * eps * vt
-        b = st.geom.barycentric(prim, x)
-        ns = st.geom.shading_normal(prim, b) * sv.flip
-        vals.append(shade(st, prim, Dual(x), Dual(sv.ng.v), Dual(ns)).v)
-    np.testing.assert_allclose(L.d[3], (vals[0] - vals[1]) / (2 * eps), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(L.d[3], _shade_moved_along(st, prim, sv, vt), rtol=1e-6, atol=1e-9)
 
 
 # ---------------------------------------------------------------- interior vs exact and fd
