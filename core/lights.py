@@ -1405,7 +1405,9 @@ class LightSet:
                     on = fam.mis[li[j]] if mis is None else fam.mis[li[j]] & mis[vj]
                     if vi is None and len(j) >= DENSE_SHARE * M:
                         # the BSDF's density at every point (no gathers of the closures), kept at j
-                        pb = closures.pdf(d.wi)[j]
+                        # (the rows without a sample may hold anything: their warnings are theirs)
+                        with np.errstate(all="ignore"):
+                            pb = closures.pdf(d.wi)[j]
                     else:
                         pb = closures.take(vj).pdf(d.wi[j])
                     weight = np.where(on, power_heuristic(d.pdf_w[j] * ps, pb), 1.0)
