@@ -12,19 +12,13 @@ replacements."""
 import numpy as np
 
 
-#: outputs below which :func:`dot` is one ``einsum`` (1.3–1.9× the components' time at 1–10
-#: rows, even at ~100)
-SMALL_DOT = 128
-
-
 def dot(a, b):
     """``⟨a, b⟩`` over the last axis (broadcasting), by components for a last axis of at most 4:
     ``a₀b₀ + a₁b₁ + a₂b₂`` in three multiplies and two in-place adds is 2.5× faster than
-    ``einsum`` on (16 k, 3) rows (45 against 114 µs), which loops over the short axis per output;
-    below :data:`SMALL_DOT` outputs the five calls cost more than ``einsum``'s one."""
+    ``einsum`` on (16 k, 3) rows (45 against 114 µs), which loops over the short axis per output."""
     a, b = np.asarray(a), np.asarray(b)
     n = a.shape[-1]
-    if n > 4 or n != b.shape[-1] or max(a.size, b.size) < SMALL_DOT * n:
+    if n > 4 or n != b.shape[-1]:
         return np.einsum("...i,...i->...", a, b)
     out = a[..., 0] * b[..., 0]
     for i in range(1, n):
