@@ -15,7 +15,9 @@ import numpy as np
 def dot(a, b):
     """``⟨a, b⟩`` over the last axis (broadcasting), by components for a last axis of at most 4:
     ``a₀b₀ + a₁b₁ + a₂b₂`` in three multiplies and two in-place adds is 2.5× faster than
-    ``einsum`` on (16 k, 3) rows (45 against 114 µs), which loops over the short axis per output."""
+    ``einsum`` on (16 k, 3) rows (45 against 114 µs), which loops over the short axis per output.
+    The same arithmetic at every batch size (no ``einsum`` for small ones): a row's product never
+    depends on the rows beside it, so terms evaluated at every point equal those gathered."""
     a, b = np.asarray(a), np.asarray(b)
     n = a.shape[-1]
     if n > 4 or n != b.shape[-1]:
