@@ -98,6 +98,6 @@ def pathwarp_terms(state, verts, n, warp: bool = True):
     wsx = sx.d[SEED.along][:, None]                      # ∂s/∂v_1
     wsy = sy.d[SEED.along][:, None]
     Gd += div_all
-    out = [(sx.d[0][:, None] + wsx) * L1, (sy.d[0][:, None] + wsy) * L1, Gd, L1]
+    out = [(sx.d[SEED.eulerian][:, None] + wsx) * L1, (sy.d[SEED.eulerian][:, None] + wsy) * L1, Gd, L1]
     gx, gy, h, L = (on_samples(n, v1, a) for a in out)
     return gx, gy, h, (tuple(on_samples(n, v1, a) for a in (wsx * L1, wsy * L1, div_all)) if warp else None), L
