@@ -184,6 +184,18 @@ def peak_bytes(subject, which, spp, tile_samples):
     return peak
 
 
+def baselines(a):
+    """``[(name, root, module), …]`` of the ``--baseline`` checkouts: named by their directory
+    (9 characters, unique), imported as ``core_base<k>``."""
+    out, seen = [], {"this"}
+    for k, root in enumerate(a.baseline):
+        name = os.path.basename(os.path.normpath(root))[:9]
+        name = name if name not in seen else f"{name[:7]}#{k}"
+        seen.add(name)
+        out.append((name, root, f"core_base{k}"))
+    return out
+
+
 #: the clock of every timing (``--clock``)
 CLOCK = [time.perf_counter]
 
@@ -218,8 +230,8 @@ def main():
     if a.total:
         return total(a)
     subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
-    for k, root in enumerate(a.baseline):
-        subjects[os.path.basename(os.path.normpath(root))[:9]] = Subject(load_core(root, f"core_base{k}"), a.size)
+    for name, root, module in baselines(a):
+        subjects[name] = Subject(load_core(root, module), a.size)
     this = subjects["this"]
     if a.scene:
         calls = recorded_rays(this, a.spp)
@@ -330,8 +342,8 @@ def memory(a):
     """Peak traced memory over work-item sizes on a 128×128 image (its accumulators and output
     images are small and fixed; the slope over the sizes is what a work item's samples cost)."""
     subjects = {"this": Subject(sys.modules["core_this"], MEMORY_SIZE)}
-    for k, root in enumerate(a.baseline):
-        subjects[os.path.basename(os.path.normpath(root))[:9]] = Subject(sys.modules[f"core_base{k}"], MEMORY_SIZE)
+    for name, _, module in baselines(a):
+        subjects[name] = Subject(sys.modules[module], MEMORY_SIZE)
     spp = a.spp
     sizes = (8192, 16384, 32768, 65536)
     print(f"\nmemory in flight ({MEMORY_SIZE}x{MEMORY_SIZE} px, {spp} spp, tracemalloc peak of one render, 1 thread; "
