@@ -1387,14 +1387,13 @@ class LightSet:
             amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, vec.rows(lift[1], vi))
             ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > vec.rows(off, vi))
             del cos, ngl, nsv                        # (memory in flight: the shadow rays come next)
-            draws.append((fam, vi, li, d, ok, amount))
-        # each family's shadow rays on their own: one family's rays in flight, not every family's
-        for fam, vi, li, d, ok, amount in draws:
+            # each family's shadow rays on their own: one family's rays in flight, not every family's
             i = np.flatnonzero(ok & fam.shadow[li])
             if len(i):
                 ok[i] &= ~self._occluded(x, ng, prim, lift, fam, vi, d, amount, i)
+            draws.append((fam, vi, li, d, ok))
         out = []
-        for fam, vi, li, d, ok, _ in draws:
+        for fam, vi, li, d, ok in draws:
             j = np.flatnonzero(ok)
             vj = j if vi is None else vi[j]
             ps = 1.0 if self.every else self._p_select(fam, li[j], x[vj], ns[vj])
