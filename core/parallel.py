@@ -1,11 +1,16 @@
-"""Threads over tiles.  embreex releases the GIL while tracing and numpy does in most large
-array operations, so a thread pool scales with cores without copying the scene."""
+"""Work items over cores: threads of this process (:func:`ordered_map`), or this process and
+worker processes (:func:`map_job`, :mod:`core.workers`).  embreex releases the GIL while
+tracing and numpy does in most large array operations, so threads share the scene without
+copying it; but a work item of a real scene is thousands of short numpy calls, each handing
+the GIL over, so processes scale further (issue 13)."""
 from __future__ import annotations
 
 import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from itertools import islice
+
+from . import workers
 
 
 def default_threads() -> int:
@@ -37,6 +42,23 @@ def spans(n: int, item: int) -> list:
                 edges = [n * i // k for i in range(k + 1)]
                 return list(zip(edges[:-1], edges[1:]))
     return [(c, min(c + item, n)) for c in range(0, n, item)]
+
+
+def map_job(job, items, settings):
+    """:class:`core.workers.Job`'s function over ``items``, results yielded in input order, on
+    ``settings.threads`` cores as ``settings.parallel`` says: this process and worker processes
+    (``"PROCESSES"``, where a worker can start) or threads.  A cancel is checked before every
+    item this process starts (the caller checks it after every result)."""
+    threads = default_threads() if settings.threads is None else max(1, int(settings.threads))
+    items = list(items)
+    if threads > 1 and len(items) > 1 and settings.parallel == "PROCESSES" and workers.can_start():
+        return workers.job_map(job, items, threads - 1, settings.check_cancel)
+    fn = job.factory(job.state, *job.args)
+
+    def work(item):
+        settings.check_cancel()          # in the threads too: a cancel skips the items not started
+        return fn(item)
+    return ordered_map(work, items, threads)
 
 
 def ordered_map(fn, items, threads=None, window=None):

@@ -27,9 +27,10 @@ import numpy as np
 
 from . import interior, paths, pathwarp, secondary, streams, warp
 from .film import Film
-from .parallel import ordered_map
+from .parallel import map_job
 from .settings import settings_of
 from .state import SceneState
+from .workers import Job
 
 GRADIENT_PASSES = ("grad_interior", "grad_pathwarp", "divergence_gv", "grad_warp", "warp_field",
                    "grad_boundary_bounce")
@@ -180,10 +181,18 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
     unknown = set(wanted) - set(known)
     if unknown:
         raise ValueError(f"unknown pass(es) {sorted(unknown)}")
-    wanted = [p for p in known if p in set(wanted) | {"radiance"}]
+    wanted = tuple(p for p in known if p in set(wanted) | {"radiance"})
+    film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples, rows)
+    job = Job(tile_function, state, (settings.for_worker(), wanted, rows))
+    img = accumulate(film, job, 3 * len(wanted) + 1, settings, on_tile)
+    return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
+
+
+def tile_function(state: SceneState, settings, wanted: tuple, rows=None):
+    """The work function of :func:`render_passes`: tile → its accumulator ``(r0, r1, acc)``
+    (built where the tile is computed: this process or a worker, :mod:`core.workers`)."""
     motion = [p for p in wanted if is_motion(p)]
     film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples, rows)
-    nch = 3 * len(wanted) + 1
     cam, timer, seed = state.camera, state.timer, settings.seed
     warped = [p for p in wanted if p in WARP_PASSES]
     band = None
@@ -229,9 +238,7 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
         acc = splat_terms(film, tile, s, [terms[name] for name in wanted])
         timer.add("splat", t)
         return acc
-
-    img = accumulate(film, tile_fn, nch, settings, on_tile)
-    return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
+    return tile_fn
 
 
 def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
@@ -242,19 +249,16 @@ def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
     return r0, r1, film.splat_terms(film.on_film(tile, s), terms, r0 * film.stride, (r1 - r0) * film.stride)
 
 
-def accumulate(film: Film, tile_fn, channels: int, settings, on_tile=None) -> np.ndarray:
-    """Sum the per-tile accumulators of ``tile_fn`` in tile order and finish the image.
+def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> np.ndarray:
+    """Sum the per-tile accumulators of ``job``'s work function in tile order and finish the
+    image.
 
     Each accumulator's last channel is the filter weight (see :meth:`core.film.Film.finish`).
     Cancelling is checked after every work item.
     """
     img = film.new_image(channels)
     total = len(film.tiles)
-
-    def work(tile):
-        settings.check_cancel()          # in the worker too: a cancel skips the items not started
-        return tile_fn(tile)
-    for k, (r0, r1, acc) in enumerate(ordered_map(work, film.tiles, settings.threads)):
+    for k, (r0, r1, acc) in enumerate(map_job(job, film.tiles, settings)):
         settings.check_cancel()
         img[r0 * film.stride:r1 * film.stride] += acc
         if on_tile is not None:

@@ -25,6 +25,9 @@ from .errors import Cancelled, SceneError
 TILE_SAMPLES = 1 << 14
 #: how unset sample counts are chosen (:mod:`core.samples`)
 SAMPLE_SPLITS = ("SPP", "AUTO")
+#: how work items are spread over ``threads`` cores: this process and ``threads − 1`` worker
+#: processes (:mod:`core.workers`), or ``threads`` threads of this process
+PARALLELS = ("PROCESSES", "THREADS")
 
 
 def _no_progress(fraction: float, message: str) -> None:
@@ -42,6 +45,7 @@ class Settings:
     shadow_spp: Optional[int] = None        # edge samples per px of shadow edge (None = spp / auto)
     sample_split: str = "SPP"               # "SPP": unset counts are spp; "AUTO": chosen by a pilot
     tile_samples: int = TILE_SAMPLES        # image samples per work item: bounds peak memory
+    parallel: str = "PROCESSES"             # "PROCESSES" or "THREADS" (core.workers)
     progress: Callable[[float, str], None] = field(default=_no_progress, compare=False, repr=False)
     cancel: Optional[Callable[[], bool]] = field(default=None, compare=False, repr=False)
 
@@ -55,6 +59,8 @@ class Settings:
         count("seed", self.seed, 0)
         count("max_bounces", self.max_bounces, 0)
         count("tile_samples", self.tile_samples, 1)
+        if self.parallel not in PARALLELS:
+            raise SceneError(f"parallel must be one of {list(PARALLELS)}, got {self.parallel!r}")
         if self.sample_split not in SAMPLE_SPLITS:
             raise SceneError(f"sample_split must be one of {list(SAMPLE_SPLITS)}, got {self.sample_split!r}")
         for name in ("image_spp", "primary_spp", "shadow_spp"):
@@ -78,6 +84,11 @@ class Settings:
 
     def with_(self, **changes) -> "Settings":
         return replace(self, **changes)
+
+    def for_worker(self) -> "Settings":
+        """The fields a work function uses, without the callbacks (they stay with the caller,
+        which checks ``cancel`` between items and reports progress)."""
+        return replace(self, progress=_no_progress, cancel=None, threads=1)
 
     def check_cancel(self) -> None:
         """Raise :class:`Cancelled` if the job was asked to stop."""

@@ -44,12 +44,13 @@ def test_radiance_peak_does_not_grow_with_spp(threads):
 @pytest.mark.parametrize("size", [(48, 32), (320, 240)])
 def test_the_announced_memory_is_the_measured_one_within_a_factor_three(size):
     """``report["cost"]["peak_bytes_estimate"]``: work items in flight + the film's accumulators
-    and images (what grows with the image), announced before the run."""
+    and images (what grows with the image), announced before the run (on threads: tracemalloc
+    sees this process only, and worker processes hold their work items themselves)."""
     from core.pipeline import compute
     sc = scenes.lit_grid("rotate", 0.0, width=size[0], height=size[1])
     tracemalloc.start()
     try:
-        res = compute(sc, estimators=("INTERIOR",), spp=4, threads=2, tile_samples=4096)
+        res = compute(sc, estimators=("INTERIOR",), spp=4, threads=2, tile_samples=4096, parallel="THREADS")
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

@@ -1,0 +1,391 @@
+"""Worker processes for work items: the second core's share of a run (issue 13).
+
+Threads over tiles (:func:`core.parallel.ordered_map`) scale only as far as the GIL lets them.
+A work item of a real scene is some 20 000 numpy calls of a few thousand rows each, and each
+call hands the GIL over: two threads ran the user scene's radiance at 1.3–1.4× one thread, the
+bench scene's at 1.5–1.7×, while two *processes* rendering side by side each kept 90–100 % of
+their solo speed (``bench/bench_passes.py``).  So a run on ``threads = n`` cores
+(:attr:`core.settings.Settings.parallel` ``"PROCESSES"``) renders on this process and ``n − 1``
+worker processes of the same Python.
+
+A worker gets the plain scene once (:class:`core.scene.Scene`, pickled: numpy arrays) and
+builds its own :class:`core.state.SceneState` (BVH, lights, materials; it keeps the last
+:data:`KEEP_STATES`), then the job's work function from a module-level factory and picklable
+arguments (:class:`Job`), then computes the work items it is handed.  Results come back to the
+caller and are yielded in item order, like :func:`core.parallel.ordered_map`: every item is
+computed by the same code on the same inputs wherever it runs, so the image is the same bit for
+bit on any number of threads or processes.
+
+The caller never waits on a worker it could do without: it renders items itself from the lowest
+index, hands a ready worker at most :data:`WINDOW` items at a time, and computes again any item
+a worker has not returned within a few item-times (a worker still starting or building the
+scene, a worker that failed, died or raised: the caller's own computation of that item then
+gives the result, or the error with its traceback).  Workers start on first use, stay alive for
+the next runs (the same scene is not sent or built again) and stop when this process exits
+(:func:`shutdown`), or when it dies (their input ends).  Where no worker can start (no Python
+executable), the run uses threads; :func:`status` says which.
+"""
+from __future__ import annotations
+
+import atexit
+import itertools
+import os
+import pickle
+import queue
+import subprocess
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Callable
+
+#: items a worker holds at a time (one computing, one waiting: no idle gap between items)
+WINDOW = 2
+#: scene states a worker keeps (the fd estimator alternates between the states at p0 ± h)
+KEEP_STATES = 2
+#: a worker item not back after this many of the caller's own item-times is computed again
+PATIENCE = 2.0
+#: seconds a worker may take to start (import numpy, embreex and the core) before it counts as
+#: failed for this process
+START_SECONDS = 60.0
+
+#: the child's first lines: private result channel, the caller's import path and package name
+_BOOT = r"""
+import os, pickle, sys
+inp = sys.stdin.buffer
+out = os.fdopen(os.dup(1), "wb")
+os.dup2(2, 1)                      # a stray print goes to stderr, never into the results
+path, name, pkg_dir = pickle.load(inp)
+sys.path[:] = path
+import importlib, importlib.util, types
+parts = name.split(".")
+for i in range(1, len(parts)):     # parent packages as bare namespaces: the add-on's own
+    sub = ".".join(parts[:i])      # __init__ (which imports bpy) never runs here
+    if sub not in sys.modules:
+        m = types.ModuleType(sub)
+        m.__path__ = [os.path.dirname(pkg_dir)] if i == len(parts) - 1 else []
+        sys.modules[sub] = m
+spec = importlib.util.spec_from_file_location(name, os.path.join(pkg_dir, "__init__.py"),
+                                              submodule_search_locations=[pkg_dir])
+pkg = importlib.util.module_from_spec(spec)
+sys.modules[name] = pkg
+spec.loader.exec_module(pkg)
+importlib.import_module(name + ".workers").serve(inp, out)
+"""
+
+
+@dataclass(frozen=True)
+class Job:
+    """A work function a worker can rebuild: ``factory(state, *args)`` returns ``fn(item)``.
+
+    ``factory`` is a module-level function of this package (pickled by name); ``args`` are
+    picklable (numbers, tuples, numpy arrays, :class:`core.settings.Settings` without its
+    callbacks)."""
+
+    factory: Callable
+    state: object            # core.state.SceneState
+    args: tuple = ()
+
+
+# ------------------------------------------------------------------ the worker's side
+def serve(inp, out) -> None:
+    """The worker's loop: build states and work functions, compute items, until input ends."""
+    from .state import SceneState
+    states: OrderedDict = OrderedDict()
+    job_id, fn, timer = None, None, None
+
+    def send(msg):
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+    send(("ready", os.getpid()))
+    while True:
+        try:
+            msg = pickle.load(inp)
+        except EOFError:
+            return
+        kind = msg[0]
+        if kind == "state":
+            _, key, scene = msg
+            states[key] = scene                  # built on the first job that uses it
+            while len(states) > KEEP_STATES:
+                states.popitem(last=False)
+        elif kind == "job":
+            _, job_id, key, factory, args = msg
+            try:
+                st = states[key]
+                if not isinstance(st, SceneState):
+                    st = states[key] = SceneState(st)
+                states.move_to_end(key)
+                timer = st.timer
+                fn = factory(st, *args)
+            except BaseException:
+                fn = traceback.format_exc()
+        elif kind == "item":
+            _, jid, index, item = msg
+            if jid != job_id or isinstance(fn, str):
+                send(("error", jid, index, fn if isinstance(fn, str) else "no such job"))
+                continue
+            before = dict(timer.seconds)
+            try:
+                result = fn(item)
+            except BaseException:
+                send(("error", jid, index, traceback.format_exc()))
+                continue
+            spent = {k: v - before.get(k, 0.0) for k, v in timer.seconds.items() if v != before.get(k, 0.0)}
+            send(("done", jid, index, result, spent))
+
+
+# ------------------------------------------------------------------ the caller's side
+class _Worker:
+    """One worker process, a thread writing its input and one reading its results."""
+
+    def __init__(self, results: queue.Queue, core_name: str, core_dir: str):
+        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        flags = getattr(subprocess, "CREATE_NO_WINDOW", 0) if os.name == "nt" else 0
+        self.proc = subprocess.Popen([sys.executable, "-c", _BOOT], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, env=env, creationflags=flags)
+        self.started = time.monotonic()
+        self.ready = False
+        self.alive = True
+        self.inflight = 0                    # items sent and not yet answered (any job)
+        self.states: OrderedDict = OrderedDict()   # scene keys sent, as the worker keeps them
+        self._out: queue.Queue = queue.Queue()
+        self._out.put((list(sys.path), core_name, core_dir))
+        threading.Thread(target=self._write, daemon=True).start()
+        threading.Thread(target=self._read, args=(results,), daemon=True).start()
+
+    def _write(self):
+        try:
+            while True:
+                msg = self._out.get()
+                if msg is None:
+                    break
+                pickle.dump(msg, self.proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                self.proc.stdin.flush()
+        except (OSError, ValueError):
+            pass
+        finally:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
+
+    def _read(self, results: queue.Queue):
+        try:
+            while True:
+                results.put((self, pickle.load(self.proc.stdout)))
+        except Exception:       # EOF: the worker ended (or a result could not be read)
+            results.put((self, ("gone",)))
+
+    def send(self, msg) -> None:
+        self._out.put(msg)
+
+    def send_job(self, job_id: int, job: Job) -> None:
+        key = _state_key(job.state)
+        if key not in self.states:
+            self.send(("state", key, job.state.scene))
+            self.states[key] = True
+            while len(self.states) > KEEP_STATES:
+                self.states.popitem(last=False)
+        self.states.move_to_end(key)
+        self.send(("job", job_id, key, job.factory, job.args))
+
+    def stop(self) -> None:
+        self.alive = False
+        self._out.put(None)
+
+
+class _Pool:
+    """The worker processes of this process (one pool: a run uses it alone, see ``lock``)."""
+
+    def __init__(self):
+        self.workers: list = []
+        self.results: queue.Queue = queue.Queue()
+        self.lock = threading.Lock()
+        self.failed = None          # why workers could not start (then: threads)
+        self.jobs = itertools.count(1)
+
+    def size(self, n: int, core_name: str, core_dir: str) -> list:
+        self.workers = [w for w in self.workers if w.alive]
+        while len(self.workers) > n:
+            self.workers.pop().stop()
+        while len(self.workers) < n and self.failed is None:
+            try:
+                self.workers.append(_Worker(self.results, core_name, core_dir))
+            except OSError as e:
+                self.failed = f"worker processes cannot start ({e}): threads instead"
+        return self.workers
+
+    def stop(self) -> None:
+        for w in self.workers:
+            w.stop()
+        for w in self.workers:
+            try:
+                w.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                w.proc.kill()
+        self.workers = []
+
+
+_POOL = _Pool()
+
+
+def _state_key(state) -> str:
+    key = getattr(state, "_worker_key", None)
+    if key is None:
+        key = state._worker_key = uuid.uuid4().hex
+    return key
+
+
+def can_start() -> bool:
+    """A Python interpreter to start workers with (Blender's ``sys.executable`` is its Python)."""
+    exe = os.path.basename(sys.executable or "").lower()
+    return _POOL.failed is None and exe.startswith("python")
+
+
+def status() -> str:
+    """How the last runs were spread: ``"processes"``, or why threads were used instead."""
+    return "processes" if can_start() else (_POOL.failed or "no Python executable to start workers with: threads instead")
+
+
+def shutdown() -> None:
+    """Stop the worker processes (at exit; the add-on calls it when it is disabled)."""
+    _POOL.stop()
+
+
+atexit.register(shutdown)
+
+
+def job_map(job: Job, items, processes: int, check=None):
+    """``job``'s function over ``items`` on this process and ``processes`` workers, results
+    yielded in item order (a generator, as :func:`core.parallel.ordered_map`); ``check()``
+    before every item this process computes (a cancel raises there).
+
+    Falls back to this process alone (the caller's thread) when the pool is in use by another
+    run; the caller decides on threads before (see :func:`core.parallel.map_job`).
+    """
+    items = list(items)
+    if not _POOL.lock.acquire(blocking=False):
+        fn = job.factory(job.state, *job.args)
+        for it in items:
+            if check is not None:
+                check()
+            yield fn(it)
+        return
+    try:
+        yield from _run(job, items, processes, check)
+    finally:
+        _POOL.lock.release()
+
+
+def _run(job: Job, items: list, processes: int, check):
+    pkg = __name__.rpartition(".")[0]
+    workers = _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__)))
+    fn = job.factory(job.state, *job.args)
+    job_id = next(_POOL.jobs)
+    for w in workers:
+        w.send_job(job_id, job)
+    n = len(items)
+    results: dict = {}
+    owner: dict = {}            # item index -> (worker, time sent)
+    todo = iter(range(n))
+    nxt = [next(todo, None)]
+    item_time = [None]
+
+    def take():
+        i = nxt[0]
+        nxt[0] = next(todo, None)
+        return i
+
+    def hand_out(w):
+        while w.alive and w.ready and w.inflight < WINDOW and nxt[0] is not None:
+            i = take()
+            owner[i] = (w, time.monotonic())
+            w.inflight += 1
+            w.send(("item", job_id, i, items[i]))
+
+    redo: set = set()          # items a worker answered with an error: computed here
+
+    def mine():
+        """The item this process computes next: one a worker failed, else the next one nobody
+        has, else the oldest one a worker holds once it has had ``PATIENCE`` item-times (before
+        that, wait for its answer: None)."""
+        if redo:
+            i = min(redo)
+            redo.discard(i)
+            return i
+        if nxt[0] is not None:
+            return take()
+        waiting = [i for i in sorted(owner) if i not in results]
+        if not waiting:
+            return None
+        i = waiting[0]
+        w, sent = owner[i]
+        patience = PATIENCE * (item_time[0] if item_time[0] is not None else 1.0)
+        late = time.monotonic() - sent
+        if w.alive and late < patience:
+            collect(patience - late)
+            return None
+        owner.pop(i)
+        return i
+
+    def collect(timeout):
+        try:
+            w, msg = _POOL.results.get(timeout=timeout) if timeout else _POOL.results.get_nowait()
+        except queue.Empty:
+            return False
+        kind = msg[0]
+        if kind == "ready":
+            w.ready = True
+        elif kind == "gone":
+            w.alive, w.inflight = False, 0
+            if not w.ready:
+                _POOL.failed = "a worker process ended before it was ready (its error is above): threads instead"
+        elif kind in ("done", "error"):
+            w.inflight -= 1
+            jid, i = msg[1], msg[2]
+            if jid == job_id and kind == "done" and i not in results:
+                results[i] = msg[3]
+                for stage, sec in msg[4].items():
+                    with job.state.timer._lock:
+                        job.state.timer.seconds[stage] += sec
+            elif jid == job_id and kind == "error":
+                owner.pop(i, None)
+                if i not in results:
+                    redo.add(i)             # computed here: its result, or its error raised here
+                sys.stderr.write(f"path warp gradient worker {w.proc.pid}, item {i}:\n{msg[3]}")
+        for v in workers:
+            hand_out(v)
+        return True
+
+    done = 0
+    while done < n:
+        for w in workers:
+            hand_out(w)
+        while collect(0):
+            pass
+        for w in workers:
+            if w.alive and not w.ready and time.monotonic() - w.started > START_SECONDS:
+                w.stop()
+                _POOL.failed = f"worker process did not start in {START_SECONDS:.0f} s: threads instead"
+        while done in results:
+            yield results.pop(done)
+            owner.pop(done, None)
+            redo.discard(done)
+            done += 1
+        if done >= n:
+            break
+        i = mine()
+        if i is None:
+            continue
+        if check is not None:
+            check()
+        t0 = time.monotonic()
+        r = fn(items[i])
+        dt = time.monotonic() - t0
+        item_time[0] = dt if item_time[0] is None else 0.5 * (item_time[0] + dt)
+        results.setdefault(i, r)
+
