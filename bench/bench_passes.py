@@ -112,10 +112,21 @@ class Subject:
         self.sets = {"radiance": ("radiance",), "interior": ("grad_interior",),
                      "pathwarp": ("grad_pathwarp",), "motion": tuple(self.passes.MOTION_PASSES)}
 
-    def render(self, which, spp, threads, tile_samples=None):
+    @property
+    def has_workers(self) -> bool:
+        """The checkout spreads work over processes too (``Settings.parallel``)."""
+        return "parallel" in {f.name for f in dataclasses.fields(self.Settings)}
+
+    def modes(self, threads):
+        """The ways of spreading ``threads`` this checkout has (each timed)."""
+        return ("PROCESSES", "THREADS") if threads > 1 and self.has_workers else (None,)
+
+    def render(self, which, spp, threads, tile_samples=None, parallel=None):
         kw = {} if tile_samples is None else {"tile_samples": tile_samples}
         if SCENE["bounces"] is not None:
             kw["max_bounces"] = SCENE["bounces"]
+        if parallel is not None:
+            kw["parallel"] = parallel
         st = self.Settings(spp=spp, seed=0, threads=threads, **kw)
         t0 = CLOCK[0]()
         out = self.passes.render_passes(self.state, st, self.sets[which])
@@ -267,26 +278,35 @@ def main():
             emb[threads].append(wall if CLOCK[0] is time.perf_counter else CLOCK[0]() - c0)
             for name, s in subjects.items():
                 for w in (("radiance", "interior") if threads == 2 else s.sets):
-                    t.setdefault((name, w, threads), []).append(s.render(w, a.spp, threads)[0])
+                    for mode in s.modes(threads):
+                        t.setdefault((name, w, threads, mode), []).append(s.render(w, a.spp, threads, parallel=mode)[0])
     load1 = os.getloadavg()
 
     print(f"\nraw embreex on the pass's rays: 1 thread {best(emb[1]):.3f} s ({n_rays / best(emb[1]) / 1e6:.2f} Mrays/s), "
           f"2 threads {best(emb[2]):.3f} s ({n_rays / best(emb[2]) / 1e6:.2f} Mrays/s)")
-    print(f"{'code':>9} {'threads':>7} {'radiance s':>10} {'Mrays/s':>8} {'of embreex':>10}   (goal ≥ 50 %)")
-    for name in subjects:
+    print(f"{'code':>9} {'threads':>7} {'spread':>9} {'radiance s':>10} {'Mrays/s':>8} {'of embreex':>10}   (goal ≥ 50 %)")
+    for name, s in subjects.items():
         for threads in (1, 2):
-            tr = best(t[(name, "radiance", threads)])
-            print(f"{name:>9} {threads:>7} {tr:10.3f} {n_rays / tr / 1e6:8.2f} {best(emb[threads]) / tr:10.0%}")
+            for mode in s.modes(threads):
+                tr = best(t[(name, "radiance", threads, mode)])
+                print(f"{name:>9} {threads:>7} {(mode or '').lower():>9} {tr:10.3f} {n_rays / tr / 1e6:8.2f} "
+                      f"{best(emb[threads]) / tr:10.0%}")
     print(f"\n{'code':>9} {'pass (1 thread)':>16} {'seconds':>8} {'× radiance':>10}   (goal ≤ 2×)")
     for name, s in subjects.items():
-        tr = best(t[(name, "radiance", 1)])
+        tr = best(t[(name, "radiance", 1, None)])
         for w in s.sets:
-            tw = best(t[(name, w, 1)])
+            tw = best(t[(name, w, 1, None)])
             print(f"{name:>9} {w:>16} {tw:8.3f} {tw / tr:10.2f}")
-    print(f"\n{'code':>9} {'pass':>10} {'2 threads / 1':>14}   (goal ≥ 1.8×)")
-    for name in subjects:
+    print(f"\n{'code':>9} {'pass':>10} {'spread':>9} {'2 threads / 1':>14}   (goal ≥ 1.8×)")
+    for name, s in subjects.items():
         for w in ("radiance", "interior"):
-            print(f"{name:>9} {w:>10} {best(t[(name, w, 1)]) / best(t[(name, w, 2)]):14.2f}")
+            for mode in s.modes(2):
+                print(f"{name:>9} {w:>10} {(mode or 'threads').lower():>9} "
+                      f"{best(t[(name, w, 1, None)]) / best(t[(name, w, 2, mode)]):14.2f}")
+        if s.has_workers:
+            first = t[(name, "radiance", 2, "PROCESSES")][0]
+            print(f"{name:>9} first 2-core radiance (worker starting, scene sent and built): {first:.3f} s "
+                  f"against {best(t[(name, 'radiance', 2, 'PROCESSES')]):.3f} s warm")
     print(f"load average during the timings: {load0[0]:.2f} → {load1[0]:.2f} (2 cores; above ~0.5 others were running)")
 
     if not a.skip_memory:
@@ -308,18 +328,21 @@ def total(a):
             "boundary run": dict(estimators=("TOTAL",), image_spp=1, primary_spp=a.boundary_spp,
                                  shadow_spp=a.boundary_spp)}
     pipeline.compute(scene, spp=1, threads=1, estimators=("TOTAL",))       # warm-up
+    spreads = {1: (None,), 2: ("PROCESSES", "THREADS")}
     t, counts, bnd = {}, {}, {}
     for _ in range(a.repeat):
         for threads in (1, 2):
             for k, kw in runs.items():
                 if threads == 2 and k == "TOTAL (AUTO)":
                     continue
-                t0 = CLOCK[0]()
                 if a.bounces is not None:
                     kw = dict(kw, max_bounces=a.bounces)
-                r = pipeline.compute(scene, spp=a.spp, seed=0, threads=threads, **kw)
-                t.setdefault((k, threads), []).append(CLOCK[0]() - t0)
-                bnd.setdefault((k, threads), []).append(r.report["seconds"]["wall"].get("grad_boundary", 0.0))
+                for mode in spreads[threads]:
+                    extra = {} if mode is None else {"parallel": mode}
+                    t0 = CLOCK[0]()
+                    r = pipeline.compute(scene, spp=a.spp, seed=0, threads=threads, **kw, **extra)
+                    t.setdefault((k, threads, mode), []).append(CLOCK[0]() - t0)
+                    bnd.setdefault((k, threads, mode), []).append(r.report["seconds"]["wall"].get("grad_boundary", 0.0))
                 s = r.report["samples"]
                 counts[k] = (s["image_spp"], s["primary_spp"], s["shadow_spp"])
     print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp, best of {a.repeat} interleaved; "
@@ -327,15 +350,17 @@ def total(a):
     for k in runs:
         if k == "boundary run":
             continue
-        tk = best(t[(k, 1)])
-        print(f"{k:>14}: {tk:7.3f} s  {tk / best(t[('radiance', 1)]):5.2f}× radiance (1 thread)   "
+        tk = best(t[(k, 1, None)])
+        print(f"{k:>14}: {tk:7.3f} s  {tk / best(t[('radiance', 1, None)]):5.2f}× radiance (1 thread)   "
               f"counts image / silhouettes / shadow edges {counts[k]}")
-    print("2 threads / 1 (goal ≥ 1.8×; the wall clock):")
+    print("2 threads / 1 (goal ≥ 1.8×; the wall clock), on this process and a worker process / on threads:")
     for k in ("radiance", "TOTAL (SPP)"):
-        print(f"{k:>14}: {best(t[(k, 1)]) / best(t[(k, 2)]):5.2f}×")
+        print(f"{k:>14}: " + " / ".join(f"{best(t[(k, 1, None)]) / best(t[(k, 2, m)]):5.2f}×" for m in spreads[2]))
     for k, what in (("TOTAL (SPP)", f"{a.spp} spp"), ("boundary run", f"{a.boundary_spp} spp, image 1 spp")):
-        b1, b2 = best(bnd[(k, 1)]), best(bnd[(k, 2)])
-        print(f"{'boundary term':>14}: {b1 / b2:5.2f}×  ({b1:.3f} s → {b2:.3f} s; edge samples at {what})")
+        b1 = best(bnd[(k, 1, None)])
+        print(f"{'boundary term':>14}: " + " / ".join(f"{b1 / best(bnd[(k, 2, m)]):5.2f}× ({b1:.3f} s → "
+                                                     f"{best(bnd[(k, 2, m)]):.3f} s)" for m in spreads[2])
+              + f"; edge samples at {what}")
 
 
 def memory(a):

@@ -49,9 +49,10 @@ from .vec import dot as vec_dot
 from .edges import silhouettes
 from .film import Film
 from .interior import MaterialPaths
-from .parallel import ordered_map, spans
+from .parallel import map_job, spans
 from .penumbra import LightSide, light_sides
 from .report import boundary_coverage
+from .workers import Job
 
 PK = np.array([1.0])
 #: how far outside a silhouette the background ray passes, in pixels
@@ -204,11 +205,37 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     rng = streams.rng(seed, streams.PRIMARY_EDGE)
     k, frac = _stratified_on_lengths(lengths, n, rng)
 
+    # the visible samples in drawing order (their index numbers their paths below: the same
+    # random numbers however the work is cut)
+    geo = (sel[k], frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges)
+    parts = list(map_job(Job(_edge_points, state, geo), spans(n, settings.tile_samples), settings))
+    s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
+    del parts
+    if stats is not None:
+        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
+                     silhouette_length_px=total)
+    if not len(s):
+        return out
+    scale = total / n
+
+    # work items of at most tile_samples edge samples on the thread pool, summed in order
+    job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
+    for img in map_job(job, spans(len(s), settings.tile_samples), settings):
+        settings.check_cancel()
+        out += img
+    state.timer.add("boundary_primary", t_start)
+    return out
+
+
+def _edge_points(state, e_of, frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges):
+    """Work function of the drawn silhouette samples (edge ``e_of[i]`` at ``frac[i]`` of its
+    clipped image segment): span → image point, outward image normal, material point and
+    velocity of those the camera sees (:func:`primary_boundary`)."""
+    cam, geom = state.camera, state.geom
+
     def edge_points(span):
-        """The drawn samples ``span`` of a work item: image point, outward image normal, material
-        point and velocity of those the camera sees (per sample, so on the thread pool)."""
         sl = slice(*span)
-        e, fr = sel[k[sl]], frac[sl]
+        e, fr = e_of[sl], frac[sl]
         tau = t0[e] + fr * (t1[e] - t0[e])
         s = sA[e] + tau[:, None] * (sB[e] - sA[e])
         # image parameter -> material parameter on the (near-clipped) world segment
@@ -227,17 +254,14 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         valid &= _seen_from_camera(state, Xe, edges.f0[e], edges.f1[e])
         i = np.flatnonzero(valid)
         return s[i], nB[i], Xe[i], Ve[i]
-    # the visible samples in drawing order (their index numbers their paths below: the same
-    # random numbers however the work is cut)
-    parts = list(ordered_map(edge_points, spans(n, settings.tile_samples), settings.threads))
-    s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
-    del parts
-    if stats is not None:
-        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
-                     silhouette_length_px=total)
-    if not len(s):
-        return out
-    scale = total / n
+    return edge_points
+
+
+def _silhouette_paths(state, s, nB, Xe, Ve, scale, max_bounces, seed):
+    """Work function of the visible silhouette samples: span → their splat of ``L_b`` times the
+    normal speed ``(u_e − u_b)·n_B`` (:func:`primary_boundary`)."""
+    cam = state.camera
+    film = Film(cam.width, cam.height, 1)
 
     def work(span):
         # one ray just outside the edge: radiance and image velocity of what it sees (path c + i
@@ -263,12 +287,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
             u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
         w = scale * np.sum((u_e - u_b) * nb, axis=1)
         return _splat(film, ss, L_b * w[:, None])
-    # work items of at most tile_samples edge samples on the thread pool, summed in order
-    for img in ordered_map(work, spans(len(s), settings.tile_samples), settings.threads):
-        settings.check_cancel()
-        out += img
-    state.timer.add("boundary_primary", t_start)
-    return out
+    return work
 
 
 # ------------------------------------------------------------------ shadow edges
@@ -375,7 +394,6 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         parts.append((unseen, prob, n_unseen, 2))
     n_all = 0
     used = [0]
-    film = Film(cam.width, cam.height, 1)
     for sub, prob, n, part in parts:
         rng = streams.rng(seed, streams.SHADOW_EDGE, li, part)
         j, frac = _stratified_on_lengths(prob, n, rng)
@@ -384,16 +402,9 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         k = sub[j]
         n_all += n
 
-        def work(span, k=k, j=j, frac=frac, u=u, ub=ub, prob=prob, n=n):
-            sl = slice(*span)
-            res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
-                                  None if ub is None else ub[sl])
-            if res is None:
-                return None
-            ju = j[sl][res["used"]]
-            weight = lw[k[sl][res["used"]]] / (n * prob[ju])      # 1 / (N pdf(e)) per unit edge length
-            return len(res["s"]), _splat(film, res["s"], res["value"] * weight[:, None])
-        for r in ordered_map(work, spans(n, settings.tile_samples), settings.threads):
+        weight = lw[k] / (n * prob[j])            # 1 / (N pdf(e)) per unit edge length
+        job = Job(_shadow_edge_points, state, (li, edges, k, frac, u, ub, weight))
+        for r in map_job(job, spans(n, settings.tile_samples), settings):
             settings.check_cancel()
             if r is not None:
                 used[0] += r[0]
@@ -403,6 +414,25 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
     return out
+
+
+def _shadow_edge_points(state, li, edges, k, frac, u, ub, weight):
+    """Work function of one light's drawn shadow-edge samples (edge ``k[i]`` at ``frac[i]``,
+    light point from ``u[i]``, bounce from ``ub[i]``, ``weight[i]`` = 1 / (N pdf)): span →
+    (samples used, their splat) or None (:func:`_shadow_of_light`; the light is the ``li``-th of
+    :func:`core.penumbra.light_sides`)."""
+    side = light_sides(state.lights)[li]
+    cam = state.camera
+    film = Film(cam.width, cam.height, 1)
+
+    def work(span):
+        sl = slice(*span)
+        res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
+                              None if ub is None else ub[sl])
+        if res is None:
+            return None
+        return len(res["s"]), _splat(film, res["s"], res["value"] * weight[sl][res["used"]][:, None])
+    return work
 
 
 def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):

@@ -207,6 +207,7 @@ class _Pool:
         self.lock = threading.Lock()
         self.failed = None          # why workers could not start (then: threads)
         self.jobs = itertools.count(1)
+        self.last = {"here": 0, "workers": 0}    # items of the last run computed where
 
     def size(self, n: int, core_name: str, core_dir: str) -> list:
         self.workers = [w for w in self.workers if w.alive]
@@ -249,6 +250,12 @@ def can_start() -> bool:
 def status() -> str:
     """How the last runs were spread: ``"processes"``, or why threads were used instead."""
     return "processes" if can_start() else (_POOL.failed or "no Python executable to start workers with: threads instead")
+
+
+def last_run() -> dict:
+    """Work items of the last run on processes whose results were used: ``{"here": …,
+    "workers": …}`` (computed in this process / returned by workers)."""
+    return dict(_POOL.last)
 
 
 def shutdown() -> None:
@@ -349,6 +356,7 @@ def _run(job: Job, items: list, processes: int, check):
             jid, i = msg[1], msg[2]
             if jid == job_id and kind == "done" and i not in results:
                 results[i] = msg[3]
+                _POOL.last["workers"] += 1
                 for stage, sec in msg[4].items():
                     with job.state.timer._lock:
                         job.state.timer.seconds[stage] += sec
@@ -362,6 +370,7 @@ def _run(job: Job, items: list, processes: int, check):
         return True
 
     done = 0
+    _POOL.last = {"here": 0, "workers": 0}
     while done < n:
         for w in workers:
             hand_out(w)
@@ -387,5 +396,7 @@ def _run(job: Job, items: list, processes: int, check):
         r = fn(items[i])
         dt = time.monotonic() - t0
         item_time[0] = dt if item_time[0] is None else 0.5 * (item_time[0] + dt)
-        results.setdefault(i, r)
+        if i not in results:
+            results[i] = r
+            _POOL.last["here"] += 1
 

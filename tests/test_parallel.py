@@ -99,7 +99,7 @@ def blas_cpu_of_a_run() -> float:
                   [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
     state = SceneState(scene)                # Embree builds its BVH on threads of its own
     # edge samples enough for full work items: BLAS threads from 3 072 rows of 3 (see core.vec)
-    settings = Settings(spp=8, primary_spp=128, shadow_spp=128, seed=0, threads=2)
+    settings = Settings(spp=8, primary_spp=128, shadow_spp=128, seed=0, threads=2, parallel="THREADS")
     before = _foreign_thread_cpu()
     render_passes(state, settings, ALL_PASSES)
     primary_boundary(state, settings)
@@ -121,3 +121,104 @@ def test_no_blas_threads_in_a_run():
                          env=env, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     assert float(run.stdout.split()[-1]) < 0.05
+
+
+# ------------------------------------------------------------------ worker processes (core.workers)
+def _moving_sphere(width=64, height=48):
+    V, T = icosphere(3)
+    V = V + [0, 0, 1]
+    sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
+    floor = Mesh("Floor", [[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], [[0, 1, 2], [0, 2, 3]])
+    a = np.deg2rad(60)
+    m = np.eye(4)
+    m[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    m[:3, 3] = [0, -6, 4.5]
+    return Scene(Camera(resolution_x=width, resolution_y=height, matrix_world=m), [floor, sphere],
+                 [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
+
+
+#: runs a test makes at most until a worker that is starting takes part
+_TRIES = 20
+
+
+def _passes(state, parallel, threads, **kw):
+    st = Settings(spp=8, seed=4, threads=threads, tile_samples=1024, parallel=parallel, **kw)
+    return render_passes(state, st, ALL_PASSES)
+
+
+def test_worker_processes_give_the_same_images_bit_for_bit():
+    """Every pass on this process and a worker process equals the 1-thread run exactly (the
+    same code on the same inputs for every work item, summed in item order), and the worker
+    did compute some of the items."""
+    from core import workers
+    state = SceneState(_moving_sphere())
+    ref = _passes(state, "THREADS", 1)
+    for _ in range(2):                       # the second run: the worker already has the scene
+        got = _passes(state, "PROCESSES", 2)
+        assert workers.status() == "processes"
+        assert set(got) == set(ref)
+        for name in ref:
+            assert np.array_equal(got[name], ref[name]), name
+    done = workers.last_run()
+    assert done["workers"] > 0 and done["here"] > 0 and sum(done.values()) > 8, done
+
+
+def test_worker_processes_give_the_same_boundary_terms():
+    from core import workers
+    state = SceneState(_moving_sphere())
+    for fn in (primary_boundary, shadow_boundary):
+        one = fn(state, Settings(spp=32, seed=2, threads=1, tile_samples=512))
+        assert np.abs(one).max() > 0
+        for _ in range(_TRIES):      # a worker still starting takes no items: the run does not wait
+            two = fn(state, Settings(spp=32, seed=2, threads=2, tile_samples=512, parallel="PROCESSES"))
+            assert np.array_equal(one, two), fn.__name__
+            if workers.last_run()["workers"] > 0:
+                break
+        assert workers.last_run()["workers"] > 0
+
+
+def test_a_worker_that_dies_costs_nothing_but_time():
+    """A worker process killed between runs (or during one): the run's items it held are
+    computed here, the image is the same, and the next run starts a new worker."""
+    from core import workers
+    state = SceneState(_moving_sphere())
+    ref = _passes(state, "THREADS", 1)
+    _passes(state, "PROCESSES", 2)
+    for w in workers._POOL.workers:
+        w.proc.kill()
+        w.proc.wait()
+    got = _passes(state, "PROCESSES", 2)
+    for name in ref:
+        assert np.array_equal(got[name], ref[name]), name
+    assert workers.status() == "processes"
+    for _ in range(_TRIES):          # the new worker takes items once it has started
+        got = _passes(state, "PROCESSES", 2)
+        for name in ref:
+            assert np.array_equal(got[name], ref[name]), name
+        if workers.last_run()["workers"] > 0:
+            break
+    assert workers.last_run()["workers"] > 0
+
+
+def test_a_cancelled_run_leaves_nothing_behind_for_the_next():
+    """A cancel stops a run on processes; the worker's results still on their way belong to the
+    cancelled run and never reach the next one."""
+    from core.errors import Cancelled
+    state = SceneState(_moving_sphere())
+    ref = _passes(state, "THREADS", 1)
+    calls = [0]
+
+    def cancel():
+        calls[0] += 1
+        return calls[0] > 5
+    with pytest.raises(Cancelled):
+        _passes(state, "PROCESSES", 2, cancel=cancel)
+    got = _passes(state, "PROCESSES", 2)
+    for name in ref:
+        assert np.array_equal(got[name], ref[name]), name
+
+
+def test_parallel_is_checked():
+    from core.errors import SceneError
+    with pytest.raises(SceneError, match="parallel"):
+        Settings(parallel="GPU").checked()
