@@ -25,7 +25,9 @@ def register():
 
 def unregister():
     from .blender import display, report
+    from .core import workers
     for m in reversed(_modules()):
         m.unregister()
     display.clear()
     report.clear()
+    workers.shutdown()          # the core's worker processes end with the add-on (issue 13)

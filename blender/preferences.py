@@ -1,15 +1,23 @@
-"""Add-on preferences: threads and the default output folder (issue 6 §5).
+"""Add-on preferences: threads, how they are spread (worker processes or threads, issue 13) and
+the default output folder (issue 6 §5).
 
 ``bl_idname`` must be the add-on's module name: ``path_warp_gradient`` when loaded as a legacy
 add-on or in the tests, ``bl_ext.<repository>.path_warp_gradient`` when installed as an
 extension.  It is derived from this module's own package (the root is one level up from
-``blender``), never hard-coded.  Read by the operators (threads, output folder) and drawn by
-Blender's preferences window.
+``blender``), never hard-coded.  Read by the operators (threads, parallel, output folder) and
+drawn by Blender's preferences window.
 """
 import bpy
-from bpy.props import IntProperty, StringProperty
+from bpy.props import EnumProperty, IntProperty, StringProperty
 
 ROOT_PACKAGE = __package__.rpartition(".")[0]     # "<root>.blender" -> "<root>"
+
+#: ``core.settings.PARALLELS`` with their names and descriptions (the default first)
+PARALLEL_ITEMS = (
+    ("PROCESSES", "Processes", "this Blender and worker processes of its Python: scales with cores"),
+    ("THREADS", "Threads",
+     "threads of this Blender only: no extra processes, less memory, slower on real scenes"),
+)
 
 
 class PathWarpPreferences(bpy.types.AddonPreferences):
@@ -17,6 +25,8 @@ class PathWarpPreferences(bpy.types.AddonPreferences):
 
     threads: IntProperty(name="Threads", default=0, min=0,
                          description="Core threads when the scene setting is 0 (0 = all cores)")
+    parallel: EnumProperty(name="Parallel", items=PARALLEL_ITEMS, default="PROCESSES",
+                           description="How the threads' work is spread over the cores")
     output_dir: StringProperty(name="Default Output Folder", subtype="DIR_PATH", default="",
                                options={"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (4, 5, 0) else set(),
                                description="Where results are written when the scene's Output "
@@ -24,7 +34,9 @@ class PathWarpPreferences(bpy.types.AddonPreferences):
 
     def draw(self, context):
         col = self.layout.column()
-        col.prop(self, "threads")
+        row = col.row()
+        row.prop(self, "threads")
+        row.prop(self, "parallel", text="")
         col.prop(self, "output_dir")
 
 
@@ -43,6 +55,13 @@ def threads(s, context=None):
         return int(s.threads)
     p = get(context)
     return (int(p.threads) or None) if p is not None else None
+
+
+def parallel(context=None) -> str:
+    """How the core spreads its work items (``core.settings.Settings.parallel``): the
+    preference, else ``"PROCESSES"`` (no preferences: tests, headless ``register()``)."""
+    p = get(context)
+    return str(p.parallel) if p is not None else "PROCESSES"
 
 
 def output_dir(s, context=None) -> str:

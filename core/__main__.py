@@ -12,6 +12,13 @@ import sys
 import time
 
 from .scene import SceneError
+from .settings import PARALLELS
+
+
+def _parallel_arg(p) -> None:
+    p.add_argument("--parallel", default="PROCESSES", choices=PARALLELS, type=str.upper,
+                   help="how --threads cores share the work: PROCESSES = this process and worker "
+                        "processes (scales with cores), THREADS = threads of this process only")
 
 
 def main(argv=None) -> int:
@@ -22,6 +29,7 @@ def main(argv=None) -> int:
     r.add_argument("--spp", type=int, default=16)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--threads", type=int, default=None)
+    _parallel_arg(r)
     r.add_argument("--max-bounces", type=int, default=0)
     r.add_argument("--estimators", default="FD", help="comma-separated: " + ",".join(_implemented()))
     r.add_argument("--tile-samples", type=int, default=None,
@@ -46,6 +54,7 @@ def main(argv=None) -> int:
     e.add_argument("--spp", default="4,8,16,32", help="spp series: 4,8,16,32 or 4..64 (doubling)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--threads", type=int, default=None)
+    _parallel_arg(e)
     e.add_argument("--max-bounces", type=int, default=0)
     e.add_argument("--reference", default="auto", choices=["auto", "exact", "fd"],
                    help="auto: exact for analytic scenes, else fd at two steps")
@@ -74,7 +83,7 @@ def main(argv=None) -> int:
             extra.update(sample_split=a.sample_split, image_spp=a.image_spp, primary_spp=a.primary_spp,
                          shadow_spp=a.shadow_spp)
             res = compute(scene, estimators=est, spp=a.spp, seed=a.seed, max_bounces=a.max_bounces,
-                          threads=a.threads, **extra)
+                          threads=a.threads, parallel=a.parallel, **extra)
             run = {}
             paths = write_outputs(a.out, res, run_info=run)
             for w in res.warnings:
@@ -149,10 +158,10 @@ def _report(a) -> int:
             print(f"  {100 * f:3.0f}%  {m}", file=sys.stderr)
     ref = er.auto_reference(scene, a.reference, spp=ref_spp, seed=a.seed + REFERENCE_SEED_OFFSET,
                             threads=a.threads, max_bounces=a.max_bounces, method=a.reference_method,
-                            progress=progress)
+                            progress=progress, parallel=a.parallel)
     print(f"reference ({ref.kind}): {ref.note}")
     rep = er.run(scene, est, spps, ref, seed=a.seed, threads=a.threads, max_bounces=a.max_bounces,
-                 progress=progress, sample_split=a.sample_split)
+                 progress=progress, sample_split=a.sample_split, parallel=a.parallel)
     rep.settings["source"] = source
     paths = er.write(rep, a.out, title=f"{source}: error against time (reference {ref.kind})")
     print(er.table_text(rep))

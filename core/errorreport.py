@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as estimator_table
-from . import pipeline
+from . import pipeline, workers
 from .fd import fd_gradient
 from .report import clean, json_default
 from .scene import FDStates, Scene, SceneError
@@ -112,7 +112,7 @@ def exact_reference(analytic) -> Reference:
 
 def fd_reference(states_h: FDStates, states_h_half: FDStates, spp: int, seed: int, *, threads=None,
                  max_bounces: int = 0, method: str = "auto", cancel=None,
-                 progress=None) -> Reference:
+                 progress=None, parallel: str = "PROCESSES") -> Reference:
     """High-spp ``fd`` reference from two steps ``h₁ > h₂`` (``states_h``, ``states_h_half``).
 
     Each step is rendered as two independent half-spp batches (seeds ``seed`` and ``seed + 1``;
@@ -140,7 +140,7 @@ def fd_reference(states_h: FDStates, states_h_half: FDStates, spp: int, seed: in
     for k, (st, bat) in enumerate(((a, 0), (b, 0), (a, 1), (b, 1))):
         progress(k / 4, f"fd reference, h = {st.h:g}, batch {bat + 1}/2")
         g[st.h, bat] = fd_gradient(st, spp=half, seed=seed + bat, threads=threads, cancel=cancel,
-                                   max_bounces=max_bounces)
+                                   max_bounces=max_bounces, parallel=parallel)
     progress(1.0, "fd reference done")
 
     def rms(x):
@@ -213,7 +213,7 @@ def two_fd_steps(scene: Scene):
 
 def auto_reference(scene: Scene, kind: str = "auto", *, spp: int = 256, seed: int = REFERENCE_SEED_OFFSET,
                    threads=None, max_bounces: int = 0, method: str = "auto", cancel=None,
-                   progress=None) -> Reference:
+                   progress=None, parallel: str = "PROCESSES") -> Reference:
     """The best reference the scene allows: ``exact`` when it is a tagged analytic scene, else
     ``fd`` at two steps; ``kind`` forces one ('exact' or 'fd').  Clear errors otherwise."""
     if kind not in ("auto", "exact", "fd"):
@@ -234,7 +234,7 @@ def auto_reference(scene: Scene, kind: str = "auto", *, spp: int = 256, seed: in
                          " two steps (Scene.fd_states at h and Scene.fd_extra at h/2; the Blender"
                          " operator and `python -m core demo` export both)")
     return fd_reference(pair[0], pair[1], spp, seed, threads=threads, max_bounces=max_bounces,
-                        method=method, cancel=cancel, progress=progress)
+                        method=method, cancel=cancel, progress=progress, parallel=parallel)
 
 
 # ------------------------------------------------------------------------------- metrics
@@ -317,11 +317,12 @@ def _counts(result) -> str:
 
 def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, threads=None,
         max_bounces: int = 0, progress=None, cancel=None, baseline: str = "FD",
-        sample_split: str = "SPP") -> Report:
+        sample_split: str = "SPP", parallel: str = "PROCESSES") -> Report:
     """Run every estimator of ``estimators`` (each on its own) at every spp of ``spps`` and measure
     it against ``reference``.  ``spps``: a series for all, or ``{estimator: series}`` (key ``"*"``
     for the others), e.g. a longer series for FD so equal-error speed-ups interpolate.
-    ``sample_split``: how each row's counts follow its spp (module docstring).
+    ``sample_split``: how each row's counts follow its spp (module docstring); ``threads`` and
+    ``parallel`` (:attr:`core.settings.Settings.parallel`) as in every run's Settings.
     ``progress(fraction, message)``; ``cancel()`` → ``Cancelled``."""
     t_start = time.perf_counter()
     progress = progress or (lambda f, m: None)
@@ -360,7 +361,8 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
             sub(0.0, "start")
             t0 = time.perf_counter()
             res = pipeline.compute(scene, estimators=(e,), spp=spp, seed=seed, max_bounces=max_bounces,
-                                   threads=threads, progress=sub, cancel=cancel, sample_split=sample_split)
+                                   threads=threads, progress=sub, cancel=cancel, sample_split=sample_split,
+                                   parallel=parallel)
             wall = time.perf_counter() - t0
             name = estimator_table.PASS_OF[e]
             if name not in res.passes:
@@ -376,7 +378,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
         progress(done / total, f"radiance alone at {spp} spp")
         t0 = time.perf_counter()
         pipeline.compute(scene, estimators=(), spp=spp, seed=seed, max_bounces=max_bounces,
-                         threads=threads, cancel=cancel)
+                         threads=threads, cancel=cancel, parallel=parallel)
         radiance.append({"spp": int(spp), "seconds": time.perf_counter() - t0})
         done += spp
     progress(1.0, "error report done")
@@ -398,7 +400,8 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
     report = Report(rows, reference, radiance, speed, summary, notes,
                     {"estimators": est, "spps": {e: series_of(e) for e in est} if per else spps,
                      "sample_split": str(sample_split).upper(),
-                     "seed": int(seed), "threads": threads,
+                     "seed": int(seed), "threads": threads, "parallel": str(parallel),
+                     "workers": workers.status(),
                      "max_bounces": int(max_bounces), "baseline": baseline,
                      "resolution": [int(W), int(H)], "p0": float(scene.p0),
                      "fd_step": None if scene.fd_states is None else float(scene.fd_states.h),

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as est
-from . import samples, secondary
+from . import samples, secondary, workers
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
@@ -217,6 +217,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     res.report = {
         "settings": {"estimators": list(names), "spp": int(settings.spp), "seed": int(settings.seed),
                      "max_bounces": int(settings.max_bounces), "threads": settings.threads,
+                     "parallel": settings.parallel, "workers": workers.status(),
                      "image_spp": settings.image, "primary_spp": settings.primary, "shadow_spp": settings.shadow,
                      "sample_split": settings.sample_split,
                      "tile_samples": int(settings.tile_samples),

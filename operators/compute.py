@@ -50,6 +50,7 @@ class Prepared:
     out_dir: str
     extra: dict = field(default_factory=dict)
     counts: dict = field(default_factory=dict)    # Settings' sample counts (core.samples)
+    parallel: str = "PROCESSES"                   # Settings.parallel: the add-on preference
 
 
 def prepare(context, s, cancel=None) -> Prepared:
@@ -62,12 +63,14 @@ def prepare(context, s, cancel=None) -> Prepared:
     scene, seconds = export_run(context, s, compute_fd_steps(s), cancel)
     asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
     threads = preferences.threads(s, context)
+    parallel = preferences.parallel(context)
     extra = {"blender": {"file": bpy.data.filepath, "scene": context.scene.name,
                          "version": bpy.app.version_string,
-                         "settings": dict(settings_dict(s), threads_used=threads, output_dir_used=out),
+                         "settings": dict(settings_dict(s), threads_used=threads, parallel_used=parallel,
+                                          output_dir_used=out),
                          "seconds": seconds}}
     return Prepared(scene, asked, int(s.spp), int(s.seed), int(s.max_bounces), threads, out, extra,
-                    sample_counts(s))
+                    sample_counts(s), parallel)
 
 
 def sample_counts(s) -> dict:
@@ -80,8 +83,8 @@ def sample_counts(s) -> dict:
 def core_compute(prep: Prepared, progress=None, cancel=None):
     """Any thread (no bpy): ``core.pipeline.compute`` on the exported Scene."""
     return pipeline.compute(prep.scene, estimators=prep.estimators, spp=prep.spp, seed=prep.seed,
-                            max_bounces=prep.max_bounces, threads=prep.threads, **prep.counts,
-                            progress=progress, cancel=cancel)
+                            max_bounces=prep.max_bounces, threads=prep.threads, parallel=prep.parallel,
+                            **prep.counts, progress=progress, cancel=cancel)
 
 
 def finish(context, s, prep: Prepared, result) -> job.Published:

@@ -84,6 +84,7 @@ class Prepared:
     out_dir: str
     extra: dict = field(default_factory=dict)
     sample_split: str = "SPP"
+    parallel: str = "PROCESSES"             # Settings.parallel: the add-on preference
 
 
 def check(context, s, spp_series="", reference_spp=0) -> tuple:
@@ -128,7 +129,8 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
     extra = {"file": bpy.data.filepath, "scene": context.scene.name, "version": bpy.app.version_string,
              "settings": dict(settings_dict(s), spp_series=spps, reference_spp=ref_spp)}
     return Prepared(scene, asked, spps, ref_spp, reference_method.lower(), int(s.seed), int(s.max_bounces),
-                    preferences.threads(s, context), out, extra, str(s.sample_split))
+                    preferences.threads(s, context), out, extra, str(s.sample_split),
+                    preferences.parallel(context))
 
 
 def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
@@ -139,10 +141,12 @@ def core_report(prep: Prepared, progress=None, cancel=None) -> er.Report:
     share = cost_ref / max(cost_ref + cost_run, 1)
     ref = er.auto_reference(prep.scene, "fd", spp=prep.reference_spp,
                             seed=prep.seed + REFERENCE_SEED_OFFSET, threads=prep.threads,
-                            max_bounces=prep.max_bounces, method=prep.reference_method, cancel=cancel,
+                            parallel=prep.parallel, max_bounces=prep.max_bounces,
+                            method=prep.reference_method, cancel=cancel,
                             progress=lambda f, m: progress(share * f, m))
     rep = er.run(prep.scene, prep.estimators, prep.spps, ref, seed=prep.seed, threads=prep.threads,
-                 max_bounces=prep.max_bounces, cancel=cancel, sample_split=prep.sample_split,
+                 parallel=prep.parallel, max_bounces=prep.max_bounces, cancel=cancel,
+                 sample_split=prep.sample_split,
                  progress=lambda f, m: progress(share + (1 - share) * f, m))
     rep.settings["blender"] = prep.extra
     return rep
