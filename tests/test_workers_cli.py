@@ -32,32 +32,55 @@ def scene_file(tmp_path_factory):
     return p
 
 
+def render_args(scene_file, out, how):
+    """32 × 32 px at 256 spp, default work items: 34 · 34 · 256 = 295 936 samples, 19 work items
+    of 16 384 per render (radiance with the interior passes, then fd's two), long enough for a
+    worker started by the run to join it."""
+    return ["render", scene_file, "--spp", 256, "--threads", 2, "--parallel", how,
+            "--estimators", "FD,INTERIOR", "--out", out]
+
+
+def images_of(out):
+    return {n: read_exr(out / f"{n}.exr") for n in PASSES}
+
+
 def test_render_same_images_on_processes_and_threads(scene_file, tmp_path):
-    """32 × 32 px, 8 spp, work items of 1 024 samples: 34 · 34 · 8 = 9 248 samples, 10 items
-    per render (radiance with the interior passes, then fd's two)."""
     out = {}
-    for how in PARALLELS:
-        r = cli("render", scene_file, "--spp", 8, "--threads", 2, "--parallel", how.lower(),
-                "--tile-samples", 1024, "--estimators", "FD,INTERIOR", "--out", tmp_path / how)
+    for how in ("threads", "processes"):          # either case: the parser upper-cases it
+        r = cli(*render_args(scene_file, tmp_path / how, how))
         assert r.returncode == 0, r.stderr
         rep = json.loads((tmp_path / how / "report.json").read_text())
-        assert rep["settings"]["parallel"] == how and rep["settings"]["threads"] == 2
+        assert rep["settings"]["parallel"] == how.upper() and rep["settings"]["threads"] == 2
         assert rep["cost"]["work_items"] >= 8
-        out[how] = rep, {n: read_exr(tmp_path / how / f"{n}.exr") for n in PASSES}
-    assert out["PROCESSES"][0]["settings"]["workers"] == "processes"
-    assert isinstance(out["THREADS"][0]["settings"]["workers"], str)
+        out[how] = rep, images_of(tmp_path / how)
+    assert out["processes"][0]["settings"]["workers"] == "processes"
+    assert isinstance(out["threads"][0]["settings"]["workers"], str)
     for n in PASSES:
-        a, b = out["PROCESSES"][1][n], out["THREADS"][1][n]
+        a, b = out["processes"][1][n], out["threads"][1][n]
         assert np.abs(a).max() > 0, n
         assert np.array_equal(a, b), n
+    # the same command in this process, its workers up from a first run: the last render's
+    # results came partly from a worker, and the images are still those of the threads
+    from core import workers
+    from core.__main__ import main
+    try:
+        for k in range(2):
+            assert main([str(a) for a in render_args(scene_file, tmp_path / f"here{k}", "PROCESSES")]) == 0
+        assert workers.last_run()["workers"] > 0, workers.last_run()
+        here = images_of(tmp_path / "here1")
+        for n in PASSES:
+            assert np.array_equal(here[n], out["threads"][1][n]), n
+    finally:
+        workers.shutdown()
 
 
 def test_report_records_parallel_and_workers(tmp_path):
     """``report`` on the exact reference: every row's run took ``--parallel``; the JSON says so.
-    64 spp: 34 · 34 · 64 = 73 984 samples, 5 work items (enough for the worker to be used)."""
+    128 and 256 spp: 34 · 34 · 256 = 295 936 samples, 19 work items (a worker started by the
+    first rows can take part in the later ones)."""
     rows = {}
     for how in PARALLELS:
-        r = cli("report", "--analytic", "square_x", "--spp", 64, "--estimators", "INTERIOR",
+        r = cli("report", "--analytic", "square_x", "--spp", "128,256", "--estimators", "INTERIOR",
                 "--threads", 2, "--parallel", how, "--out", tmp_path / how)
         assert r.returncode == 0, r.stderr
         doc = json.loads((tmp_path / how / "error_report.json").read_text())
