@@ -325,6 +325,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
     ``parallel`` (:attr:`core.settings.Settings.parallel`) as in every run's Settings.
     ``progress(fraction, message)``; ``cancel()`` → ``Cancelled``."""
     t_start = time.perf_counter()
+    items_before = workers.items_so_far()
     progress = progress or (lambda f, m: None)
     per = {str(k).strip().upper(): parse_spps(v) for k, v in spps.items()} if isinstance(spps, dict) else None
     spps = sorted(set().union(*per.values())) if per else parse_spps(spps)
@@ -400,8 +401,7 @@ def run(scene: Scene, estimators, spps, reference: Reference, *, seed: int = 0, 
     report = Report(rows, reference, radiance, speed, summary, notes,
                     {"estimators": est, "spps": {e: series_of(e) for e in est} if per else spps,
                      "sample_split": str(sample_split).upper(),
-                     "seed": int(seed), "threads": threads, "parallel": str(parallel),
-                     "workers": workers.status(),
+                     "seed": int(seed), "threads": threads, **workers.usage(str(parallel), items_before),
                      "max_bounces": int(max_bounces), "baseline": baseline,
                      "resolution": [int(W), int(H)], "p0": float(scene.p0),
                      "fd_step": None if scene.fd_states is None else float(scene.fd_states.h),

@@ -44,6 +44,19 @@ def spans(n: int, item: int) -> list:
     return [(c, min(c + item, n)) for c in range(0, n, item)]
 
 
+def worker_processes(threads=None, parallel: str = "PROCESSES") -> int:
+    """Worker processes a run on ``threads`` cores (None: all) uses: ``threads − 1`` under
+    ``parallel = "PROCESSES"`` where workers can start, else none."""
+    threads = default_threads() if threads is None else max(1, int(threads))
+    return threads - 1 if parallel == "PROCESSES" and workers.can_start() else 0
+
+
+def prestart(threads=None, parallel: str = "PROCESSES") -> None:
+    """Start the worker processes a run on ``threads`` cores will use, ahead of it (while the
+    scene is exported or its state built: a worker takes a few tenths of a second to start)."""
+    workers.prestart(worker_processes(threads, parallel))
+
+
 def map_job(job, items, settings):
     """:class:`core.workers.Job`'s function over ``items``, results yielded in input order, on
     ``settings.threads`` cores as ``settings.parallel`` says: this process and worker processes
@@ -51,8 +64,9 @@ def map_job(job, items, settings):
     item this process starts (the caller checks it after every result)."""
     threads = default_threads() if settings.threads is None else max(1, int(settings.threads))
     items = list(items)
-    if threads > 1 and len(items) > 1 and settings.parallel == "PROCESSES" and workers.can_start():
-        return workers.job_map(job, items, threads - 1, settings.check_cancel)
+    processes = worker_processes(settings.threads, settings.parallel)
+    if len(items) > 1 and processes:
+        return workers.job_map(job, items, processes, settings.check_cancel)
     fn = job.factory(job.state, *job.args)
 
     def work(item):

@@ -21,6 +21,7 @@ from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
 from .scene import Scene
+from .parallel import prestart
 from .settings import Settings, settings_of
 from .state import SceneState, StageTimer
 
@@ -113,6 +114,8 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     settings = settings_of(settings, **fields)
     names = check_estimators(estimators)
     scene.validate()
+    prestart(settings.threads, settings.parallel)     # the workers start while the state is built
+    items_before = workers.items_so_far()
     plan = est.closure(names)
     for e in plan:
         why = e.needs(scene) if e.needs else None
@@ -217,7 +220,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     res.report = {
         "settings": {"estimators": list(names), "spp": int(settings.spp), "seed": int(settings.seed),
                      "max_bounces": int(settings.max_bounces), "threads": settings.threads,
-                     "parallel": settings.parallel, "workers": workers.status(),
+                     **workers.usage(settings.parallel, items_before),
                      "image_spp": settings.image, "primary_spp": settings.primary, "shadow_spp": settings.shadow,
                      "sample_split": settings.sample_split,
                      "tile_samples": int(settings.tile_samples),

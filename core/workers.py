@@ -57,8 +57,14 @@ _BOOT = r"""
 import os, pickle, sys
 inp = sys.stdin.buffer
 out = os.fdopen(os.dup(1), "wb")
-os.dup2(2, 1)                      # a stray print goes to stderr, never into the results
-path, name, pkg_dir = pickle.load(inp)
+try:
+    os.dup2(2, 1)                  # a stray print goes to stderr, never into the results
+except OSError:                    # no stderr (a GUI program's child): to nowhere
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+version, path, name, pkg_dir = pickle.load(inp)
+if tuple(sys.version_info[:2]) != tuple(version):
+    sys.exit("path warp gradient worker: %s is Python %d.%d, the caller runs %d.%d"
+             % ((sys.executable,) + tuple(sys.version_info[:2]) + tuple(version)))
 sys.path[:] = path
 import importlib, importlib.util, types
 parts = name.split(".")
@@ -153,7 +159,7 @@ class _Worker:
         self.inflight = 0                    # items sent and not yet answered (any job)
         self.states: OrderedDict = OrderedDict()   # scene keys sent, as the worker keeps them
         self._out: queue.Queue = queue.Queue()
-        self._out.put((list(sys.path), core_name, core_dir))
+        self._out.put((tuple(sys.version_info[:2]), list(sys.path), core_name, core_dir))
         threading.Thread(target=self._write, daemon=True).start()
         threading.Thread(target=self._read, args=(results,), daemon=True).start()
 
@@ -165,8 +171,11 @@ class _Worker:
                     break
                 pickle.dump(msg, self.proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
                 self.proc.stdin.flush()
-        except (OSError, ValueError):
+        except (OSError, ValueError):     # the worker ended
             pass
+        except Exception:                 # a message that cannot be pickled (a bug): its half is
+            sys.stderr.write(traceback.format_exc())      # in the pipe, so this worker is done
+            self.proc.kill()
         finally:
             try:
                 self.proc.stdin.close()
@@ -208,6 +217,7 @@ class _Pool:
         self.failed = None          # why workers could not start (then: threads)
         self.jobs = itertools.count(1)
         self.last = {"here": 0, "workers": 0}    # items of the last run computed where
+        self.total = {"here": 0, "workers": 0}   # the same over every run since this process started
 
     def size(self, n: int, core_name: str, core_dir: str) -> list:
         self.workers = [w for w in self.workers if w.alive]
@@ -258,9 +268,39 @@ def last_run() -> dict:
     return dict(_POOL.last)
 
 
+def items_so_far() -> dict:
+    """:func:`last_run`'s counts summed over every run on processes since this process started
+    (a caller takes the difference over a job of several runs, :func:`usage`)."""
+    return dict(_POOL.total)
+
+
+def usage(parallel: str, before: dict) -> dict:
+    """What a job's runs were spread over, for its report: ``parallel`` as asked, ``workers``
+    (:func:`status`, or that threads were asked for) and the work items computed here and by
+    workers since ``before`` (:func:`items_so_far`)."""
+    now = _POOL.total
+    return {"parallel": parallel,
+            "workers": status() if parallel == "PROCESSES" else "threads (asked for)",
+            "work_items_here": now["here"] - before["here"], "work_items_workers": now["workers"] - before["workers"]}
+
+
+def prestart(processes: int) -> None:
+    """Start ``processes`` workers now (they take a few tenths of a second to import the core)
+    so that a run that follows soon finds them ready; nothing when the pool is in use or
+    workers cannot start."""
+    if processes > 0 and can_start() and _POOL.lock.acquire(blocking=False):
+        try:
+            pkg = __name__.rpartition(".")[0]
+            _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__)))
+        finally:
+            _POOL.lock.release()
+
+
 def shutdown() -> None:
-    """Stop the worker processes (at exit; the add-on calls it when it is disabled)."""
+    """Stop the worker processes (at exit; the add-on calls it when it is disabled) and forget
+    why they could not start, if they could not (the next run tries again)."""
     _POOL.stop()
+    _POOL.failed = None
 
 
 atexit.register(shutdown)
@@ -357,6 +397,7 @@ def _run(job: Job, items: list, processes: int, check):
             if jid == job_id and kind == "done" and i not in results:
                 results[i] = msg[3]
                 _POOL.last["workers"] += 1
+                _POOL.total["workers"] += 1
                 for stage, sec in msg[4].items():
                     with job.state.timer._lock:
                         job.state.timer.seconds[stage] += sec
@@ -399,4 +440,5 @@ def _run(job: Job, items: list, processes: int, check):
         if i not in results:
             results[i] = r
             _POOL.last["here"] += 1
+            _POOL.total["here"] += 1
 

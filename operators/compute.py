@@ -29,6 +29,7 @@ import numpy as np
 from ..blender import display, images, job, preferences, report as stored
 from ..core import estimators as core_estimators
 from ..core import pipeline
+from ..core.parallel import prestart
 from ..core import scene as cs
 from ..core.report import dumps as report_dumps
 from . import output, parameter
@@ -60,10 +61,11 @@ def prepare(context, s, cancel=None) -> Prepared:
     if errs:
         raise ValueError("; ".join(errs))
     out = output.folder(context, s)               # before anything is exported or replaced
-    scene, seconds = export_run(context, s, compute_fd_steps(s), cancel)
-    asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
     threads = preferences.threads(s, context)
     parallel = preferences.parallel(context)
+    prestart(threads, parallel)                   # worker processes start while the scene exports
+    scene, seconds = export_run(context, s, compute_fd_steps(s), cancel)
+    asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
     extra = {"blender": {"file": bpy.data.filepath, "scene": context.scene.name,
                          "version": bpy.app.version_string,
                          "settings": dict(settings_dict(s), threads_used=threads, parallel_used=parallel,

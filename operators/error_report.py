@@ -34,6 +34,7 @@ from ..blender import images, job, preferences
 from ..core import errorreport as er
 from ..core import estimators as core_estimators
 from ..core import scene as cs
+from ..core.parallel import prestart
 from ..core.report import dumps as report_dumps
 from ..core.streams import REFERENCE_SEED_OFFSET
 from . import output
@@ -123,6 +124,7 @@ def prepare(context, s, spp_series="", reference_spp=0, reference_method="AUTO",
     errs, spps, out = check(context, s, spp_series, reference_spp)
     if errs:
         raise ValueError("; ".join(errs))
+    prestart(preferences.threads(s, context), preferences.parallel(context))   # while the scene exports
     scene = export_for_report(context, s, cancel)
     asked = tuple(e for e in core_estimators.NAMES if e in s.estimators)
     ref_spp = int(reference_spp) or 16 * max(spps)

@@ -54,7 +54,10 @@ def test_render_same_images_on_processes_and_threads(scene_file, tmp_path):
         assert rep["cost"]["work_items"] >= 8
         out[how] = rep, images_of(tmp_path / how)
     assert out["processes"][0]["settings"]["workers"] == "processes"
-    assert isinstance(out["threads"][0]["settings"]["workers"], str)
+    # prestarted while the scene is read and built, the worker computes part of the run
+    assert out["processes"][0]["settings"]["work_items_workers"] > 0, out["processes"][0]["settings"]
+    assert out["threads"][0]["settings"]["workers"] == "threads (asked for)"
+    assert out["threads"][0]["settings"]["work_items_workers"] == 0
     for n in PASSES:
         a, b = out["processes"][1][n], out["threads"][1][n]
         assert np.abs(a).max() > 0, n
