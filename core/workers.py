@@ -98,19 +98,38 @@ class Job:
 
 # ------------------------------------------------------------------ the worker's side
 def serve(inp, out) -> None:
-    """The worker's loop: build states and work functions, compute items, until input ends."""
+    """The worker's loop: build states and work functions, compute items, until input ends.
+
+    A thread reads the input as it comes, so that the caller's ``skip`` (an item it computed
+    itself meanwhile) and ``drop`` (a job that is over) reach the loop before the items they
+    name are started: those are answered ``skipped`` without being computed."""
     from .state import SceneState
     states: OrderedDict = OrderedDict()
     job_id, fn, timer = None, None, None
+    inbox: queue.Queue = queue.Queue()
+    skipped, dropped = set(), set()
+
+    def read():
+        try:
+            while True:
+                msg = pickle.load(inp)
+                if msg[0] == "skip":
+                    skipped.add((msg[1], msg[2]))
+                elif msg[0] == "drop":
+                    dropped.add(msg[1])
+                else:
+                    inbox.put(msg)
+        except Exception:           # EOF: the caller is gone or done with this worker
+            inbox.put(None)
+    threading.Thread(target=read, daemon=True).start()
 
     def send(msg):
         pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
         out.flush()
     send(("ready", os.getpid()))
     while True:
-        try:
-            msg = pickle.load(inp)
-        except EOFError:
+        msg = inbox.get()
+        if msg is None:
             return
         kind = msg[0]
         if kind == "state":
@@ -131,6 +150,10 @@ def serve(inp, out) -> None:
                 fn = traceback.format_exc()
         elif kind == "item":
             _, jid, index, item = msg
+            if jid in dropped or (jid, index) in skipped:
+                skipped.discard((jid, index))
+                send(("skipped", jid, index))
+                continue
             if jid != job_id or isinstance(fn, str):
                 send(("error", jid, index, fn if isinstance(fn, str) else "no such job"))
                 continue
@@ -145,6 +168,24 @@ def serve(inp, out) -> None:
 
 
 # ------------------------------------------------------------------ the caller's side
+#: bytes a pipe to or from a worker holds (Linux; elsewhere the system's size): a result of a
+#: full-image work item (the boundary term's splat, 1.2 MB at 256×192) then crosses in one or two
+#: reads, not twenty, each of which waits for the GIL while this process computes
+PIPE_BYTES = 1 << 20
+
+
+def _widen(*pipes) -> None:
+    setsize = getattr(__import__("fcntl"), "F_SETPIPE_SZ", 1031) if sys.platform.startswith("linux") else None
+    if setsize is None:
+        return
+    import fcntl
+    for p in pipes:
+        try:
+            fcntl.fcntl(p.fileno(), setsize, PIPE_BYTES)
+        except OSError:          # above the system's limit (/proc/sys/fs/pipe-max-size): as it is
+            pass
+
+
 class _Worker:
     """One worker process, a thread writing its input and one reading its results."""
 
@@ -153,6 +194,7 @@ class _Worker:
         flags = getattr(subprocess, "CREATE_NO_WINDOW", 0) if os.name == "nt" else 0
         self.proc = subprocess.Popen([sys.executable, "-c", _BOOT], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, env=env, creationflags=flags)
+        _widen(self.proc.stdin, self.proc.stdout)
         self.started = time.monotonic()
         self.ready = False
         self.alive = True
@@ -358,18 +400,27 @@ def _run(job: Job, items: list, processes: int, check):
 
     def mine():
         """The item this process computes next: one a worker failed, else the next one nobody
-        has, else the oldest one a worker holds once it has had ``PATIENCE`` item-times (before
-        that, wait for its answer: None)."""
+        has, else one a worker holds but has not started (it is told to skip it), else the
+        oldest one a worker is computing once it has had ``PATIENCE`` item-times (before that,
+        wait for its answer: None)."""
         if redo:
             i = min(redo)
             redo.discard(i)
             return i
         if nxt[0] is not None:
             return take()
-        waiting = [i for i in sorted(owner) if i not in results]
-        if not waiting:
+        held = sorted(i for i in owner if i not in results)
+        if not held:
             return None
-        i = waiting[0]
+        first = {}                      # each worker's lowest item: the one it is computing
+        for i in held:
+            first.setdefault(owner[i][0], i)
+        queued = [i for i in held if first[owner[i][0]] != i and owner[i][0].alive]
+        if queued:
+            i = queued[0]
+            owner.pop(i)[0].send(("skip", job_id, i))
+            return i
+        i = held[0]
         w, sent = owner[i]
         patience = PATIENCE * (item_time[0] if item_time[0] is not None else 1.0)
         late = time.monotonic() - sent
@@ -391,7 +442,7 @@ def _run(job: Job, items: list, processes: int, check):
             w.alive, w.inflight = False, 0
             if not w.ready:
                 _POOL.failed = "a worker process ended before it was ready (its error is above): threads instead"
-        elif kind in ("done", "error"):
+        elif kind in ("done", "error", "skipped"):
             w.inflight -= 1
             jid, i = msg[1], msg[2]
             if jid == job_id and kind == "done" and i not in results:
@@ -412,33 +463,37 @@ def _run(job: Job, items: list, processes: int, check):
 
     done = 0
     _POOL.last = {"here": 0, "workers": 0}
-    while done < n:
-        for w in workers:
-            hand_out(w)
-        while collect(0):
-            pass
-        for w in workers:
-            if w.alive and not w.ready and time.monotonic() - w.started > START_SECONDS:
-                w.stop()
-                _POOL.failed = f"worker process did not start in {START_SECONDS:.0f} s: threads instead"
-        while done in results:
-            yield results.pop(done)
-            owner.pop(done, None)
-            redo.discard(done)
-            done += 1
-        if done >= n:
-            break
-        i = mine()
-        if i is None:
-            continue
-        if check is not None:
-            check()
-        t0 = time.monotonic()
-        r = fn(items[i])
-        dt = time.monotonic() - t0
-        item_time[0] = dt if item_time[0] is None else 0.5 * (item_time[0] + dt)
-        if i not in results:
-            results[i] = r
-            _POOL.last["here"] += 1
-            _POOL.total["here"] += 1
-
+    try:
+        while done < n:
+            for w in workers:
+                hand_out(w)
+            while collect(0):
+                pass
+            for w in workers:
+                if w.alive and not w.ready and time.monotonic() - w.started > START_SECONDS:
+                    w.stop()
+                    _POOL.failed = f"worker process did not start in {START_SECONDS:.0f} s: threads instead"
+            while done in results:
+                yield results.pop(done)
+                owner.pop(done, None)
+                redo.discard(done)
+                done += 1
+            if done >= n:
+                break
+            i = mine()
+            if i is None:
+                continue
+            if check is not None:
+                check()
+            t0 = time.monotonic()
+            r = fn(items[i])
+            dt = time.monotonic() - t0
+            item_time[0] = dt if item_time[0] is None else 0.5 * (item_time[0] + dt)
+            if i not in results:
+                results[i] = r
+                _POOL.last["here"] += 1
+                _POOL.total["here"] += 1
+    finally:
+        for w in workers:              # what they still hold of this job is computed already
+            if w.alive:
+                w.send(("drop", job_id))
