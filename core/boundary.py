@@ -345,7 +345,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     f0 = (np.tile(np.arange(m), len(edges)) + 0.5) / m
     pilot_rng = streams.rng(seed, streams.SHADOW_LIGHT, li, 0)
     u0 = pilot_rng.random((len(k0), side.width)) if side.width else None
-    pilot = _shadow_samples(state, side, edges, k0, f0, u0)
+    pilot = _shadow_samples_on_cores(state, li, edges, k0, f0, u0, None, settings)
     img_len = np.zeros(len(edges))
     width_px = 1.0
     if pilot is not None:
@@ -353,7 +353,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         if not side.delta:
             # a second light point per pilot point: how far apart its two casts land (px)
             u1 = pilot_rng.random((len(k0), side.width))
-            other = _shadow_samples(state, side, edges, k0, f0, u1)
+            other = _shadow_samples_on_cores(state, li, edges, k0, f0, u1, None, settings)
             if other is not None:
                 np.add.at(img_len, k0[other["used"]], other["ds_dl"])
                 img_len *= 0.5
@@ -380,8 +380,9 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
             kb = np.repeat(unseen, mb)
             fb = (np.tile(np.arange(mb), len(unseen)) + 0.5) / mb
             rb = streams.rng(seed, streams.SHADOW_LIGHT, li, 3)
-            res = _shadow_samples(state, side, edges, kb, fb, rb.random((len(kb), side.width)) if side.width else None,
-                                  rb.random((len(kb), 2)))
+            res = _shadow_samples_on_cores(state, li, edges, kb, fb,
+                                           rb.random((len(kb), side.width)) if side.width else None,
+                                           rb.random((len(kb), 2)), settings)
             mass = np.zeros(len(edges))
             if res is not None:
                 np.add.at(mass, kb[res["used"]], np.abs(res["value"]).sum(axis=1))
@@ -392,23 +393,18 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
                 n_unseen += min(BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(mass)),
                                 max(1, spp) * (cam.width + 2) * (cam.height + 2))
         parts.append((unseen, prob, n_unseen, 2))
-    n_all = 0
+    items = [(q, span) for q, (_, _, n, _) in enumerate(parts) for span in spans(n, settings.tile_samples)]
+    n_all = sum(p[2] for p in parts)
     used = [0]
-    for sub, prob, n, part in parts:
-        rng = streams.rng(seed, streams.SHADOW_EDGE, li, part)
-        j, frac = _stratified_on_lengths(prob, n, rng)
-        u = streams.rng(seed, streams.SHADOW_LIGHT, li, part).random((n, side.width)) if side.width else None
-        ub = streams.rng(seed, streams.SHADOW_LIGHT, li, part + 10).random((n, 2)) if bounce else None
-        k = sub[j]
-        n_all += n
-
-        weight = lw[k] / (n * prob[j])            # 1 / (N pdf(e)) per unit edge length
-        job = Job(_shadow_edge_points, state, (li, edges, k, frac, u, ub, weight))
-        for r in map_job(job, spans(n, settings.tile_samples), settings):
-            settings.check_cancel()
-            if r is not None:
-                used[0] += r[0]
-                out += r[1]
+    # both estimates in one job (no core waits for the other between them); each core draws the
+    # samples from the seeds itself: the same numbers, and no need to send them (56 bytes a
+    # sample, a few hundred MB at 256 spp on the user scene)
+    job = Job(_shadow_edge_points, state, (li, edges, tuple(parts), seed, bounce))
+    for r in map_job(job, items, settings):
+        settings.check_cancel()
+        if r is not None:
+            used[0] += r[0]
+            out += r[1]
     if stats is not None:
         stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used[0]),
                                         "shadow_length_px": float(img_len.sum()),
@@ -416,16 +412,28 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     return out
 
 
-def _shadow_edge_points(state, li, edges, k, frac, u, ub, weight):
-    """Work function of one light's drawn shadow-edge samples (edge ``k[i]`` at ``frac[i]``,
-    light point from ``u[i]``, bounce from ``ub[i]``, ``weight[i]`` = 1 / (N pdf)): span →
-    (samples used, their splat) or None (:func:`_shadow_of_light`; the light is the ``li``-th of
+def _shadow_edge_points(state, li, edges, parts, seed, bounce):
+    """Work function of one light's shadow-edge samples, drawn here for every estimate of
+    ``parts`` ``(edges sampled, their pdf, samples, stream)``: edge ``k[i]`` at ``frac[i]``
+    (stratified on the pdf), light point from ``u[i]``, bounce from ``ub[i]`` (``bounce``),
+    weight ``1 / (N pdf)`` per unit edge length; item ``(estimate, span)`` → (samples used,
+    their splat) or None (:func:`_shadow_of_light`; the light is the ``li``-th of
     :func:`core.penumbra.light_sides`)."""
     side = light_sides(state.lights)[li]
-    cam = state.camera
+    cam, geom = state.camera, state.geom
     film = Film(cam.width, cam.height, 1)
+    lw = np.linalg.norm(geom.vertices[edges.b] - geom.vertices[edges.a], axis=1)
+    draws = []
+    for sub, prob, n, part in parts:
+        j, frac = _stratified_on_lengths(prob, n, streams.rng(seed, streams.SHADOW_EDGE, li, part))
+        u = streams.rng(seed, streams.SHADOW_LIGHT, li, part).random((n, side.width)) if side.width else None
+        ub = streams.rng(seed, streams.SHADOW_LIGHT, li, part + 10).random((n, 2)) if bounce else None
+        k = sub[j]
+        draws.append((k, frac, u, ub, lw[k] / (n * prob[j])))
 
-    def work(span):
+    def work(item):
+        q, span = item
+        k, frac, u, ub, weight = draws[q]
         sl = slice(*span)
         res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
                               None if ub is None else ub[sl])
@@ -433,6 +441,32 @@ def _shadow_edge_points(state, li, edges, k, frac, u, ub, weight):
             return None
         return len(res["s"]), _splat(film, res["s"], res["value"] * weight[sl][res["used"]][:, None])
     return work
+
+
+def _shadow_samples_on_cores(state, li, edges, k, frac, u, ub, settings):
+    """:func:`_shadow_samples` of a large batch (a pilot) in work items on the cores: the same
+    per-sample values, the rows of each item in turn (its camera rows, then its bounce rows);
+    ``used`` indexes the whole batch.  None when no sample was usable."""
+    job = Job(_shadow_sample_rows, state, (li, edges, k, frac, u, ub))
+    got = [r for r in map_job(job, spans(len(k), settings.tile_samples), settings) if r is not None]
+    if not got:
+        return None
+    return {key: np.concatenate([r[key] for r in got]) for key in got[0]}
+
+
+def _shadow_sample_rows(state, li, edges, k, frac, u, ub):
+    """Work function of :func:`_shadow_samples_on_cores`: span → :func:`_shadow_samples` of its
+    rows, ``used`` shifted to the batch's numbering."""
+    side = light_sides(state.lights)[li]
+
+    def rows(span):
+        sl = slice(*span)
+        res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
+                              None if ub is None else ub[sl])
+        if res is not None:
+            res["used"] = res["used"] + span[0]
+        return res
+    return rows
 
 
 def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):
