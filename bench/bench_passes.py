@@ -17,7 +17,9 @@ repeats quoted: on a shared machine the fastest run is the one least disturbed b
   light's shadow rays, bounces) and replayed on the same BVHs in chunks of 65 536;
 * each gradient / motion pass (``grad_interior``, ``grad_pathwarp``, the motion passes) with its
   radiance, as a multiple of the radiance pass alone at the same spp (1 thread);
-* 2 threads against 1 (radiance and interior);
+* 2 cores against 1 (radiance and interior), on this process and a worker process
+  (``Settings.parallel = "PROCESSES"``, the default) and on 2 threads; ``--two-cores``: only
+  that, in ``--repeat`` alternated rounds with each round's ratios and their median;
 * ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
   sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
   ``compute`` of the radiance alone (1 thread), and 2 threads against 1 for the radiance,
@@ -231,6 +233,9 @@ def main():
                     help="cpu: the process's CPU seconds (all threads) instead of wall seconds; robust "
                          "to other jobs at 1 thread, meaningless for the 2-thread speed-up")
     ap.add_argument("--total", action="store_true", help="only the TOTAL / radiance timings of pipeline.compute")
+    ap.add_argument("--two-cores", action="store_true",
+                    help="only 2 cores against 1 (radiance, interior; worker processes and threads), "
+                         "--repeat rounds, each round's ratios and their median")
     ap.add_argument("--boundary-spp", type=int, default=256,
                     help="--total: edge samples per px of the run that times the boundary term's threads")
     a = ap.parse_args()
@@ -240,6 +245,8 @@ def main():
 
     if a.total:
         return total(a)
+    if a.two_cores:
+        return two_cores(a)
     subjects = {"this": Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)}
     for name, root, module in baselines(a):
         subjects[name] = Subject(load_core(root, module), a.size)
@@ -311,6 +318,30 @@ def main():
 
     if not a.skip_memory:
         memory(a)
+
+
+def two_cores(a):
+    """2 cores against 1 on this checkout, in ``--repeat`` rounds of 1 thread, this process + a
+    worker process, 2 threads (radiance, then interior), each round's ratios printed and their
+    median: on a shared machine one round's ratio can be off by a third either way."""
+    s = Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)
+    runs = ((1, None), (2, "PROCESSES"), (2, "THREADS"))
+    for w in ("radiance", "interior"):
+        s.render(w, 1, 1)
+        s.render(w, 1, 2, parallel="PROCESSES")        # the worker started and holding the scene
+    print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp, {a.repeat} rounds, "
+          f"load {os.getloadavg()[0]:.2f}")
+    for w in ("radiance", "interior"):
+        ratios = {m: [] for _, m in runs[1:]}
+        for r in range(a.repeat):
+            secs = {m: s.render(w, a.spp, th, parallel=m)[0] for th, m in runs}
+            for m in ratios:
+                ratios[m].append(secs[None] / secs[m])
+            print(f"{w:>9} round {r + 1}: 1 thread {secs[None]:.3f} s, "
+                  + ", ".join(f"2 {m.lower()} {secs[m]:.3f} s ({ratios[m][-1]:.2f}×)" for m in ratios), flush=True)
+        print(f"{w:>9} median 2 cores / 1: " + ", ".join(f"{m.lower()} {np.median(ratios[m]):.2f}× "
+                                                      f"({min(ratios[m]):.2f}–{max(ratios[m]):.2f})" for m in ratios))
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
 def total(a):

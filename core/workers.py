@@ -175,10 +175,10 @@ PIPE_BYTES = 1 << 20
 
 
 def _widen(*pipes) -> None:
-    setsize = getattr(__import__("fcntl"), "F_SETPIPE_SZ", 1031) if sys.platform.startswith("linux") else None
-    if setsize is None:
+    if not sys.platform.startswith("linux"):
         return
     import fcntl
+    setsize = getattr(fcntl, "F_SETPIPE_SZ", 1031)      # Python 3.10+ names it
     for p in pipes:
         try:
             fcntl.fcntl(p.fileno(), setsize, PIPE_BYTES)
