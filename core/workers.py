@@ -439,9 +439,9 @@ def _run(job: Job, items: list, processes: int, check):
         if kind == "ready":
             w.ready = True
         elif kind == "gone":
-            w.alive, w.inflight = False, 0
-            if not w.ready:
+            if w.alive and not w.ready:      # not stopped by this process: it could not start
                 _POOL.failed = "a worker process ended before it was ready (its error is above): threads instead"
+            w.alive, w.inflight = False, 0
         elif kind in ("done", "error", "skipped"):
             w.inflight -= 1
             jid, i = msg[1], msg[2]

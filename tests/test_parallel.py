@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -83,11 +84,10 @@ def _foreign_thread_cpu():
     return cpu
 
 
-def blas_cpu_of_a_run() -> float:
-    """CPU seconds BLAS's own threads take over every image pass and the boundary term
-    (silhouettes and shadow edges) of a moving 20k-triangle sphere, in work items of 16k samples
-    and on 2 threads."""
-    V, T = icosphere(5)
+def moving_sphere(subdivisions=3, width=64, height=48):
+    """A sphere (icosphere of ``subdivisions``) moving and growing over a floor under a point
+    light, seen from above at an angle."""
+    V, T = icosphere(subdivisions)
     V = V + [0, 0, 1]
     sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
     floor = Mesh("Floor", [[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], [[0, 1, 2], [0, 2, 3]])
@@ -95,8 +95,15 @@ def blas_cpu_of_a_run() -> float:
     m = np.eye(4)
     m[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
     m[:3, 3] = [0, -6, 4.5]
-    scene = Scene(Camera(resolution_x=96, resolution_y=96, matrix_world=m), [floor, sphere],
-                  [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
+    return Scene(Camera(resolution_x=width, resolution_y=height, matrix_world=m), [floor, sphere],
+                 [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
+
+
+def blas_cpu_of_a_run() -> float:
+    """CPU seconds BLAS's own threads take over every image pass and the boundary term
+    (silhouettes and shadow edges) of a moving 20k-triangle sphere, in work items of 16k samples
+    and on 2 threads."""
+    scene = moving_sphere(subdivisions=5, width=96, height=96)
     state = SceneState(scene)                # Embree builds its BVH on threads of its own
     # edge samples enough for full work items: BLAS threads from 3 072 rows of 3 (see core.vec)
     settings = Settings(spp=8, primary_spp=128, shadow_spp=128, seed=0, threads=2, parallel="THREADS")
@@ -124,19 +131,6 @@ def test_no_blas_threads_in_a_run():
 
 
 # ------------------------------------------------------------------ worker processes (core.workers)
-def _moving_sphere(width=64, height=48):
-    V, T = icosphere(3)
-    V = V + [0, 0, 1]
-    sphere = Mesh("Sphere", V, T, material=np.ones(len(T), np.int32), velocity=(V - [0, 0, 1]) * 0.3 + [0.5, 0.2, 0])
-    floor = Mesh("Floor", [[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], [[0, 1, 2], [0, 2, 3]])
-    a = np.deg2rad(60)
-    m = np.eye(4)
-    m[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
-    m[:3, 3] = [0, -6, 4.5]
-    return Scene(Camera(resolution_x=width, resolution_y=height, matrix_world=m), [floor, sphere],
-                 [Material("floor"), Material("sphere", albedo=[0.8, 0.3, 0.2])], [PointLight("Light", [2, -2, 5], 1000)])
-
-
 #: runs a test makes at most until a worker that is starting takes part
 _TRIES = 20
 
@@ -151,7 +145,7 @@ def test_worker_processes_give_the_same_images_bit_for_bit():
     same code on the same inputs for every work item, summed in item order), and the worker
     did compute some of the items."""
     from core import workers
-    state = SceneState(_moving_sphere())
+    state = SceneState(moving_sphere())
     ref = _passes(state, "THREADS", 1)
     for _ in range(2):                       # the second run: the worker already has the scene
         got = _passes(state, "PROCESSES", 2)
@@ -165,7 +159,7 @@ def test_worker_processes_give_the_same_images_bit_for_bit():
 
 def test_worker_processes_give_the_same_boundary_terms():
     from core import workers
-    state = SceneState(_moving_sphere())
+    state = SceneState(moving_sphere())
     for fn in (primary_boundary, shadow_boundary):
         one = fn(state, Settings(spp=32, seed=2, threads=1, tile_samples=512))
         assert np.abs(one).max() > 0
@@ -181,7 +175,7 @@ def test_a_worker_that_dies_costs_nothing_but_time():
     """A worker process killed between runs (or during one): the run's items it held are
     computed here, the image is the same, and the next run starts a new worker."""
     from core import workers
-    state = SceneState(_moving_sphere())
+    state = SceneState(moving_sphere())
     ref = _passes(state, "THREADS", 1)
     _passes(state, "PROCESSES", 2)
     for w in workers._POOL.workers:
@@ -204,7 +198,7 @@ def test_a_cancelled_run_leaves_nothing_behind_for_the_next():
     """A cancel stops a run on processes; the worker's results still on their way belong to the
     cancelled run and never reach the next one."""
     from core.errors import Cancelled
-    state = SceneState(_moving_sphere())
+    state = SceneState(moving_sphere())
     ref = _passes(state, "THREADS", 1)
     calls = [0]
 
@@ -222,3 +216,23 @@ def test_parallel_is_checked():
     from core.errors import SceneError
     with pytest.raises(SceneError, match="parallel"):
         Settings(parallel="GPU").checked()
+
+
+def test_workers_stopped_before_they_are_ready_are_no_failure():
+    """Workers stopped while still starting (the add-on disabled right after a compute began,
+    say) do not make the next runs fall back to threads."""
+    from core import workers
+    state = SceneState(moving_sphere())
+    workers.shutdown()
+    workers.prestart(1)
+    w = workers._POOL.workers[0]
+    w.stop()                                 # stopped (and gone) before its first message
+    w.proc.kill()
+    w.proc.wait()
+    time.sleep(0.5)                          # its end reaches the pool's results
+    for _ in range(_TRIES):
+        _passes(state, "PROCESSES", 2)
+        assert workers.status() == "processes"
+        if workers.last_run()["workers"] > 0:
+            break
+    assert workers.last_run()["workers"] > 0
