@@ -1,7 +1,8 @@
 """What a job is asked to do, in one value (instead of loose arguments through every signature).
 
-:class:`Settings` holds the sample counts, the seed, the path depth, the thread count, the work
-item size that bounds memory, and the two callbacks a long job needs (``progress`` and
+:class:`Settings` holds the sample counts, the seed, the path depth, the thread count and how
+work is spread over them (``parallel``: worker processes or threads, :mod:`core.workers`), the
+work item size that bounds memory, and the two callbacks a long job needs (``progress`` and
 ``cancel``).  Every core entry point takes one; :meth:`Settings.checked` validates it and names
 the bad field.
 
