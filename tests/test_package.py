@@ -268,6 +268,17 @@ PROBE = textwrap.dedent(r'''
                     imgs[img.name] = {"size": list(img.size), "finite": bool(np.isfinite(px).all()),
                                       "max_abs_rgb": float(np.abs(px.reshape(-1, 4)[:, :3]).max())}
             res["images"] = imgs
+            # worker processes under the installed extension's package name (bl_ext.<repo>.<id>.core):
+            # enough work items for a worker, until it is ready and takes some
+            scene.render.resolution_x, scene.render.resolution_y = 128, 96
+            s.spp = 12
+            res["workers"] = []
+            for _ in range(10):
+                bpy.ops.pathwarp.compute_gradient()
+                st = json.loads(s.report_json)["settings"]
+                res["workers"].append([st["workers"], st["work_items_here"], st["work_items_workers"]])
+                if st["work_items_workers"] > 0:
+                    break
         except Exception:
             res["operator_error"] = traceback.format_exc()
 
@@ -344,3 +355,19 @@ def test_operator_runs_headless(installed):
     assert fd[0]["size"] == [16, 12] and fd[0]["finite"], fd
     # Moving the cube sideways changes the image: the FD gradient is not identically zero.
     assert fd[0]["max_abs_rgb"] > 0, fd
+
+
+def test_worker_processes_run_under_the_installed_extension(installed):
+    """On two cores the installed extension's compute hands work items to a worker process,
+    which loaded the core under the extension's package name (``bl_ext.user_default.<id>.core``)
+    from the extension's folder, without the extension's ``__init__`` (else it would end before
+    it is ready and the report would say why)."""
+    r = installed
+    if not r["has_compute"]:
+        pytest.skip("operators/compute.py does not exist yet")
+    assert "operator_error" not in r, r["operator_error"] + "\n" + r["log"]
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: no worker process")
+    runs = r["workers"]
+    assert runs and runs[-1][0] == "processes", (runs, r["log"])
+    assert runs[-1][2] > 0, (runs, r["log"])
