@@ -21,7 +21,7 @@ from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
 from .scene import Scene
-from .parallel import prestart
+from .parallel import worker_processes
 from .settings import Settings, settings_of
 from .state import SceneState, StageTimer
 
@@ -114,7 +114,8 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     settings = settings_of(settings, **fields)
     names = check_estimators(estimators)
     scene.validate()
-    prestart(settings.threads, settings.parallel)     # the workers start while the state is built
+    # the workers start and build the scene's state while this process builds its own
+    preloaded = workers.preload(scene, worker_processes(settings.threads, settings.parallel))
     items_before = workers.items_so_far()
     plan = est.closure(names)
     for e in plan:
@@ -160,6 +161,7 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     t0 = time.perf_counter()
     step = "radiance" if not image else "image passes"
     state = SceneState(scene, timer)
+    workers.adopt(state, preloaded)
     warnings += state.warnings
     if settings.sample_split == "AUTO":
         progress(0.0, "sample counts")

@@ -134,15 +134,18 @@ def serve(inp, out) -> None:
         kind = msg[0]
         if kind == "state":
             _, key, scene = msg
-            states[key] = scene                  # built on the first job that uses it
+            try:                                 # now: the caller may still be building its own
+                states[key] = SceneState(scene)
+            except BaseException:
+                states[key] = traceback.format_exc()
             while len(states) > KEEP_STATES:
                 states.popitem(last=False)
         elif kind == "job":
             _, job_id, key, factory, args = msg
             try:
                 st = states[key]
-                if not isinstance(st, SceneState):
-                    st = states[key] = SceneState(st)
+                if isinstance(st, str):
+                    raise RuntimeError(st)
                 states.move_to_end(key)
                 timer = st.timer
                 fn = factory(st, *args)
@@ -234,14 +237,19 @@ class _Worker:
     def send(self, msg) -> None:
         self._out.put(msg)
 
-    def send_job(self, job_id: int, job: Job) -> None:
-        key = _state_key(job.state)
+    def send_state(self, key: str, scene) -> None:
+        """The scene, unless this worker keeps it already (its own LRU of :data:`KEEP_STATES`,
+        mirrored here)."""
         if key not in self.states:
-            self.send(("state", key, job.state.scene))
+            self.send(("state", key, scene))
             self.states[key] = True
             while len(self.states) > KEEP_STATES:
                 self.states.popitem(last=False)
         self.states.move_to_end(key)
+
+    def send_job(self, job_id: int, job: Job) -> None:
+        key = _state_key(job.state)
+        self.send_state(key, job.state.scene)
         self.send(("job", job_id, key, job.factory, job.args))
 
     def stop(self) -> None:
@@ -291,6 +299,29 @@ def _state_key(state) -> str:
     if key is None:
         key = state._worker_key = uuid.uuid4().hex
     return key
+
+
+def preload(scene, processes: int):
+    """Send ``scene`` to ``processes`` workers (started if need be) to build its state now, while
+    this process builds its own: the key to give that :class:`core.state.SceneState`
+    (:func:`adopt`), or None when no worker takes part.  At a million triangles the BVH alone
+    takes seconds; built one after the other, the workers would start that much later."""
+    if processes <= 0 or not can_start() or not _POOL.lock.acquire(blocking=False):
+        return None
+    try:
+        pkg = __name__.rpartition(".")[0]
+        key = uuid.uuid4().hex
+        for w in _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__))):
+            w.send_state(key, scene)
+        return key
+    finally:
+        _POOL.lock.release()
+
+
+def adopt(state, key) -> None:
+    """Give ``state`` (built from the scene :func:`preload` sent) that scene's key."""
+    if key is not None:
+        state._worker_key = key
 
 
 def can_start() -> bool:

@@ -236,3 +236,24 @@ def test_workers_stopped_before_they_are_ready_are_no_failure():
         if workers.last_run()["workers"] > 0:
             break
     assert workers.last_run()["workers"] > 0
+
+
+def test_a_preloaded_scene_is_built_by_the_worker_once():
+    """``workers.preload`` sends the scene ahead (the worker builds its state while this process
+    builds its own); a state adopting the key is not sent again and gives the same images."""
+    from core import workers
+    scene = moving_sphere()
+    ref = _passes(SceneState(scene), "THREADS", 1)
+    for _ in range(_TRIES):
+        key = workers.preload(scene, 1)
+        assert key is not None
+        state = SceneState(scene)
+        workers.adopt(state, key)
+        got = _passes(state, "PROCESSES", 2)
+        (w,) = [w for w in workers._POOL.workers if w.alive]
+        assert key in w.states and state._worker_key == key
+        for name in ref:
+            assert np.array_equal(got[name], ref[name]), name
+        if workers.last_run()["workers"] > 0:
+            break
+    assert workers.last_run()["workers"] > 0
