@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import workers
+from .parallel import worker_processes
 from .passes import render_passes
 from .scene import FDStates
 from .settings import settings_of
@@ -22,6 +24,13 @@ def fd_gradient(fd: FDStates, settings=None, timer: StageTimer | None = None, **
     """``(I₊ − I₋)/2h`` (H, W, 3) from the two states of ``fd`` with common random numbers."""
     settings = settings_of(settings, **fields)
     timer = timer or StageTimer()
-    plus = render_passes(SceneState(fd.plus, timer), settings, ("radiance",))["radiance"]
-    minus = render_passes(SceneState(fd.minus, timer), settings, ("radiance",))["radiance"]
+    # the workers build both states while this process builds its own (core.workers.preload)
+    processes = worker_processes(settings.threads, settings.parallel)
+    keys = [workers.preload(sc, processes) for sc in (fd.plus, fd.minus)]
+    images = []
+    for sc, key in zip((fd.plus, fd.minus), keys):
+        state = SceneState(sc, timer)
+        workers.adopt(state, key)
+        images.append(render_passes(state, settings, ("radiance",))["radiance"])
+    plus, minus = images
     return (plus - minus) / (2.0 * fd.h)

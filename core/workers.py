@@ -44,8 +44,8 @@ from typing import Callable
 
 #: items a worker holds at a time (one computing, one waiting: no idle gap between items)
 WINDOW = 2
-#: scene states a worker keeps (the fd estimator alternates between the states at p0 ± h)
-KEEP_STATES = 2
+#: scene states a worker keeps: a compute's at p0 and the fd estimator's at p0 ± h
+KEEP_STATES = 3
 #: a worker item not back after this many of the caller's own item-times is computed again
 PATIENCE = 2.0
 #: seconds a worker may take to start (import numpy, embreex and the core) before it counts as
