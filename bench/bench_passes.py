@@ -19,7 +19,8 @@ repeats quoted: on a shared machine the fastest run is the one least disturbed b
   radiance, as a multiple of the radiance pass alone at the same spp (1 thread);
 * 2 cores against 1 (radiance and interior), on this process and a worker process
   (``Settings.parallel = "PROCESSES"``, the default) and on 2 threads; ``--two-cores``: only
-  that, in ``--repeat`` alternated rounds with each round's ratios and their median;
+  that, and ``TOTAL`` and its boundary term alone (at ``--boundary-spp``), in ``--repeat``
+  alternated rounds with each round's ratios and their median;
 * ``--total``: ``pipeline.compute`` of ``TOTAL`` (interior + boundary: silhouettes of the moving
   sphere, its shadow on the floor) with every count at spp and with the AUTO split, against
   ``compute`` of the radiance alone (1 thread), and 2 threads against 1 for the radiance,
@@ -322,19 +323,36 @@ def main():
 
 def two_cores(a):
     """2 cores against 1 on this checkout, in ``--repeat`` rounds of 1 thread, this process + a
-    worker process, 2 threads (radiance, then interior), each round's ratios printed and their
-    median: on a shared machine one round's ratio can be off by a third either way."""
+    worker process, 2 threads: the radiance and interior passes (``render_passes`` on one state),
+    ``TOTAL`` through ``pipeline.compute`` (every count at spp) and its boundary term alone at
+    ``--boundary-spp`` edge samples and 1 image sample (the seconds the report gives
+    ``grad_boundary``); each round's ratios printed and their median: on a shared machine one
+    round's ratio can be off by a third either way."""
     s = Subject(load_core(os.path.join(HERE, ".."), "core_this"), a.size)
+    pipeline = importlib.import_module("core_this.pipeline")
+    scene = s.state.scene
+    bounces = {} if a.bounces is None else {"max_bounces": a.bounces}
     runs = ((1, None), (2, "PROCESSES"), (2, "THREADS"))
-    for w in ("radiance", "interior"):
-        s.render(w, 1, 1)
-        s.render(w, 1, 2, parallel="PROCESSES")        # the worker started and holding the scene
-    print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp, {a.repeat} rounds, "
-          f"load {os.getloadavg()[0]:.2f}")
-    for w in ("radiance", "interior"):
+
+    def timed(w, threads, mode):
+        if w in ("radiance", "interior"):
+            return s.render(w, a.spp, threads, parallel=mode)[0]
+        kw = dict(estimators=("TOTAL",), **bounces, **({} if mode is None else {"parallel": mode}))
+        if w == "boundary":
+            kw.update(image_spp=1, primary_spp=a.boundary_spp, shadow_spp=a.boundary_spp)
+        t0 = CLOCK[0]()
+        r = pipeline.compute(scene, spp=a.spp, seed=0, threads=threads, **kw)
+        return r.report["seconds"]["wall"]["grad_boundary"] if w == "boundary" else CLOCK[0]() - t0
+    whats = ("radiance", "interior", "TOTAL", "boundary")
+    for w in whats:
+        timed(w, 1, None)
+        timed(w, 2, "PROCESSES")                 # the worker started and holding the scene
+    print(f"{a.scene or 'bench scene'}: {a.size[0]}x{a.size[1]} px, {a.spp} spp (boundary: {a.boundary_spp} edge "
+          f"spp, 1 image spp), {a.repeat} rounds, load {os.getloadavg()[0]:.2f}")
+    for w in whats:
         ratios = {m: [] for _, m in runs[1:]}
         for r in range(a.repeat):
-            secs = {m: s.render(w, a.spp, th, parallel=m)[0] for th, m in runs}
+            secs = {m: timed(w, th, m) for th, m in runs}
             for m in ratios:
                 ratios[m].append(secs[None] / secs[m])
             print(f"{w:>9} round {r + 1}: 1 thread {secs[None]:.3f} s, "
