@@ -166,7 +166,7 @@ def _splat(film: Film, s, values):
 def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
     pixel of silhouette length, traced in work items of at most ``settings.tile_samples`` on the
-    thread pool (:func:`core.parallel.spans`)."""
+    cores (:func:`core.parallel.spans`, :func:`core.parallel.map_job`)."""
     spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     t_start = time.perf_counter()
     cam, geom = state.camera, state.geom
@@ -218,7 +218,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         return out
     scale = total / n
 
-    # work items of at most tile_samples edge samples on the thread pool, summed in order
+    # work items of at most tile_samples edge samples on the cores, summed in order
     job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
     for img in map_job(job, spans(len(s), settings.tile_samples), settings):
         settings.check_cancel()
@@ -330,7 +330,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     away, say) change nothing in the first, and nothing at all where their shadows are not in
     view.  For a light with a size each sample draws its own light point (its own stream).  The
     samples are cut into work items of at most ``tile_samples`` (:func:`core.parallel.spans`) on
-    the thread pool, summed in order (the image does not depend on the thread count)."""
+    the cores, pilots included, summed in order (the image does not depend on the thread count)."""
     cam, geom = state.camera, state.geom
     spp, seed = settings.shadow, settings.seed
     out = np.zeros((cam.height, cam.width, 3))
@@ -395,7 +395,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         parts.append((unseen, prob, n_unseen, 2))
     items = [(q, span) for q, (_, _, n, _) in enumerate(parts) for span in spans(n, settings.tile_samples)]
     n_all = sum(p[2] for p in parts)
-    used = [0]
+    used = 0
     # both estimates in one job (no core waits for the other between them); each core draws the
     # samples from the seeds itself: the same numbers, and no need to send them (56 bytes a
     # sample, a few hundred MB at 256 spp on the user scene)
@@ -403,10 +403,10 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     for r in map_job(job, items, settings):
         settings.check_cancel()
         if r is not None:
-            used[0] += r[0]
+            used += r[0]
             out += r[1]
     if stats is not None:
-        stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used[0]),
+        stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
     return out

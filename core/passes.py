@@ -6,8 +6,9 @@ samples → camera rays → paths (:func:`core.paths.trace_paths`) → the per-s
 asked pass → one splat.  Every pass is a filtered per-pixel sum over the same samples,
 normalised by the filter weight (:meth:`core.film.Film.finish`): a pass is a sum of terms
 ``∂_x h_j·gx + ∂_y h_j·gy + h_j·h`` per sample; value passes (radiance, velocities, divergence)
-have only the ``h`` part.  Tiles run on a thread pool and are summed in tile order, so the image
-depends on the seed and the tile size only (not on the thread count).
+have only the ``h`` part.  Tiles run on this process and worker processes, or on threads
+(:func:`core.parallel.map_job`), and are summed in tile order, so the image depends on the seed
+and the tile size only (not on the thread count or how the tiles were spread).
 
 Pass names (the headless interface): ``radiance``, ``grad_interior`` (:mod:`core.interior`),
 ``grad_boundary_bounce`` (the visibility of the first bounce, :mod:`core.secondary`; a part of

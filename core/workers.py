@@ -17,10 +17,11 @@ computed by the same code on the same inputs wherever it runs, so the image is t
 bit on any number of threads or processes.
 
 The caller never waits on a worker it could do without: it renders items itself from the lowest
-index, hands a ready worker at most :data:`WINDOW` items at a time, and computes again any item
-a worker has not returned within a few item-times (a worker still starting or building the
-scene, a worker that failed, died or raised: the caller's own computation of that item then
-gives the result, or the error with its traceback).  Workers start on first use, stay alive for
+index, hands a ready worker at most :data:`WINDOW` items at a time, takes back one a worker holds
+but has not started once nothing else is left, and computes again any item a worker has not
+returned within :data:`PATIENCE` item-times (a worker still starting or building the scene, a
+worker that failed, died or raised: the caller's own computation of that item then gives the
+result, or the error with its traceback).  Workers start on first use, stay alive for
 the next runs (the same scene is not sent or built again) and stop when this process exits
 (:func:`shutdown`), or when it dies (their input ends).  Where no worker can start (no Python
 executable), the run uses threads; :func:`status` says which.
@@ -294,6 +295,12 @@ class _Pool:
 _POOL = _Pool()
 
 
+def _sized(processes: int) -> list:
+    """The pool at ``processes`` workers of this package (its dotted name and folder: a worker
+    loads the core exactly as this process did)."""
+    return _POOL.size(processes, __name__.rpartition(".")[0], os.path.dirname(os.path.abspath(__file__)))
+
+
 def _state_key(state) -> str:
     key = getattr(state, "_worker_key", None)
     if key is None:
@@ -309,9 +316,8 @@ def preload(scene, processes: int):
     if processes <= 0 or not can_start() or not _POOL.lock.acquire(blocking=False):
         return None
     try:
-        pkg = __name__.rpartition(".")[0]
         key = uuid.uuid4().hex
-        for w in _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__))):
+        for w in _sized(processes):
             w.send_state(key, scene)
         return key
     finally:
@@ -363,8 +369,7 @@ def prestart(processes: int) -> None:
     workers cannot start."""
     if processes > 0 and can_start() and _POOL.lock.acquire(blocking=False):
         try:
-            pkg = __name__.rpartition(".")[0]
-            _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__)))
+            _sized(processes)
         finally:
             _POOL.lock.release()
 
@@ -402,8 +407,7 @@ def job_map(job: Job, items, processes: int, check=None):
 
 
 def _run(job: Job, items: list, processes: int, check):
-    pkg = __name__.rpartition(".")[0]
-    workers = _POOL.size(processes, pkg, os.path.dirname(os.path.abspath(__file__)))
+    workers = _sized(processes)
     fn = job.factory(job.state, *job.args)
     job_id = next(_POOL.jobs)
     for w in workers:
