@@ -114,14 +114,15 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     settings = settings_of(settings, **fields)
     names = check_estimators(estimators)
     scene.validate()
-    # the workers start and build the scene's state while this process builds its own
-    preloaded = workers.preload(scene, worker_processes(settings.threads, settings.parallel))
-    items_before = workers.items_so_far()
     plan = est.closure(names)
     for e in plan:
         why = e.needs(scene) if e.needs else None
         if why:
             raise SceneError(why)
+    # the workers start and build the scene's state while this process builds its own (after
+    # the checks: a refused run sends nothing)
+    preloaded = workers.preload(scene, worker_processes(settings.threads, settings.parallel))
+    items_before = workers.items_so_far()
     progress = settings.progress
     timer = StageTimer()
     warnings = list(scene.info.get("warnings", []))

@@ -337,7 +337,8 @@ def can_start() -> bool:
 
 
 def status() -> str:
-    """How the last runs were spread: ``"processes"``, or why threads were used instead."""
+    """Whether runs can use worker processes: ``"processes"``, or why they use threads instead
+    (:func:`last_run` and :func:`usage` say how many items the workers did compute)."""
     return "processes" if can_start() else (_POOL.failed or "no Python executable to start workers with: threads instead")
 
 
