@@ -154,12 +154,33 @@ def _first_hit_past(tracer, o, d, f0, f1, which="all", outside=None):
 
 
 def _splat(film: Film, s, values):
+    """The tent splat of edge samples at image points ``s`` with ``values`` (unnormalised), as
+    a window of :meth:`core.film.Film.new_image`: ``(first, block)``, ``block`` (k, 3) being
+    its pixels ``first … first + k − 1``, the span the footprints reach; None when no sample
+    lands on the image.  A work item's samples lie along a few edges, a few rows of the image:
+    a full-size accumulator per item cost more than the item's own rays at 1024² (39 % of the
+    boundary term at 16 edge samples per px), and crossed the pipe from a worker whole."""
     inside = (s[:, 0] > -1) & (s[:, 0] < film.width + 1) & (s[:, 1] > -1) & (s[:, 1] < film.height + 1)
-    acc = film.new_image(3)
-    if inside.any():
-        idx, w, _, _ = film.footprint(s[inside])
-        film.splat(acc, idx, w, values[inside])
-    return acc.reshape(film.height + 4, film.width + 4, 3)[2:-2, 2:-2]
+    if not inside.any():
+        return None
+    idx, w, _, _ = film.footprint(s[inside])
+    first = int(idx.min())
+    block = np.zeros((int(idx.max()) - first + 1, 3))
+    film.splat(block, idx, w, values[inside], offset=first)
+    return first, block
+
+
+def _add(acc, part) -> None:
+    """``acc`` (a :meth:`core.film.Film.new_image`) ``+=`` a :func:`_splat` window: the same
+    sums as adding the full-size image, which is zero outside the window."""
+    if part is not None:
+        first, block = part
+        acc[first:first + len(block)] += block
+
+
+def _image(film: Film, acc) -> np.ndarray:
+    """(H, W, 3) of a :meth:`core.film.Film.new_image` accumulator, its border dropped."""
+    return acc.reshape(film.height + 4, film.width + 4, 3)[2:-2, 2:-2].copy()
 
 
 # ------------------------------------------------------------------ primary silhouettes
@@ -220,11 +241,12 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
 
     # work items of at most tile_samples edge samples on the cores, summed in order
     job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
-    for img in map_job(job, spans(len(s), settings.tile_samples), settings):
+    acc = film.new_image(3)
+    for part in map_job(job, spans(len(s), settings.tile_samples), settings):
         settings.check_cancel()
-        out += img
+        _add(acc, part)
     state.timer.add("boundary_primary", t_start)
-    return out
+    return _image(film, acc)
 
 
 def _edge_points(state, e_of, frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges):
@@ -297,12 +319,14 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
     :mod:`core.penumbra`) on camera-seen receivers, ``settings.shadow`` samples per pixel of
     shadow-edge length (per px² of penumbra for lights with a size)."""
     t_start = time.perf_counter()
-    cam = state.camera
-    out = np.zeros((cam.height, cam.width, 3))
+    film = Film(state.camera.width, state.camera.height, 1)
+    acc = film.new_image(3)
     for li, side in enumerate(light_sides(state.lights)):
-        out += _shadow_of_light(state, side, settings, li, stats)
+        part = _shadow_of_light(state, side, settings, li, stats)
+        if part is not None:
+            acc += part
     state.timer.add("boundary_shadow", t_start)
-    return out
+    return _image(film, acc)
 
 
 #: pilot points per edge (evenly spaced: no random numbers for delta lights)
@@ -315,7 +339,7 @@ BOUNCE_PILOT_MAX = 1 << 16
 
 
 def _shadow_of_light(state, side: LightSide, settings, li, stats):
-    """One light's shadow edges, as two independent stratified estimates that together cover
+    """One light's shadow edges (a :meth:`core.film.Film.new_image` accumulator, or None), as two independent stratified estimates that together cover
     every candidate edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points
     per edge measures the image length of each edge's shadow in view:
 
@@ -333,11 +357,10 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     the cores, pilots included, summed in order (the image does not depend on the thread count)."""
     cam, geom = state.camera, state.geom
     spp, seed = settings.shadow, settings.seed
-    out = np.zeros((cam.height, cam.width, 3))
     edges = side.candidates(geom, state.edges)
     edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
     if len(edges) == 0:
-        return out
+        return None
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     lw = np.linalg.norm(B - A, axis=1)
     m = PILOT
@@ -400,16 +423,18 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     # samples from the seeds itself: the same numbers, and no need to send them (56 bytes a
     # sample, a few hundred MB at 256 spp on the user scene)
     job = Job(_shadow_edge_points, state, (li, edges, tuple(parts), seed, bounce))
+    film = Film(cam.width, cam.height, 1)
+    acc = film.new_image(3)
     for r in map_job(job, items, settings):
         settings.check_cancel()
         if r is not None:
             used += r[0]
-            out += r[1]
+            _add(acc, r[1])
     if stats is not None:
         stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
-    return out
+    return acc
 
 
 def _shadow_edge_points(state, li, edges, parts, seed, bounce):

@@ -47,7 +47,9 @@ from typing import Callable
 WINDOW = 2
 #: scene states a worker keeps: a compute's at p0 and the fd estimator's at p0 ± h
 KEEP_STATES = 3
-#: a worker item not back after this many of the caller's own item-times is computed again
+#: a worker item not back after this many of the caller's longest item-time of the job is
+#: computed again (the longest: items differ, a batch's last one is short, and an item computed
+#: twice costs a whole item-time when the worker was nearly done)
 PATIENCE = 2.0
 #: seconds a worker may take to start (import numpy, embreex and the core) before it counts as
 #: failed for this process
@@ -203,6 +205,7 @@ class _Worker:
         self.ready = False
         self.alive = True
         self.inflight = 0                    # items sent and not yet answered (any job)
+        self.answered = 0.0                  # when its latest answer arrived (it was free then)
         self.states: OrderedDict = OrderedDict()   # scene keys sent, as the worker keeps them
         self._out: queue.Queue = queue.Queue()
         self._out.put((tuple(sys.version_info[:2]), list(sys.path), core_name, core_dir))
@@ -231,7 +234,10 @@ class _Worker:
     def _read(self, results: queue.Queue):
         try:
             while True:
-                results.put((self, pickle.load(self.proc.stdout)))
+                msg = pickle.load(self.proc.stdout)
+                if msg[0] in ("done", "error", "skipped"):
+                    self.answered = time.monotonic()
+                results.put((self, msg))
         except Exception:       # EOF: the worker ended (or a result could not be read)
             results.put((self, ("gone",)))
 
@@ -437,8 +443,10 @@ def _run(job: Job, items: list, processes: int, check):
     def mine():
         """The item this process computes next: one a worker failed, else the next one nobody
         has, else one a worker holds but has not started (it is told to skip it), else the
-        oldest one a worker is computing once it has had ``PATIENCE`` item-times (before that,
-        wait for its answer: None)."""
+        oldest one a worker is computing once it has had ``PATIENCE`` item-times since it began
+        it (before that, wait for its answer: None).  A worker begins an item when it is sent or
+        when its previous answer arrived, whichever is later: an item queued behind another is
+        not late for the time it waited."""
         if redo:
             i = min(redo)
             redo.discard(i)
@@ -459,7 +467,7 @@ def _run(job: Job, items: list, processes: int, check):
         i = held[0]
         w, sent = owner[i]
         patience = PATIENCE * (item_time[0] if item_time[0] is not None else 1.0)
-        late = time.monotonic() - sent
+        late = time.monotonic() - max(sent, w.answered)
         if w.alive and late < patience:
             collect(patience - late)
             return None
@@ -524,7 +532,7 @@ def _run(job: Job, items: list, processes: int, check):
             t0 = time.monotonic()
             r = fn(items[i])
             dt = time.monotonic() - t0
-            item_time[0] = dt if item_time[0] is None else 0.5 * (item_time[0] + dt)
+            item_time[0] = dt if item_time[0] is None else max(item_time[0], dt)
             if i not in results:
                 results[i] = r
                 _POOL.last["here"] += 1

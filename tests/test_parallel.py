@@ -194,6 +194,27 @@ def test_a_worker_that_dies_costs_nothing_but_time():
     assert workers.last_run()["workers"] > 0
 
 
+def test_an_item_queued_behind_another_is_not_late_for_its_wait():
+    """A worker holds items 0 and 1 (0.5 s each) while this process computes 2, 3, 4 (0.25 s
+    each).  When this process is done (0.75 s) the worker has been on item 1 for 0.25 s, less
+    than the two item-times (0.5 s) after which an item counts as late: this process waits for
+    it rather than computing it again (it did, when the wait was counted from the hand-over)."""
+    import worker_probe
+    from core import workers
+    from core.workers import Job, job_map
+    state = SceneState(moving_sphere())
+    pauses = (0.5, 0.5, 0.25, 0.25, 0.25)
+    for _ in range(_TRIES):          # a worker ready and holding the scene
+        list(job_map(Job(worker_probe.paced, state, ((0.2,) * 3,)), range(3), 1))
+        if workers.last_run()["workers"] > 0:
+            break
+    got = list(job_map(Job(worker_probe.paced, state, (pauses,)), range(5), 1))
+    assert [i for i, _ in got] == list(range(5))
+    here = os.getpid()
+    assert [pid != here for _, pid in got] == [True, True, False, False, False], got
+    assert workers.last_run() == {"here": 3, "workers": 2}
+
+
 def test_a_cancelled_run_leaves_nothing_behind_for_the_next():
     """A cancel stops a run on processes; the worker's results still on their way belong to the
     cancelled run and never reach the next one."""

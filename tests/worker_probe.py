@@ -21,3 +21,12 @@ def where(state, pause):
                 "root_register": hasattr(root, "register"),
                 "bpy": "bpy" in sys.modules}
     return fn
+
+
+def paced(state, pauses):
+    """``factory(state, pauses)``: item ``i`` sleeps ``pauses[i]`` s and returns ``(i, pid)``
+    (tests/test_parallel.py: who computed which item, on a schedule set by the test)."""
+    def fn(item):
+        time.sleep(pauses[item])
+        return item, os.getpid()
+    return fn
