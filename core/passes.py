@@ -252,22 +252,46 @@ def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
 
 def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> np.ndarray:
     """Sum the per-tile accumulators of ``job``'s work function in tile order and finish the
-    image.
+    image (H, W, channels − 1).
 
     Each accumulator's last channel is the filter weight (see :meth:`core.film.Film.finish`).
-    Cancelling is checked after every work item.
+    Tiles come in raster order and a tile's footprints reach no row above its own first, so once
+    a tile is added every row above the next tile's first is complete: it is finished then and
+    dropped, and only the rows between are held (a few), never a full-size accumulator of every
+    pass (at 1920×1080 the six image passes of ``TOTAL`` held 317 MB, and dividing it whole at
+    the end took 0.5 s).  The same sums and divisions as finishing a full accumulator: the same
+    image bit for bit.  Cancelling is checked after every work item.
     """
-    img = film.new_image(channels)
-    total = len(film.tiles)
-    for k, (r0, r1, acc) in enumerate(map_job(job, film.tiles, settings)):
+    out = np.empty((film.height, film.width, channels - 1))
+    st, tiles = film.stride, film.tiles
+    lo = hi = 0                              # bordered rows [lo, hi) are held
+    held = np.zeros((0, channels))
+    for k, (r0, r1, acc) in enumerate(map_job(job, tiles, settings)):
         settings.check_cancel()
-        img[r0 * film.stride:r1 * film.stride] += acc
+        if r1 > hi:
+            held = np.concatenate([held, np.zeros(((r1 - hi) * st, channels))])
+            hi = r1
+        held[(r0 - lo) * st:(r1 - lo) * st] += acc
+        done = film.tile_rows(tiles[k + 1])[0] if k + 1 < len(tiles) else hi
+        if done > lo:
+            _finish_rows(film, held[:(done - lo) * st], lo, done, out)
+            held, lo = held[(done - lo) * st:], done
         if on_tile is not None:
-            on_tile(k + 1, total)
-    out = film.finish(img)
-    if not np.all(np.isfinite(out)):
-        raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
+            on_tile(k + 1, len(tiles))
     return out
+
+
+def _finish_rows(film: Film, block: np.ndarray, b0: int, b1: int, out: np.ndarray) -> None:
+    """Rows ``[b0, b1)`` of the bordered accumulator (``block``, complete) into their image rows
+    of ``out``: the border dropped, divided by the filter weight (:meth:`core.film.Film.finish`)."""
+    lo, hi = max(b0, 2), min(b1, film.height + 2)
+    if hi <= lo:
+        return
+    rows = block.reshape(b1 - b0, film.stride, -1)[lo - b0:hi - b0, 2:-2]
+    part = out[lo - 2:hi - 2]
+    np.divide(rows[..., :-1], rows[..., -1:], out=part)
+    if not np.all(np.isfinite(part)):
+        raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
 
 
 def render_radiance(scene, settings=None, **fields) -> np.ndarray:

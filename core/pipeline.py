@@ -89,12 +89,13 @@ def cost_estimate(scene: Scene, names, settings: Settings) -> dict:
     weight = 1.0 + sum(e.cost for e in plan if e.image_passes) + sum(e.cost for e in plan if e.run)
     threads = settings.threads or 1
     in_flight = min(samples, settings.tile_samples) * min(threads, 64)
-    # what grows with the image: the film's float64 accumulators (three channels a pass and the
-    # filter weight, 2 px of margin) and the float32 result images, for every pass asked
+    # what grows with the image: the finished float64 images (three channels a pass; the film
+    # holds only a few rows of its accumulators, core.passes.accumulate) and the float32 result
+    # images, for every pass asked
     passes = 1 + sum(len(e.image_passes) + len(e.extra_passes) for e in plan)
     passes += len(MOTION_PASSES) if any(e.motion for e in plan) else 0
     W, H = int(cam.resolution_x), int(cam.resolution_y)
-    image_bytes = (W + 4) * (H + 4) * (3 * passes + 1) * 8 + W * H * 3 * 4 * passes
+    image_bytes = W * H * 3 * passes * (8 + 4)
     return {"image_samples": samples, "work_items": -(-samples // settings.tile_samples),
             "tile_samples": int(settings.tile_samples),
             "peak_bytes_estimate": int(in_flight * BYTES_PER_SAMPLE + image_bytes),

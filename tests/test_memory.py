@@ -43,8 +43,8 @@ def test_radiance_peak_does_not_grow_with_spp(threads):
 
 @pytest.mark.parametrize("size", [(48, 32), (320, 240)])
 def test_the_announced_memory_is_the_measured_one_within_a_factor_three(size):
-    """``report["cost"]["peak_bytes_estimate"]``: work items in flight + the film's accumulators
-    and images (what grows with the image), announced before the run (on threads: tracemalloc
+    """``report["cost"]["peak_bytes_estimate"]``: work items in flight + the finished
+    images (what grows with the image), announced before the run (on threads: tracemalloc
     sees this process only, and worker processes hold their work items themselves)."""
     from core.pipeline import compute
     sc = scenes.lit_grid("rotate", 0.0, width=size[0], height=size[1])
@@ -57,3 +57,26 @@ def test_the_announced_memory_is_the_measured_one_within_a_factor_three(size):
     est = res.report["cost"]["peak_bytes_estimate"]
     print(f"\n[memory] {size}: measured {peak / 2**20:.1f} MiB, announced {est / 2**20:.1f} MiB")
     assert 1 / 3 < peak / est < 3.0, (peak / 2**20, est / 2**20)
+
+
+def test_the_film_holds_a_few_rows_not_a_full_accumulator():
+    """The image passes' peak is their finished images and the work items in flight: the film
+    finishes rows as the tiles pass them (core.passes.accumulate) and never holds a full-size
+    accumulator of every pass beside the images (which doubled the peak at large images)."""
+    from core.passes import render_passes
+    from core.settings import Settings
+    from core.state import SceneState
+    sc = scenes.lit_grid("rotate", 0.0, width=400, height=300)
+    state = SceneState(sc)
+    wanted = ("radiance", "grad_interior", "flow", "velocity_world", "velocity_path", "divergence")
+    tracemalloc.start()
+    try:
+        imgs = render_passes(state, Settings(spp=1, seed=0, threads=1, tile_samples=2048), wanted)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    images = 400 * 300 * 3 * len(wanted) * 8
+    accumulator = 404 * 304 * (3 * len(wanted) + 1) * 8
+    assert all(np.isfinite(v).all() for v in imgs.values())
+    print(f"\n[memory] images {images / 2**20:.1f} MiB, peak {peak / 2**20:.1f} MiB")
+    assert peak < images + 0.5 * accumulator, (peak / 2**20, images / 2**20)
