@@ -158,8 +158,8 @@ def _splat(film: Film, s, values):
     a window of :meth:`core.film.Film.new_image`: ``(first, block)``, ``block`` (k, 3) being
     its pixels ``first … first + k − 1``, the span the footprints reach; None when no sample
     lands on the image.  A work item's samples lie along a few edges, a few rows of the image:
-    a full-size accumulator per item cost more than the item's own rays at 1024² (39 % of the
-    boundary term at 16 edge samples per px), and crossed the pipe from a worker whole."""
+    with a full-size accumulator per item (which also crossed the pipe from a worker whole) the
+    term took 0.29 s at 1024² and 16 edge samples per px, 0.17 s without."""
     inside = (s[:, 0] > -1) & (s[:, 0] < film.width + 1) & (s[:, 1] > -1) & (s[:, 1] < film.height + 1)
     if not inside.any():
         return None
@@ -339,9 +339,10 @@ BOUNCE_PILOT_MAX = 1 << 16
 
 
 def _shadow_of_light(state, side: LightSide, settings, li, stats):
-    """One light's shadow edges (a :meth:`core.film.Film.new_image` accumulator, or None), as two independent stratified estimates that together cover
-    every candidate edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points
-    per edge measures the image length of each edge's shadow in view:
+    """One light's shadow edges (a :meth:`core.film.Film.new_image` accumulator, or None), as
+    two independent stratified estimates that together cover every candidate edge once (so
+    nothing is biased).  A pilot of ``m`` evenly spaced points per edge measures the image
+    length of each edge's shadow in view:
 
     * edges whose shadow the pilot saw are sampled by a mixture of that length (90 %) and their
       world length (10 %), ``spp`` samples per pixel of shadow curve — for a light with a size,

@@ -268,11 +268,13 @@ def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> n
     held = np.zeros((0, channels))
     for k, (r0, r1, acc) in enumerate(map_job(job, tiles, settings)):
         settings.check_cancel()
-        if r1 > hi:
-            held = np.concatenate([held, np.zeros(((r1 - hi) * st, channels))])
-            hi = r1
+        # complete once this tile is in: the rows above the next tile's first (after the last
+        # tile, every row: each image row is finished exactly once, none left unwritten)
+        done = film.tile_rows(tiles[k + 1])[0] if k + 1 < len(tiles) else film.height + 4
+        if max(r1, done) > hi:
+            held = np.concatenate([held, np.zeros(((max(r1, done) - hi) * st, channels))])
+            hi = max(r1, done)
         held[(r0 - lo) * st:(r1 - lo) * st] += acc
-        done = film.tile_rows(tiles[k + 1])[0] if k + 1 < len(tiles) else hi
         if done > lo:
             _finish_rows(film, held[:(done - lo) * st], lo, done, out)
             held, lo = held[(done - lo) * st:], done
