@@ -195,15 +195,16 @@ def test_a_worker_that_dies_costs_nothing_but_time():
 
 
 def test_an_item_queued_behind_another_is_not_late_for_its_wait():
-    """A worker holds items 0 and 1 (0.5 s each) while this process computes 2, 3, 4 (0.25 s
-    each).  When this process is done (0.75 s) the worker has been on item 1 for 0.25 s, less
-    than the two item-times (0.5 s) after which an item counts as late: this process waits for
-    it rather than computing it again (it did, when the wait was counted from the hand-over)."""
+    """A worker holds items 0 and 1 (0.6 s and 0.42 s) while this process computes 2, 3, 4
+    (0.3 s each).  When this process is done (0.9 s) the worker has been on item 1 for 0.3 s,
+    less than the two item-times (0.6 s) after which an item counts as late, and it is done at
+    1.02 s: this process waits for it rather than computing it again (it did, when the wait was
+    counted from the hand-over: 0.9 s late by then)."""
     import worker_probe
     from core import workers
     from core.workers import Job, job_map
     state = SceneState(moving_sphere())
-    pauses = (0.5, 0.5, 0.25, 0.25, 0.25)
+    pauses = (0.6, 0.42, 0.3, 0.3, 0.3)
     for _ in range(_TRIES):          # a worker ready and holding the scene
         list(job_map(Job(worker_probe.paced, state, ((0.2,) * 3,)), range(3), 1))
         if workers.last_run()["workers"] > 0:
