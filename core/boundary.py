@@ -178,11 +178,6 @@ def _add(acc, part) -> None:
         acc[first:first + len(block)] += block
 
 
-def _image(film: Film, acc) -> np.ndarray:
-    """(H, W, 3) of a :meth:`core.film.Film.new_image` accumulator, its border dropped."""
-    return acc.reshape(film.height + 4, film.width + 4, 3)[2:-2, 2:-2].copy()
-
-
 # ------------------------------------------------------------------ primary silhouettes
 def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
@@ -246,7 +241,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         settings.check_cancel()
         _add(acc, part)
     state.timer.add("boundary_primary", t_start)
-    return _image(film, acc)
+    return film.inner(acc).copy()
 
 
 def _edge_points(state, e_of, frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges):
@@ -326,7 +321,7 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
         if part is not None:
             acc += part
     state.timer.add("boundary_shadow", t_start)
-    return _image(film, acc)
+    return film.inner(acc).copy()
 
 
 #: pilot points per edge (evenly spaced: no random numbers for delta lights)

@@ -237,5 +237,21 @@ class Film:
         radiance exact and changes nothing else: ``W_j`` depends on the samples only, not on
         ``p``, so it scales every estimator of a pixel alike (as pbrt's film does).
         """
-        img = acc.reshape(self.height + 4, self.width + 4, -1)[2:-2, 2:-2]
+        img = self.inner(acc)
         return img[..., :-1] / img[..., -1:]
+
+    def finish_rows(self, block: np.ndarray, b0: int, b1: int, out: np.ndarray) -> None:
+        """:meth:`finish` of rows ``[b0, b1)`` of an accumulator (``block``, complete) into their
+        image rows of ``out`` (H, W, C−1), the border dropped; non-finite values raise."""
+        lo, hi = max(b0, 2), min(b1, self.height + 2)
+        if hi <= lo:
+            return
+        rows = block.reshape(b1 - b0, self.stride, -1)[lo - b0:hi - b0, 2:-2]
+        part = out[lo - 2:hi - 2]
+        np.divide(rows[..., :-1], rows[..., -1:], out=part)
+        if not np.all(np.isfinite(part)):
+            raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
+
+    def inner(self, acc: np.ndarray) -> np.ndarray:
+        """(H, W, C) view of a :meth:`new_image` accumulator without its 2 px border."""
+        return acc.reshape(self.height + 4, self.width + 4, -1)[2:-2, 2:-2]

@@ -276,24 +276,11 @@ def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> n
             hi = max(r1, done)
         held[(r0 - lo) * st:(r1 - lo) * st] += acc
         if done > lo:
-            _finish_rows(film, held[:(done - lo) * st], lo, done, out)
+            film.finish_rows(held[:(done - lo) * st], lo, done, out)
             held, lo = held[(done - lo) * st:], done
         if on_tile is not None:
             on_tile(k + 1, len(tiles))
     return out
-
-
-def _finish_rows(film: Film, block: np.ndarray, b0: int, b1: int, out: np.ndarray) -> None:
-    """Rows ``[b0, b1)`` of the bordered accumulator (``block``, complete) into their image rows
-    of ``out``: the border dropped, divided by the filter weight (:meth:`core.film.Film.finish`)."""
-    lo, hi = max(b0, 2), min(b1, film.height + 2)
-    if hi <= lo:
-        return
-    rows = block.reshape(b1 - b0, film.stride, -1)[lo - b0:hi - b0, 2:-2]
-    part = out[lo - 2:hi - 2]
-    np.divide(rows[..., :-1], rows[..., -1:], out=part)
-    if not np.all(np.isfinite(part)):
-        raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
 
 
 def render_radiance(scene, settings=None, **fields) -> np.ndarray:
