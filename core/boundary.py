@@ -456,8 +456,7 @@ def _shadow_edge_points(state, li, edges, parts, seed, bounce):
         q, span = item
         k, frac, u, ub, weight = draws[q]
         sl = slice(*span)
-        res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
-                              None if ub is None else ub[sl])
+        res = _shadow_rows(state, side, edges, sl, k, frac, u, ub)
         if res is None:
             return None
         return len(res["s"]), _splat(film, res["s"], res["value"] * weight[sl][res["used"]][:, None])
@@ -482,12 +481,17 @@ def _shadow_sample_rows(state, li, edges, k, frac, u, ub):
 
     def rows(span):
         sl = slice(*span)
-        res = _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
-                              None if ub is None else ub[sl])
+        res = _shadow_rows(state, side, edges, sl, k, frac, u, ub)
         if res is not None:
             res["used"] = res["used"] + span[0]
         return res
     return rows
+
+
+def _shadow_rows(state, side: LightSide, edges, sl, k, frac, u, ub):
+    """:func:`_shadow_samples` of the rows ``sl`` of a batch (``u``, ``ub`` may be None)."""
+    return _shadow_samples(state, side, edges, k[sl], frac[sl], None if u is None else u[sl],
+                           None if ub is None else ub[sl])
 
 
 def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):

@@ -17,6 +17,11 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def cores(threads=None) -> int:
+    """The cores a run on ``threads`` uses (None: all of them; at least one)."""
+    return default_threads() if threads is None else max(1, int(threads))
+
+
 #: a batch of fewer than this many full work items is cut into this many equal ones (else 2)
 #: when each keeps MIN_ITEM samples: 22 756 primary samples were 16 384 + 6 372, one thread
 #: busy for 72 % of the run; larger batches keep full items (more, smaller ones cost more
@@ -47,8 +52,7 @@ def spans(n: int, item: int) -> list:
 def worker_processes(threads=None, parallel: str = "PROCESSES") -> int:
     """Worker processes a run on ``threads`` cores (None: all) uses: ``threads − 1`` under
     ``parallel = "PROCESSES"`` where workers can start, else none."""
-    threads = default_threads() if threads is None else max(1, int(threads))
-    return threads - 1 if parallel == "PROCESSES" and workers.can_start() else 0
+    return cores(threads) - 1 if parallel == "PROCESSES" and workers.can_start() else 0
 
 
 def prestart(threads=None, parallel: str = "PROCESSES") -> None:
@@ -62,7 +66,6 @@ def map_job(job, items, settings):
     ``settings.threads`` cores as ``settings.parallel`` says: this process and worker processes
     (``"PROCESSES"``, where a worker can start) or threads.  A cancel is checked before every
     item this process starts (the caller checks it after every result)."""
-    threads = default_threads() if settings.threads is None else max(1, int(settings.threads))
     items = list(items)
     processes = worker_processes(settings.threads, settings.parallel)
     if len(items) > 1 and processes:
@@ -72,7 +75,7 @@ def map_job(job, items, settings):
     def work(item):
         settings.check_cancel()          # in the threads too: a cancel skips the items not started
         return fn(item)
-    return ordered_map(work, items, threads)
+    return ordered_map(work, items, settings.threads)
 
 
 def ordered_map(fn, items, threads=None, window=None):
@@ -84,7 +87,7 @@ def ordered_map(fn, items, threads=None, window=None):
     of a run is that of a few work items, not of all of them (a work item's result stays alive
     as long as its future does).
     """
-    threads = default_threads() if threads is None else max(1, int(threads))
+    threads = cores(threads)
     items = list(items)
     if threads == 1 or len(items) <= 1:
         for it in items:
