@@ -183,15 +183,22 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
     pixel of silhouette length, traced in work items of at most ``settings.tile_samples`` on the
     cores (:func:`core.parallel.spans`, :func:`core.parallel.map_job`)."""
+    film = Film(state.camera.width, state.camera.height, 1)
+    acc = film.new_image(3)
+    add_primary(state, settings, acc, stats)
+    return film.inner(acc).copy()
+
+
+def add_primary(state, settings, acc, stats=None) -> None:
+    """:func:`primary_boundary` added into ``acc``, a :meth:`core.film.Film.new_image`
+    accumulator (the estimator sums its terms in one: no full-size image per term)."""
     spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     t_start = time.perf_counter()
     cam, geom = state.camera, state.geom
-    film = Film(cam.width, cam.height, 1)
-    out = np.zeros((cam.height, cam.width, 3))
     edges = silhouettes(geom, state.edges, point=cam.C)
     edges = edges.take(geom.visible_camera[edges.f0])       # meshes camera rays skip have none
     if len(edges) == 0:
-        return out
+        return
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
     # near plane per edge, relative to its own depth: what is clipped lies within NEAR_REL of
@@ -213,7 +220,7 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     length = np.linalg.norm(sB - sA, axis=1) * np.where(ok, t1 - t0, 0.0)
     ok &= length > 0
     if not ok.any():
-        return out
+        return
     sel = np.flatnonzero(ok)
     lengths = length[sel]
     total = float(lengths.sum())
@@ -231,17 +238,15 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
         stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
                      silhouette_length_px=total)
     if not len(s):
-        return out
+        return
     scale = total / n
 
     # work items of at most tile_samples edge samples on the cores, summed in order
     job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
-    acc = film.new_image(3)
     for part in map_job(job, spans(len(s), settings.tile_samples), settings):
         settings.check_cancel()
         _add(acc, part)
     state.timer.add("boundary_primary", t_start)
-    return film.inner(acc).copy()
 
 
 def _edge_points(state, e_of, frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges):
@@ -313,15 +318,19 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
     shadows (point, spot and sun lights of any size, area lights, emitting triangles;
     :mod:`core.penumbra`) on camera-seen receivers, ``settings.shadow`` samples per pixel of
     shadow-edge length (per px² of penumbra for lights with a size)."""
-    t_start = time.perf_counter()
     film = Film(state.camera.width, state.camera.height, 1)
     acc = film.new_image(3)
-    for li, side in enumerate(light_sides(state.lights)):
-        part = _shadow_of_light(state, side, settings, li, stats)
-        if part is not None:
-            acc += part
-    state.timer.add("boundary_shadow", t_start)
+    add_shadow(state, settings, acc, stats)
     return film.inner(acc).copy()
+
+
+def add_shadow(state, settings, acc, stats=None) -> None:
+    """:func:`shadow_boundary` added into ``acc``, a :meth:`core.film.Film.new_image`
+    accumulator."""
+    t_start = time.perf_counter()
+    for li, side in enumerate(light_sides(state.lights)):
+        _add_shadow_of_light(state, side, settings, li, acc, stats)
+    state.timer.add("boundary_shadow", t_start)
 
 
 #: pilot points per edge (evenly spaced: no random numbers for delta lights)
@@ -333,9 +342,9 @@ BOUNCE_SHADOW_SPP = 16
 BOUNCE_PILOT_MAX = 1 << 16
 
 
-def _shadow_of_light(state, side: LightSide, settings, li, stats):
-    """One light's shadow edges (a :meth:`core.film.Film.new_image` accumulator, or None), as
-    two independent stratified estimates that together cover every candidate edge once (so
+def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> None:
+    """One light's shadow edges, added into ``acc`` (a :meth:`core.film.Film.new_image`
+    accumulator), as two independent stratified estimates that together cover every candidate edge once (so
     nothing is biased).  A pilot of ``m`` evenly spaced points per edge measures the image
     length of each edge's shadow in view:
 
@@ -356,7 +365,7 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     edges = side.candidates(geom, state.edges)
     edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
     if len(edges) == 0:
-        return None
+        return
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
     lw = np.linalg.norm(B - A, axis=1)
     m = PILOT
@@ -419,8 +428,6 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
     # samples from the seeds itself: the same numbers, and no need to send them (56 bytes a
     # sample, a few hundred MB at 256 spp on the user scene)
     job = Job(_shadow_edge_points, state, (li, edges, tuple(parts), seed, bounce))
-    film = Film(cam.width, cam.height, 1)
-    acc = film.new_image(3)
     for r in map_job(job, items, settings):
         settings.check_cancel()
         if r is not None:
@@ -430,7 +437,6 @@ def _shadow_of_light(state, side: LightSide, settings, li, stats):
         stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
-    return acc
 
 
 def _shadow_edge_points(state, li, edges, parts, seed, bounce):
@@ -438,7 +444,7 @@ def _shadow_edge_points(state, li, edges, parts, seed, bounce):
     ``parts`` ``(edges sampled, their pdf, samples, stream)``: edge ``k[i]`` at ``frac[i]``
     (stratified on the pdf), light point from ``u[i]``, bounce from ``ub[i]`` (``bounce``),
     weight ``1 / (N pdf)`` per unit edge length; item ``(estimate, span)`` → (samples used,
-    their splat) or None (:func:`_shadow_of_light`; the light is the ``li``-th of
+    their splat) or None (:func:`_add_shadow_of_light`; the light is the ``li``-th of
     :func:`core.penumbra.light_sides`)."""
     side = light_sides(state.lights)[li]
     cam, geom = state.camera, state.geom
@@ -663,12 +669,13 @@ def boundary_term(job) -> np.ndarray:
     visibility (its pass, made by the image driver), each only when something can move relative
     to something (DESIGN §8); says in the report what it does not cover."""
     state, settings, moves = job.state, job.settings, job.moves
-    H, W = state.camera.height, state.camera.width
-    img = np.zeros((H, W, 3))
+    film = Film(state.camera.width, state.camera.height, 1)
+    acc = film.new_image(3)                 # every term summed in it, its border dropped at the end
+    img = film.inner(acc)
     stats = {}
     geometry_moves = bool(moves["meshes"]) or moves["camera"]
     if geometry_moves:
-        img += primary_boundary(state, settings, stats)
+        add_primary(state, settings, acc, stats)
     else:
         job.left_out.append("primary silhouettes: no mesh and no camera moves")
     sides = light_sides(state.lights)
@@ -677,7 +684,7 @@ def boundary_term(job) -> np.ndarray:
     elif not (moves["meshes"] or any(side.moves for side in sides)):
         job.left_out.append("shadow edges: no mesh and no light moves")
     else:
-        img += shadow_boundary(state, settings, stats)
+        add_shadow(state, settings, acc, stats)
     bounce = job.passes.get("grad_boundary_bounce")
     if bounce is not None:
         img += bounce

@@ -240,17 +240,26 @@ class Film:
         img = self.inner(acc)
         return img[..., :-1] / img[..., -1:]
 
-    def finish_rows(self, block: np.ndarray, b0: int, b1: int, out: np.ndarray) -> None:
+    def finish_rows(self, block: np.ndarray, b0: int, b1: int, images) -> None:
         """:meth:`finish` of rows ``[b0, b1)`` of an accumulator (``block``, complete) into their
-        image rows of ``out`` (H, W, C−1), the border dropped; non-finite values raise."""
+        image rows of ``images``, (H, W, c) arrays whose channels, in order, are the
+        accumulator's C−1 (one image per pass, of its own dtype: a float32 one holds the
+        float64 quotient rounded, the same values as rounding the float64 image), the border
+        dropped; non-finite values raise."""
         lo, hi = max(b0, 2), min(b1, self.height + 2)
         if hi <= lo:
             return
         rows = block.reshape(b1 - b0, self.stride, -1)[lo - b0:hi - b0, 2:-2]
-        part = out[lo - 2:hi - 2]
-        np.divide(rows[..., :-1], rows[..., -1:], out=part)
-        if not np.all(np.isfinite(part)):
-            raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
+        c = 0
+        for img in images:
+            part, num = img[lo - 2:hi - 2], rows[..., c:c + img.shape[-1]]
+            c += img.shape[-1]
+            if img.dtype == rows.dtype:
+                np.divide(num, rows[..., -1:], out=part)
+            else:                                  # divided in float64, then rounded
+                part[...] = num / rows[..., -1:]
+            if not np.all(np.isfinite(part)):
+                raise FloatingPointError("non-finite values in the image (a bug: please report the scene)")
 
     def inner(self, acc: np.ndarray) -> np.ndarray:
         """(H, W, C) view of a :meth:`new_image` accumulator without its 2 px border."""

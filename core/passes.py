@@ -172,11 +172,12 @@ def motion_terms(w: TileWork, names) -> dict:
     return out
 
 
-def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) -> dict:
+def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None, narrow=()) -> dict:
     """Images (H, W, 3), top row first, of the ``wanted`` passes of ``state`` (``radiance``
     always included); ``on_tile(done, total)`` after each work item.  ``rows``: only these rows
     of the extended sample grid, on a film of ``len(rows) − 2`` rows (:class:`core.film.Film`;
-    the sample-count pilot)."""
+    the sample-count pilot).  The passes named in ``narrow`` come as float32 (a run's results:
+    the float64 images rounded, row by row, never all of them in float64), the others float64."""
     settings = settings_of(settings)
     known = ALL_PASSES + bounce_passes(settings.max_bounces)
     unknown = set(wanted) - set(known)
@@ -185,8 +186,8 @@ def render_passes(state: SceneState, settings, wanted, on_tile=None, rows=None) 
     wanted = tuple(p for p in known if p in set(wanted) | {"radiance"})
     film = Film(state.camera.width, state.camera.height, settings.spp, settings.seed, settings.tile_samples, rows)
     job = Job(tile_function, state, (settings.for_worker(), wanted, rows))
-    img = accumulate(film, job, 3 * len(wanted) + 1, settings, on_tile)
-    return {name: img[..., 3 * k:3 * k + 3] for k, name in enumerate(wanted)}
+    dtypes = [np.float32 if name in narrow else np.float64 for name in wanted]
+    return dict(zip(wanted, accumulate(film, job, [3] * len(wanted), settings, on_tile, dtypes)))
 
 
 def tile_function(state: SceneState, settings, wanted: tuple, rows=None):
@@ -250,9 +251,11 @@ def splat_terms(film: Film, tile, s: np.ndarray, terms: list):
     return r0, r1, film.splat_terms(film.on_film(tile, s), terms, r0 * film.stride, (r1 - r0) * film.stride)
 
 
-def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> np.ndarray:
-    """Sum the per-tile accumulators of ``job``'s work function in tile order and finish the
-    image (H, W, channels − 1).
+def accumulate(film: Film, job: Job, channels: list, settings, on_tile=None, dtypes=None) -> list:
+    """Sum the per-tile accumulators of ``job``'s work function in tile order and finish its
+    images, one (H, W, c) array of ``dtypes`` (default float64) for each ``c`` of ``channels``
+    (a pass each: the caller can convert and drop them one at a time,
+    :func:`core.pipeline.compute`).
 
     Each accumulator's last channel is the filter weight (see :meth:`core.film.Film.finish`).
     Tiles come in raster order and a tile's footprints reach no row above its own first, so once
@@ -262,8 +265,10 @@ def accumulate(film: Film, job: Job, channels: int, settings, on_tile=None) -> n
     the end took 0.5 s).  The same sums and divisions as finishing a full accumulator: the same
     image bit for bit.  Cancelling is checked after every work item.
     """
-    out = np.empty((film.height, film.width, channels - 1))
+    out = [np.empty((film.height, film.width, c), dtype or np.float64)
+           for c, dtype in zip(channels, dtypes or [None] * len(channels))]
     st, tiles = film.stride, film.tiles
+    channels = sum(channels) + 1             # and the filter weight
     lo = hi = 0                              # bordered rows [lo, hi) are held
     held = np.zeros((0, channels))
     for k, (r0, r1, acc) in enumerate(map_job(job, tiles, settings)):

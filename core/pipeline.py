@@ -89,17 +89,37 @@ def cost_estimate(scene: Scene, names, settings: Settings) -> dict:
     weight = 1.0 + sum(e.cost for e in plan if e.image_passes) + sum(e.cost for e in plan if e.run)
     threads = settings.threads or 1
     in_flight = min(samples, settings.tile_samples) * min(threads, 64)
-    # what grows with the image: the finished float64 images (three channels a pass; the film
-    # holds only a few rows of its accumulators, core.passes.accumulate) and the float32 result
-    # images, for every pass asked
-    passes = 1 + sum(len(e.image_passes) + len(e.extra_passes) for e in plan)
-    passes += len(MOTION_PASSES) if any(e.motion for e in plan) else 0
+    # what grows with the image, three channels a pass (the film holds only a few rows of its
+    # accumulators, core.passes.accumulate): the float32 results, and float64 images of the
+    # passes an estimator's run reads or makes (compute converts the others once they are made)
+    image = {"radiance"} | {p for e in plan for p in e.image_passes}
+    image |= set(MOTION_PASSES) if any(e.motion for e in plan) else set()
+    wide = _read_by_runs(plan) | {e.pass_name for e in plan if e.run}
     W, H = int(cam.resolution_x), int(cam.resolution_y)
-    image_bytes = W * H * 3 * passes * (8 + 4)
+    image_bytes = W * H * 3 * (4 * len(image | wide) + 8 * len(wide))
     return {"image_samples": samples, "work_items": -(-samples // settings.tile_samples),
             "tile_samples": int(settings.tile_samples),
             "peak_bytes_estimate": int(in_flight * BYTES_PER_SAMPLE + image_bytes),
             "estimated_seconds": samples * SECONDS_PER_SAMPLE * weight * (1 + settings.max_bounces) / threads}
+
+
+def _read_by_runs(plan) -> set:
+    """The passes the ``run`` of an estimator of ``plan`` reads: its own image passes and the
+    passes of the estimators it combines."""
+    return ({p for e in plan if e.run for p in e.image_passes}
+            | {est.get(u).pass_name for e in plan if e.run for u in e.uses})
+
+
+def _to_float32(passes: dict, names, keep, results: dict) -> None:
+    """Move ``names`` out of ``passes`` (float64), into ``results`` as float32 where ``keep``
+    has them, one at a time: each float64 image is dropped once converted, so the float64 and
+    float32 images of every pass are never all held at once (at 1920×1080 the numpy peak of
+    ``INTERIOR`` + ``TOTAL`` went 608 → 299 MiB, with the passes no run reads rendered as float32
+    and the boundary terms summed in one image, :func:`core.boundary.boundary_term`)."""
+    for k in names:
+        img = passes.pop(k)
+        if k in keep:
+            results[k] = img.astype(np.float32, copy=False)
 
 
 def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",), **fields) -> Result:
@@ -175,20 +195,32 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     on_tile = stage("image", f"{', '.join(['radiance'] + sorted(set(image)))} "
                              f"({cost['image_samples']:,} samples, about {cost['estimated_seconds']:.3g} s)")
     image_settings = settings.with_(spp=settings.image)
+    keep = ["radiance"] + [p for p in image if p in MOTION_PASSES or p.startswith("velocity_path_b")]
+    for e in plan:
+        if e.name in names:
+            keep += [e.pass_name, *e.extra_passes]
+    keep = list(dict.fromkeys(keep))
+    # the passes an estimator's run reads stay float64 until the end; the other results are
+    # rendered as float32 (or converted before the boundary and fd terms run)
+    read = _read_by_runs(plan)
+    narrow = [p for p in keep if p not in read]
     if image and not moves_anything:
         left_out.append("dual (derivative) work: the parameter moves nothing, every gradient is exactly 0")
         H, W = state.camera.height, state.camera.width
-        images = render_passes(state, image_settings, ("radiance",), on_tile)
+        images = render_passes(state, image_settings, ("radiance",), on_tile, narrow=narrow)
         images.update({k: np.zeros((H, W, 3)) for k in image})
     else:
         if image and not moves["meshes"] and not moves["camera"]:
             left_out.append("geometric terms: no mesh and no camera moves, so ṡ, J̇ and d log|dπ/dA|"
                             " are exactly 0 and the gradient is the shading term alone")
-        images = render_passes(state, image_settings, image, on_tile)
+        images = render_passes(state, image_settings, image, on_tile, narrow=narrow)
     wall[step] = time.perf_counter() - t0 - wall.get("pilot", 0.0)
     made_by = {p: [step] for p in images}
 
-    job = est.Job(scene, state, settings, moves, dict(images), left_out, warnings)
+    job = est.Job(scene, state, settings, moves, images, left_out, warnings)
+    del images                      # the job's passes hold them: each is dropped once converted
+    results = {}
+    _to_float32(job.passes, [k for k in job.passes if k not in read], keep, results)
     for e in plan:
         if e.run is None:
             continue
@@ -206,13 +238,9 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
                         " grad_warp (its area form covers primary silhouettes and the hard shadows of point, spot"
                         " and sun lights); within its band of a silhouette they bias it (fd shows the gap)")
 
-    keep = ["radiance"] + [p for p in images if p in MOTION_PASSES or p.startswith("velocity_path_b")]
-    for e in plan:
-        if e.name in names:
-            keep += [e.pass_name, *e.extra_passes]
+    _to_float32(job.passes, list(job.passes), keep, results)
     res = Result()
-    for k in dict.fromkeys(keep):
-        res.passes[k] = job.passes[k].astype(np.float32)
+    res.passes = {k: results[k] for k in keep}
     by_step = {}
     for p, steps in made_by.items():
         for s in steps:

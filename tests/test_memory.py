@@ -80,3 +80,42 @@ def test_the_film_holds_a_few_rows_not_a_full_accumulator():
     assert all(np.isfinite(v).all() for v in imgs.values())
     print(f"\n[memory] images {images / 2**20:.1f} MiB, peak {peak / 2**20:.1f} MiB")
     assert peak < images + 0.5 * accumulator, (peak / 2**20, images / 2**20)
+
+
+def test_a_run_holds_its_results_in_float32_not_float64_beside_them():
+    """``compute`` renders the passes no estimator's run reads straight into their float32
+    results, and converts the others one pass at a time (core.pipeline.compute): the peak is
+    the float32 images and the work items, not a float64 image of every pass (2× the results)
+    beside every float32 copy (28.3 MiB here before, 19.6 MiB converting one pass at a time,
+    11.4 MiB now)."""
+    from core.pipeline import compute
+    sc = scenes.lit_grid("rotate", 0.0, width=400, height=300)
+    tracemalloc.start()
+    try:
+        res = compute(sc, estimators=("INTERIOR",), spp=1, threads=1, tile_samples=2048)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    float32 = sum(a.nbytes for a in res.passes.values())
+    assert len(res.passes) >= 6 and all(a.dtype == np.float32 for a in res.passes.values())
+    print(f"\n[memory] float64 images {2 * float32 / 2**20:.1f} MiB, float32 {float32 / 2**20:.1f} MiB,"
+          f" peak {peak / 2**20:.1f} MiB")
+    assert peak < 1.6 * float32, (peak / 2**20, float32 / 2**20)
+
+
+def test_a_float32_pass_is_the_float64_image_rounded():
+    """``render_passes(narrow=…)`` finishes those passes row by row into float32: the float64
+    quotient rounded, the very values of converting the float64 image, the other passes as
+    before."""
+    from core.passes import render_passes
+    from core.settings import Settings
+    from core.state import SceneState
+    state = SceneState(scenes.lit_grid("rotate", 0.0, width=64, height=40))
+    settings = Settings(spp=4, seed=1, threads=1, tile_samples=1024)
+    wanted = ("radiance", "grad_interior", "flow")
+    wide = render_passes(state, settings, wanted)
+    some = render_passes(state, settings, wanted, narrow=("radiance", "flow"))
+    assert some["radiance"].dtype == some["flow"].dtype == np.float32 and some["grad_interior"].dtype == np.float64
+    for k in wanted:
+        assert np.array_equal(some[k], wide[k].astype(some[k].dtype)), k
+    assert np.abs(wide["grad_interior"]).max() > 0 and np.abs(wide["flow"]).max() > 0
