@@ -344,9 +344,9 @@ BOUNCE_PILOT_MAX = 1 << 16
 
 def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> None:
     """One light's shadow edges, added into ``acc`` (a :meth:`core.film.Film.new_image`
-    accumulator), as two independent stratified estimates that together cover every candidate edge once (so
-    nothing is biased).  A pilot of ``m`` evenly spaced points per edge measures the image
-    length of each edge's shadow in view:
+    accumulator), as two independent stratified estimates that together cover every candidate
+    edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points per edge measures
+    the image length of each edge's shadow in view:
 
     * edges whose shadow the pilot saw are sampled by a mixture of that length (90 %) and their
       world length (10 %), ``spp`` samples per pixel of shadow curve — for a light with a size,

@@ -10,7 +10,7 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from itertools import islice
 
-from . import workers
+from . import heap, workers
 
 
 def default_threads() -> int:
@@ -65,8 +65,10 @@ def map_job(job, items, settings):
     """:class:`core.workers.Job`'s function over ``items``, results yielded in input order, on
     ``settings.threads`` cores as ``settings.parallel`` says: this process and worker processes
     (``"PROCESSES"``, where a worker can start) or threads.  A cancel is checked before every
-    item this process starts (the caller checks it after every result)."""
+    item this process starts (the caller checks it after every result).  The C heap keeps the
+    items' freed memory for the next ones (:func:`core.heap.keep_freed_memory`)."""
     items = list(items)
+    heap.keep_freed_memory()
     processes = worker_processes(settings.threads, settings.parallel)
     if len(items) > 1 and processes:
         return workers.job_map(job, items, processes, settings.check_cancel)

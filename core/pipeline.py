@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as est
-from . import samples, secondary, workers
+from . import heap, samples, secondary, workers
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, what_moves
@@ -111,8 +111,8 @@ def _read_by_runs(plan) -> set:
 
 
 def _to_float32(passes: dict, names, keep, results: dict) -> None:
-    """Move ``names`` out of ``passes`` (float64), into ``results`` as float32 where ``keep``
-    has them, one at a time: each float64 image is dropped once converted, so the float64 and
+    """Move ``names`` out of ``passes`` (float64, or float32 as rendered), into ``results`` as
+    float32 where ``keep`` has them, one at a time: each float64 image is dropped once converted, so the float64 and
     float32 images of every pass are never all held at once (at 1920×1080 the numpy peak of
     ``INTERIOR`` + ``TOTAL`` went 608 → 299 MiB, with the passes no run reads rendered as float32
     and the boundary terms summed in one image, :func:`core.boundary.boundary_term`)."""
@@ -270,4 +270,5 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
         **job.sections,
         "exporter": scene.info,
     }
+    heap.release()                  # the memory kept for the work items goes back to the system
     return res

@@ -106,7 +106,9 @@ def serve(inp, out) -> None:
     A thread reads the input as it comes, so that the caller's ``skip`` (an item it computed
     itself meanwhile) and ``drop`` (a job that is over) reach the loop before the items they
     name are started: those are answered ``skipped`` without being computed."""
+    from .heap import keep_freed_memory
     from .state import SceneState
+    keep_freed_memory()
     states: OrderedDict = OrderedDict()
     job_id, fn, timer = None, None, None
     inbox: queue.Queue = queue.Queue()

@@ -119,3 +119,27 @@ def test_a_float32_pass_is_the_float64_image_rounded():
     for k in wanted:
         assert np.array_equal(some[k], wide[k].astype(some[k].dtype)), k
     assert np.abs(wide["grad_interior"]).max() > 0 and np.abs(wide["flow"]).max() > 0
+
+
+def test_work_items_reuse_the_heap_instead_of_faulting_its_pages_in_again():
+    """The C heap keeps the memory a work item frees for the next one (core.heap, glibc): a
+    render of several work items faults in a few pages, not every temporary's pages anew (73 000
+    faults and a tenth of the interior pass's time in the kernel before, bench scene 256²)."""
+    from core import heap
+    from core.passes import render_passes
+    from core.settings import Settings
+    from core.state import SceneState
+    if not heap.applies():
+        pytest.skip("glibc only: elsewhere the C library keeps its own policy")
+    import resource                                   # POSIX only
+    state = SceneState(scenes.lit_grid("rotate", 0.0, width=96, height=64))
+    settings = Settings(spp=8, seed=0, threads=1, tile_samples=8192)
+    wanted = ("radiance", "grad_interior", "flow")
+    render_passes(state, settings, wanted)              # the heap grown once
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    render_passes(state, settings, wanted)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+    assert heap.keep_freed_memory()
+    items = -(-98 * 66 * 8 // 8192)
+    print(f"\n[memory] {faults} page faults in a render of {items} work items")
+    assert faults < 200 * items, faults
