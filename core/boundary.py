@@ -183,9 +183,15 @@ def primary_boundary(state, settings, stats=None) -> np.ndarray:
     """``B_j`` (H, W, 3) of the moving primary silhouettes, ``settings.primary`` samples per
     pixel of silhouette length, traced in work items of at most ``settings.tile_samples`` on the
     cores (:func:`core.parallel.spans`, :func:`core.parallel.map_job`)."""
+    return _alone(add_primary, state, settings, stats)
+
+
+def _alone(add, state, settings, stats) -> np.ndarray:
+    """The (H, W, 3) image of one boundary term ``add(state, settings, acc, stats)`` (its own
+    accumulator, the border dropped)."""
     film = Film(state.camera.width, state.camera.height, 1)
     acc = film.new_image(3)
-    add_primary(state, settings, acc, stats)
+    add(state, settings, acc, stats)
     return film.inner(acc).copy()
 
 
@@ -318,10 +324,7 @@ def shadow_boundary(state, settings, stats=None) -> np.ndarray:
     shadows (point, spot and sun lights of any size, area lights, emitting triangles;
     :mod:`core.penumbra`) on camera-seen receivers, ``settings.shadow`` samples per pixel of
     shadow-edge length (per px² of penumbra for lights with a size)."""
-    film = Film(state.camera.width, state.camera.height, 1)
-    acc = film.new_image(3)
-    add_shadow(state, settings, acc, stats)
-    return film.inner(acc).copy()
+    return _alone(add_shadow, state, settings, stats)
 
 
 def add_shadow(state, settings, acc, stats=None) -> None:
