@@ -8,7 +8,7 @@ item leaves: the next item then faults every page in again, zeroed by the kernel
 the interior pass (bench scene, 256², 16 spp, 1 thread): 73 000 page faults a render, a tenth
 of its time in the kernel.  With the heap's thresholds fixed at what glibc's own adaptation
 reaches at most (blocks up to 32 MiB from the heap, 64 MiB kept free at its top) a render
-faults a few dozen pages, and it ran in 0.88× the wall time (``farm-bench``, 6 pairs).
+faults a few dozen pages, and it ran in 0.88× the wall time (whole processes timed in 6 alternated pairs).
 
 Linux with glibc only (elsewhere nothing is done: other C libraries keep their own policy).
 It is process-wide: in Blender, for Blender too — glibc's adaptation would reach the same
