@@ -4,11 +4,12 @@ A work item allocates and frees its numpy temporaries by the hundred, 0.1–3 MB
 samples × a few tangents × 3 × 8 bytes).  glibc's ``malloc`` gives blocks of that size their
 own ``mmap`` until a freed one raises its threshold, and gives the heap's top back to the
 system whenever more than twice that threshold lies free there, which the end of every work
-item leaves: the next item then faults every page in again, zeroed by the kernel.  Measured on
-the interior pass (bench scene, 256², 16 spp, 1 thread): 73 000 page faults a render, a tenth
-of its time in the kernel.  With the heap's thresholds fixed at what glibc's own adaptation
+item leaves: the next item then faults every page in again, zeroed by the kernel.  How often
+depends on the process's history (the largest block it happened to free).  Measured on the
+interior pass (bench scene, 256², 16 spp, 1 thread): 68 000 page faults a render, a tenth of
+its time in the kernel.  With the heap's thresholds fixed at what glibc's own adaptation
 reaches at most (blocks up to 32 MiB from the heap, 64 MiB kept free at its top) a render
-faults a few dozen pages, and it ran in 0.88× the wall time (whole processes timed in 6 alternated pairs).
+faults a few dozen pages, in 0.88× the wall time (whole processes, 6 alternated pairs).
 
 Linux with glibc only (elsewhere nothing is done: other C libraries keep their own policy).
 It is process-wide: in Blender, for Blender too — glibc's adaptation would reach the same
