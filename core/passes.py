@@ -265,8 +265,8 @@ def accumulate(film: Film, job: Job, channels: list, settings, on_tile=None, dty
     the end took 0.5 s).  The same sums and divisions as finishing a full accumulator: the same
     image bit for bit.  Cancelling is checked after every work item.
     """
-    out = [np.empty((film.height, film.width, c), dtype or np.float64)
-           for c, dtype in zip(channels, dtypes or [None] * len(channels))]
+    dtypes = dtypes or [np.float64] * len(channels)
+    out = [np.empty((film.height, film.width, c), dtype) for c, dtype in zip(channels, dtypes)]
     st, tiles = film.stride, film.tiles
     channels = sum(channels) + 1             # and the filter weight
     lo = hi = 0                              # bordered rows [lo, hi) are held

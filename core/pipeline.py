@@ -112,10 +112,11 @@ def _read_by_runs(plan) -> set:
 
 def _to_float32(passes: dict, names, keep, results: dict) -> None:
     """Move ``names`` out of ``passes`` (float64, or float32 as rendered), into ``results`` as
-    float32 where ``keep`` has them, one at a time: each float64 image is dropped once converted, so the float64 and
-    float32 images of every pass are never all held at once (at 1920×1080 the numpy peak of
-    ``INTERIOR`` + ``TOTAL`` went 608 → 299 MiB, with the passes no run reads rendered as float32
-    and the boundary terms summed in one image, :func:`core.boundary.boundary_term`)."""
+    float32 where ``keep`` has them, one at a time: each float64 image is dropped once
+    converted, so the float64 and float32 images of every pass are never all held at once (at
+    1920×1080 the numpy peak of ``INTERIOR`` + ``TOTAL`` went 608 → 285–299 MiB, with the
+    passes no run reads rendered as float32 and the boundary terms summed in one image,
+    :func:`core.boundary.boundary_term`)."""
     for k in names:
         img = passes.pop(k)
         if k in keep:
