@@ -336,8 +336,16 @@ def add_shadow(state, settings, acc, stats=None) -> None:
     state.timer.add("boundary_shadow", t_start)
 
 
-#: pilot points per edge (evenly spaced: no random numbers for delta lights)
+#: pilot points per edge (evenly spaced: no random numbers for delta lights) …
 PILOT = 8
+#: … for up to ``PILOT_POINTS // PILOT`` candidate edges; above, ``PILOT_POINTS // edges`` (at
+#: least one): a subdivided scene's hundreds of thousands of short edges, each a pixel or two of
+#: shadow, need no eight (800 k triangles under three lights: 6.6 M pilot samples, 94 % of the
+#: term's, and a minute of a 92 s run)
+PILOT_POINTS = 1 << 17
+#: the pilots' seed: a pilot only shapes the proposal, so one per scene state serves every run
+#: and every seed (the sample-count pilot's renders and the run's, :mod:`core.samples`)
+PILOT_SEED = 0
 #: shadow-edge samples per spp of an edge whose shadow is seen only through a bounce (each
 #: sample is connected to one camera-seen point: noisier than a direct sample)
 BOUNCE_SHADOW_SPP = 16
@@ -348,81 +356,42 @@ BOUNCE_PILOT_MAX = 1 << 16
 def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> None:
     """One light's shadow edges, added into ``acc`` (a :meth:`core.film.Film.new_image`
     accumulator), as two independent stratified estimates that together cover every candidate
-    edge once (so nothing is biased).  A pilot of ``m`` evenly spaced points per edge measures
-    the image length of each edge's shadow in view:
+    edge once (so nothing is biased), on the proposal of :func:`_shadow_pilot`:
 
     * edges whose shadow the pilot saw are sampled by a mixture of that length (90 %) and their
       world length (10 %), ``spp`` samples per pixel of shadow curve — for a light with a size,
-      per px² of penumbra: × the penumbra's width in pixels, measured by a second pilot with
-      other light points (the image distance between the two casts of a pilot point);
+      per px² of penumbra: × the penumbra's width in pixels;
     * the others (a floor's rim, geometry far out of view) by world length, one sample per edge
-      on average, in case the pilot stepped over a short stretch of shadow in view.
+      on average, in case the pilot stepped over a short stretch of shadow in view; with a
+      bounce, by a mixture with the bounce pilot's contributions (90 %), and ``BOUNCE_SHADOW_SPP
+      · spp`` more samples per edge it saw.
 
     Each estimate has its own random stream, so edges the pilot does not see (another object far
     away, say) change nothing in the first, and nothing at all where their shadows are not in
     view.  For a light with a size each sample draws its own light point (its own stream).  The
     samples are cut into work items of at most ``tile_samples`` (:func:`core.parallel.spans`) on
-    the cores, pilots included, summed in order (the image does not depend on the thread count)."""
-    cam, geom = state.camera, state.geom
+    the cores, summed in order (the image does not depend on the thread count)."""
+    cam = state.camera
     spp, seed = settings.shadow, settings.seed
-    edges = side.candidates(geom, state.edges)
-    edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
+    bounce = settings.max_bounces >= 1
+    edges, lw, img_len, width_px, mass = _shadow_pilot(state, side, li, bounce, settings)
     if len(edges) == 0:
         return
-    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
-    lw = np.linalg.norm(B - A, axis=1)
-    m = PILOT
-    k0 = np.repeat(np.arange(len(edges)), m)
-    f0 = (np.tile(np.arange(m), len(edges)) + 0.5) / m
-    pilot_rng = streams.rng(seed, streams.SHADOW_LIGHT, li, 0)
-    u0 = pilot_rng.random((len(k0), side.width)) if side.width else None
-    pilot = _shadow_samples_on_cores(state, li, edges, k0, f0, u0, None, settings)
-    img_len = np.zeros(len(edges))
-    width_px = 1.0
-    if pilot is not None:
-        np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
-        if not side.delta:
-            # a second light point per pilot point: how far apart its two casts land (px)
-            u1 = pilot_rng.random((len(k0), side.width))
-            other = _shadow_samples_on_cores(state, li, edges, k0, f0, u1, None, settings)
-            if other is not None:
-                np.add.at(img_len, k0[other["used"]], other["ds_dl"])
-                img_len *= 0.5
-                both, ia, ib = np.intersect1d(pilot["used"], other["used"], return_indices=True)
-                if len(both):
-                    # mean distance of two uniform points ≈ half the penumbra's width
-                    width_px = max(1.0, 2.0 * float(np.mean(np.linalg.norm(pilot["s"][ia] - other["s"][ib], axis=1))))
-    img_len = img_len / m * lw                       # px of shadow curve in view, per edge
     seen = np.flatnonzero(img_len > 0)
     unseen = np.flatnonzero(img_len == 0)
     parts = []
     if len(seen):
         prob = 0.1 * lw[seen] / lw[seen].sum() + 0.9 * img_len[seen] / img_len[seen].sum()
         parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum() * width_px))), 1))
-    bounce = settings.max_bounces >= 1
     if len(unseen):
         prob = lw[unseen] / lw[unseen].sum()
         n_unseen = len(unseen)
-        if bounce:
-            # seen through a bounce, a shadow out of view still counts: a second pilot (random
-            # light points, bounce connections) measures each edge's |contribution| there, and
-            # the edges it saw get spp samples each, by a mixture of it (90 %) and length (10 %)
-            mb = int(np.clip(BOUNCE_PILOT_MAX // len(unseen), 1, 4 * PILOT))
-            kb = np.repeat(unseen, mb)
-            fb = (np.tile(np.arange(mb), len(unseen)) + 0.5) / mb
-            rb = streams.rng(seed, streams.SHADOW_LIGHT, li, 3)
-            res = _shadow_samples_on_cores(state, li, edges, kb, fb,
-                                           rb.random((len(kb), side.width)) if side.width else None,
-                                           rb.random((len(kb), 2)), settings)
-            mass = np.zeros(len(edges))
-            if res is not None:
-                np.add.at(mass, kb[res["used"]], np.abs(res["value"]).sum(axis=1))
-            mass = mass[unseen]
-            if mass.sum() > 0:
-                prob = 0.1 * prob + 0.9 * mass / mass.sum()
-                # bounded by the image's own sample count (spp per px² of the extended image)
-                n_unseen += min(BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(mass)),
-                                max(1, spp) * (cam.width + 2) * (cam.height + 2))
+        if mass is not None and mass[unseen].sum() > 0:
+            m_unseen = mass[unseen]
+            prob = 0.1 * prob + 0.9 * m_unseen / m_unseen.sum()
+            # bounded by the image's own sample count (spp per px² of the extended image)
+            n_unseen += min(BOUNCE_SHADOW_SPP * max(1, spp) * int(np.count_nonzero(m_unseen)),
+                            max(1, spp) * (cam.width + 2) * (cam.height + 2))
         parts.append((unseen, prob, n_unseen, 2))
     items = [(q, span) for q, (_, _, n, _) in enumerate(parts) for span in spans(n, settings.tile_samples)]
     n_all = sum(p[2] for p in parts)
@@ -438,8 +407,78 @@ def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> No
             _add(acc, r[1])
     if stats is not None:
         stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
+                                        "pilot_points_per_edge": _pilot_points(len(edges)),
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
+
+
+def _pilot_points(n_edges: int) -> int:
+    """Pilot points per candidate edge: :data:`PILOT`, fewer above ``PILOT_POINTS // PILOT``
+    edges (at least one)."""
+    return int(np.clip(PILOT_POINTS // max(1, n_edges), 1, PILOT))
+
+
+def _shadow_pilot(state, side: LightSide, li, bounce, settings) -> tuple:
+    """``(edges, world length, image length of the shadow curve in view, penumbra width in px,
+    bounce mass or None)``: the candidate edges of the ``li``-th light (those of meshes that cast
+    shadows) and per edge the proposal of :func:`_add_shadow_of_light`, built once per scene
+    state (``state.tables``) from the :data:`PILOT_SEED` streams, whatever the run's seed and
+    counts.
+
+    ``m`` evenly spaced points per edge (:func:`_pilot_points`) are cast from the light (for a
+    light with a size, from a random light point each) and the image length of each edge's
+    shadow in view is their mean ``|ds/dl|`` times the edge's length; for a light with a size a
+    second light point per pilot point gives the penumbra's width (twice the mean image distance
+    of its two casts: the mean distance of two uniform points is about half the width) and a
+    second estimate of the length, averaged in.  With a bounce, the edges whose shadow is not in
+    view get a second pilot (random light points, bounce connections) measuring each edge's
+    ``|contribution|`` seen through the bounce: its ``mass``."""
+    key = ("shadow_pilot", li, bool(bounce))
+    if key in state.tables:
+        return state.tables[key]
+    geom = state.geom
+    edges = side.candidates(geom, state.edges)
+    edges = edges.take(geom.casts_shadow[edges.f0])         # meshes that cast no shadow have none
+    if len(edges) == 0:
+        state.tables[key] = out = (edges, None, None, 1.0, None)
+        return out
+    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
+    lw = np.linalg.norm(B - A, axis=1)
+    m = _pilot_points(len(edges))
+    k0 = np.repeat(np.arange(len(edges)), m)
+    f0 = (np.tile(np.arange(m), len(edges)) + 0.5) / m
+    pilot_rng = streams.rng(PILOT_SEED, streams.SHADOW_LIGHT, li, 0)
+    u0 = pilot_rng.random((len(k0), side.width)) if side.width else None
+    pilot = _shadow_samples_on_cores(state, li, edges, k0, f0, u0, None, settings)
+    img_len = np.zeros(len(edges))
+    width_px = 1.0
+    if pilot is not None:
+        np.add.at(img_len, k0[pilot["used"]], pilot["ds_dl"])
+        if not side.delta:
+            u1 = pilot_rng.random((len(k0), side.width))
+            other = _shadow_samples_on_cores(state, li, edges, k0, f0, u1, None, settings)
+            if other is not None:
+                np.add.at(img_len, k0[other["used"]], other["ds_dl"])
+                img_len *= 0.5
+                both, ia, ib = np.intersect1d(pilot["used"], other["used"], return_indices=True)
+                if len(both):
+                    width_px = max(1.0, 2.0 * float(np.mean(np.linalg.norm(pilot["s"][ia] - other["s"][ib], axis=1))))
+    img_len = img_len / m * lw                       # px of shadow curve in view, per edge
+    mass = None
+    unseen = np.flatnonzero(img_len == 0)
+    if bounce and len(unseen):
+        mb = int(np.clip(BOUNCE_PILOT_MAX // len(unseen), 1, 4 * PILOT))
+        kb = np.repeat(unseen, mb)
+        fb = (np.tile(np.arange(mb), len(unseen)) + 0.5) / mb
+        rb = streams.rng(PILOT_SEED, streams.SHADOW_LIGHT, li, 3)
+        res = _shadow_samples_on_cores(state, li, edges, kb, fb,
+                                       rb.random((len(kb), side.width)) if side.width else None,
+                                       rb.random((len(kb), 2)), settings)
+        mass = np.zeros(len(edges))
+        if res is not None:
+            np.add.at(mass, kb[res["used"]], np.abs(res["value"]).sum(axis=1))
+    state.tables[key] = out = (edges, lw, img_len, width_px, mass)
+    return out
 
 
 def _shadow_edge_points(state, li, edges, parts, seed, bounce):
@@ -511,8 +550,8 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):
     ``ub`` (uniforms (S,2) of a cosine direction at the receiver) the receivers are also seen
     through one bounce (:func:`_through_bounce`; the bounce rows follow the camera rows)."""
     cam, geom, tracer = state.camera, state.geom, state.tracer
-    A, B = geom.vertices[edges.a], geom.vertices[edges.b]
-    e_pt = A[k] + frac[:, None] * (B[k] - A[k])
+    A, B = geom.vertices[edges.a[k]], geom.vertices[edges.b[k]]      # the samples' edges only
+    e_pt = A + frac[:, None] * (B - A)
     f0, f1 = edges.f0[k], edges.f1[k]
     Va, Vb = geom.velocity[edges.a[k]], geom.velocity[edges.b[k]]
     Ve = (1 - frac)[:, None] * Va + frac[:, None] * Vb
@@ -525,30 +564,37 @@ def _shadow_samples(state, side: LightSide, edges, k, frac, u=None, ub=None):
         dirs = np.array(src.z, copy=True)
     # rays past the edge start just off the occluder (⟂ the ray and the edge, away from the
     # opposite vertex q of f0: both faces of a silhouette lie on that side)
-    off = np.cross(dirs, B[k] - A[k])
+    off = np.cross(dirs, B - A)
     off /= np.maximum(np.linalg.norm(off, axis=1), 1e-300)[:, None]
     off *= -np.sign(np.sum((geom.vertices[edges.q[k]] - e_pt) * off, axis=1))[:, None]
+    # rays only where they can count (each ray's hit is its own, whatever else is traced): the
+    # light's ray to an edge point that is a silhouette from it, and past the lit ones
+    c = np.flatnonzero(src.ok & side.silhouette(geom, edges, k, src))
+    lit = np.zeros(len(k), bool)
     if point:
-        tnear = None if src.prim is None else tracer.face_offset[src.prim]
-        lit = _seen_from(tracer, src.z, e_pt, f0, f1, tnear=tnear)
+        tnear = None if src.prim is None else tracer.face_offset[src.prim[c]]
+        lit[c] = _seen_from(tracer, src.z[c], e_pt[c], f0[c], f1[c], tnear=tnear)
     else:
-        lit = ~_first_hit_past(tracer, e_pt, -dirs, f0, f1, which="shadow", outside=off).hit
-    lit &= src.ok & side.silhouette(geom, edges, k, src)
+        lit[c] = ~_first_hit_past(tracer, e_pt[c], -dirs[c], f0[c], f1[c], which="shadow", outside=off[c]).hit
     # the receiver: continue the ray past the edge
-    h = _first_hit_past(tracer, e_pt, dirs, f0, f1, outside=off)
-    rec = lit & h.hit
-    x = e_pt + np.where(rec, h.t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
+    c = np.flatnonzero(lit)
+    past = _first_hit_past(tracer, e_pt[c], dirs[c], f0[c], f1[c], outside=off[c])
+    rec = np.zeros(len(k), bool)
+    rec[c] = past.hit
+    h_t, h_prim = np.zeros(len(k)), np.full(len(k), -1, past.prim.dtype)
+    h_t[c], h_prim[c] = past.t, past.prim
+    x = e_pt + np.where(rec, h_t, 0.0)[:, None] * dirs     # misses stay finite; masked out below
     s, depth = cam.project(x)
     ok = rec & (depth > 0) & _in_image(cam, s)
     j = np.flatnonzero(ok)
-    ok[j] = _seen_from_camera(state, x[j], h.prim[j], np.full(len(j), -1))
+    ok[j] = _seen_from_camera(state, x[j], h_prim[j], np.full(len(j), -1))
     # with a bounce traced, every receiver counts: seen by the camera or through a bounce
     i = np.flatnonzero(ok | rec) if ub is not None else np.flatnonzero(ok)
     if not len(i):
         return None
     seen = ok[i]
     s_used = s[i]
-    k, e_pt, x, prim = k[i], e_pt[i], x[i], h.prim[i]
+    k, e_pt, x, prim = k[i], e_pt[i], x[i], h_prim[i]
     ea, eb, eq = edges.a[k], edges.b[k], edges.q[k]
     # duals along the material tangent: light point, edge point and receiver plane all move
     e_d = Dual(e_pt, Ve[i][None])

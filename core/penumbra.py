@@ -156,9 +156,9 @@ class LightSide:
             s0, s1 = vec.dot(nf[f0], -src.z), vec.dot(nf[f1], -src.z)
             eps = 1e-12
         else:
-            v0 = geom.vertices[geom.triangles[:, 0]]
-            s0 = vec.dot(nf[f0], src.z - v0[f0])
-            s1 = vec.dot(nf[f1], src.z - v0[f1])
+            # the first corners of these faces only (not of every triangle: per work item)
+            s0 = vec.dot(nf[f0], src.z - geom.vertices[geom.triangles[f0, 0]])
+            s1 = vec.dot(nf[f1], src.z - geom.vertices[geom.triangles[f1, 0]])
             eps = 1e-9 * np.maximum(np.abs(src.z).max(axis=1), 1e-300)
         ok = (np.abs(s0) > eps) & ((edges.f1[k] < 0) | (np.abs(s1) > eps))
         return ok & ((edges.f1[k] < 0) | ((s0 > 0) != (s1 > 0)))

@@ -129,11 +129,11 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     w = to_e / np.maximum(r_e, 1e-300)[:, None]
     # a silhouette from x (boundary edge, or its faces face x differently), above x's surface
     nf = geom.face_normal
-    v0f = geom.vertices[geom.triangles[:, 0]]
     f0, f1 = E.f0[k], E.f1[k]
     f1s = np.where(f1 >= 0, f1, f0)
-    s0 = vec.dot(nf[f0], x - v0f[f0])
-    s1 = vec.dot(nf[f1s], x - v0f[f1s])
+    # the first corners of these faces only (not of every triangle: per work item)
+    s0 = vec.dot(nf[f0], x - geom.vertices[geom.triangles[f0, 0]])
+    s1 = vec.dot(nf[f1s], x - geom.vertices[geom.triangles[f1s, 0]])
     ok = (f1 < 0) | ((s0 > 0) != (s1 > 0))
     ok &= (vec.dot(ng, w) > 0) & (r_e > tracer.face_offset[sp.prim]) & (np.abs(s0) > 0)
     i = np.flatnonzero(ok)

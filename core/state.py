@@ -49,6 +49,10 @@ class SceneState:
         self.camera = PinholeCamera(scene.camera)
         self.shading = Shading(scene, self.geom)
         self.lights = LightSet(scene, self.tracer, self.geom, self.shading)
+        #: tables a term builds on first use and keeps for this state (the shadow-edge pilots,
+        #: :func:`core.boundary._shadow_pilot`): the sample-count pilot's renders and the run's
+        #: share them
+        self.tables = {}
         self.timer.add("build_bvh", t0)
 
     @functools.cached_property

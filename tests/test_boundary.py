@@ -203,3 +203,26 @@ def test_shadow_of_a_finely_tessellated_ball_is_unbiased(light):
     r = compute(scene, estimators=("TOTAL",), spp=64, seed=4)
     err = _rel(r.passes["grad_total"], exact)
     assert err < 0.04, err                  # measured 0.012 (point), 0.019 (sun); before the fix 0.18, 0.27
+
+
+def test_the_shadow_pilot_is_built_once_per_state_and_no_run_depends_on_another(monkeypatch):
+    """The pilot of each light is kept in the scene state (the sample-count pilot's two renders
+    and the run share it) and drawn from its own seed, so a run's image is the same whether or
+    not another run (another seed) built the pilot first.  An area light: its pilot draws light
+    points, so a pilot kept from the first run's seed would change the second run's image."""
+    from core import boundary
+    from core.settings import Settings
+    from core.softshadow import square_scene
+    from core.state import SceneState
+    scene = square_scene("occluder", width=24, height=24).scene(emitter="area")
+    calls = []
+    real = boundary._shadow_samples_on_cores
+    monkeypatch.setattr(boundary, "_shadow_samples_on_cores", lambda *args, **kw: calls.append(1) or real(*args, **kw))
+    fresh = boundary.shadow_boundary(SceneState(scene), Settings(spp=16, seed=5, threads=1))
+    one = len(calls)
+    state = SceneState(scene)
+    boundary.shadow_boundary(state, Settings(spp=16, seed=0, threads=1))
+    assert len(calls) == 2 * one > 0
+    after = boundary.shadow_boundary(state, Settings(spp=16, seed=5, threads=1))
+    assert len(calls) == 2 * one                    # this state's pilot was not cast again
+    assert np.abs(fresh).max() > 0 and np.array_equal(after, fresh)

@@ -48,6 +48,25 @@ def test_soft_shadow_total_converges_to_the_exact_gradient(motion, emitter, refs
         assert tot[2] < 0.04 and rows[2][1] > 0.1 and rows[2][1] > 3 * tot[2]
 
 
+@pytest.mark.parametrize("motion,emitter", [("occluder", "area"), ("light_size", "mesh")])
+def test_one_pilot_point_per_edge_keeps_the_penumbra_term_converging(motion, emitter, refs, monkeypatch):
+    """Above ``PILOT_POINTS // PILOT`` candidate edges the shadow-edge pilot casts fewer points
+    per edge, down to one (a subdivided scene has hundreds of thousands of edges, each a pixel
+    or two of shadow).  The pilot only shapes the proposal: forced to one point per edge, the
+    penumbra term keeps the tolerances and the convergence of eight."""
+    from core import boundary
+    monkeypatch.setattr(boundary, "PILOT_POINTS", 1)
+    sc = square_scene(motion, width=24, height=24)
+    tot = []
+    for spp in SPPS[1:]:
+        r = compute(sc.scene(emitter=emitter), estimators=("TOTAL",), spp=spp, seed=1)
+        assert all(v["pilot_points_per_edge"] == 1 for k, v in r.report["boundary"].items() if k.startswith("shadow_"))
+        tot.append(_rel(r.passes["grad_total"], refs[motion]))
+    # measured 0.173, 0.098 (occluder) and 0.056, 0.027 (light size): 8 points gave 0.177, 0.101
+    # and 0.058, 0.028
+    assert tot[1] < 0.75 * tot[0] and tot[1] < (0.13 if motion == "occluder" else 0.04), tot
+
+
 def test_shrinking_area_light_tends_to_the_point_light_shadow_edge():
     """The zero-size limit: a square light of side 1e-3 (radiance P/(π A) from one side, so the
     intensity straight down is P/π) against a point light of the same intensity: the same
