@@ -200,7 +200,7 @@ def tile_function(state: SceneState, settings, wanted: tuple, rows=None):
     band = None
     if warped and warp.borders_move(state):
         t = time.perf_counter()
-        band = warp.WarpEdges(state)
+        band = warp.edges_of(state)
         timer.add("grad_warp", t)
     bounce_edges = None
     if "grad_boundary_bounce" in wanted and secondary.needed(state, settings):

@@ -50,8 +50,8 @@ class SceneState:
         self.shading = Shading(scene, self.geom)
         self.lights = LightSet(scene, self.tracer, self.geom, self.shading)
         #: tables a term builds on first use and keeps for this state (the shadow-edge pilots,
-        #: :func:`core.boundary._shadow_pilot`): the sample-count pilot's renders and the run's
-        #: share them
+        #: :func:`core.boundary._shadow_pilot`; the warp's candidates, :func:`core.warp.edges_of`):
+        #: the sample-count pilot's renders and the run's share them
         self.tables = {}
         self.timer.add("build_bvh", t0)
 

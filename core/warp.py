@@ -110,6 +110,12 @@ COPLANAR = 1e-9
 D_MIN = 1e-9
 #: image step of the background's central difference, px
 BG_STEP = 1e-3
+#: points along the candidates per run while the cell table is built (bounds its memory: about
+#: 3 KB a point, 50 MB a run; the table itself, ~25 entries a candidate, stays)
+CELL_POINTS = 1 << 14
+#: (sample, candidate) pairs per chunk of :func:`warp_weights` at most (bounds its memory: a few
+#: hundred bytes a pair; a dense mesh puts a hundred candidates within ρ of a sample)
+PAIRS_MAX = 1 << 17
 
 #: the dual pass's tangents: 0 material (D/Dp: ṡ, D log|dπ/dA|), 1-2 the camera vertex sliding
 #: along its face frame, 3 the light vertices' slide (held, :class:`core.lights.SeedSlots`)
@@ -130,6 +136,16 @@ def borders_move(state) -> bool:
         if d is not None and np.any(np.asarray(d) != 0):
             return True
     return False
+
+
+def edges_of(state) -> "WarpEdges":
+    """The :class:`WarpEdges` of ``state``, built on first use and kept in ``state.tables``
+    (every render of the state in this process shares them: the sample-count pilot's and the
+    run's; a worker keeps its own with its state)."""
+    band = state.tables.get("warp_edges")
+    if band is None:
+        band = state.tables["warp_edges"] = WarpEdges(state)
+    return band
 
 
 def _kinds(i):
@@ -183,15 +199,52 @@ class WarpEdges:
         self.cell = c = CELL_REL * rho
         self.nx, self.ny = int(np.ceil((W + 2) / c)), int(np.ceil((H + 2) / c))
         sel = np.flatnonzero(front)
-        # the cells near each segment: from points every c/2 along it (clipped to the grid's
-        # extent widened by ρ), the cells within ⌈ρ/c + 1/4⌉ of each (a point within ρ of the
-        # segment is within ρ + c/4 of one of them); then only cells whose centre is near
-        # enough (below)
+        cells, edges = [], []
+        for a, b in self._segment_runs(sel, rho, c):
+            cell, edge = self._cells_near(sel[a:b], rho, c)
+            cells.append(cell)
+            edges.append(edge)
+        cell = np.concatenate(cells) if cells else np.zeros(0, np.int64)
+        edge = np.concatenate(edges) if edges else np.zeros(0, np.int64)
+        del cells, edges
+        order = np.argsort(cell, kind="stable")
+        self.cell_edge = edge[order]
+        del edge
+        self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
+        if self.shadows:
+            self.dnormal = face_normal_rates(geom)
+
+    def _steps(self, sel, rho, c):
+        """``(t0, t1, steps)``: the parameter range of segments ``sel`` inside the grid's extent
+        widened by ``ρ``, and the points every ``c/2`` along it (at least one)."""
+        W, H = self.cam.width, self.cam.height
         sa, sb = self.sA[sel], self.sB[sel]
         box_lo, box_hi = np.array([-1.0 - rho, -1.0 - rho]), np.array([W + 1.0 + rho, H + 1.0 + rho])
         t0, t1, _ = _clip_box(sa, sb, box_lo, box_hi)
         length = np.linalg.norm(sb - sa, axis=1) * np.maximum(t1 - t0, 0.0)
-        steps = np.ceil(length / (0.5 * c)).astype(np.int64) + 1
+        return t0, t1, np.ceil(length / (0.5 * c)).astype(np.int64) + 1
+
+    def _segment_runs(self, sel, rho, c):
+        """Runs ``(a, b)`` of the candidates ``sel`` whose points along them (:meth:`_steps`)
+        number at most :data:`CELL_POINTS` a run (one long segment may be a run of its own): the
+        table's memory while it is built is a run's, not all the candidates' at once (a million
+        creases of a flat-shaded subdivided mesh needed 9.5 GB in one go)."""
+        if not len(sel):
+            return []
+        _, _, steps = self._steps(sel, rho, c)
+        ends = np.cumsum(steps)
+        cut = np.unique(np.searchsorted(ends, np.arange(CELL_POINTS, int(ends[-1]), CELL_POINTS), side="right"))
+        bounds = [0] + [int(x) for x in cut if 0 < x < len(sel)] + [len(sel)]
+        return list(zip(bounds[:-1], bounds[1:]))
+
+    def _cells_near(self, sel, rho, c):
+        """``(cell, edge)`` of the candidates ``sel``: the cells near each segment, from points
+        every ``c/2`` along it (clipped to the grid's extent widened by ρ), the cells within
+        ``⌈ρ/c + 1/4⌉`` of each (a point within ρ of the segment is within ρ + c/4 of one of
+        them), then only cells whose centre is within ρ + half a diagonal of the segment; in the
+        order of the candidates, then of the cells."""
+        sa, sb = self.sA[sel], self.sB[sel]
+        t0, t1, steps = self._steps(sel, rho, c)
         rep = np.repeat(np.arange(len(sel)), steps)
         j = np.arange(int(steps.sum())) - np.repeat(np.cumsum(steps) - steps, steps)
         frac = t0[rep] + (t1[rep] - t0[rep]) * j / np.maximum(steps[rep] - 1, 1)
@@ -205,17 +258,23 @@ class WarpEdges:
         inside = (cx >= 0) & (cx < self.nx) & (cy >= 0) & (cy < self.ny)
         key = np.unique((rep[inside] * self.ny + cy[inside]) * self.nx + cx[inside])
         rep, cy, cx = key // (self.nx * self.ny), (key // self.nx) % self.ny, key % self.nx
-        # keep the cells whose centre is within ρ + half a diagonal of the segment
         centre = np.column_stack([(cx + 0.5) * c - 1, (cy + 0.5) * c - 1])
         _, d = _closest(centre, self.sA[sel[rep]], self.sB[sel[rep]])
         near_cell = d <= rho + c * np.sqrt(0.5)
-        cell = (cy * self.nx + cx)[near_cell]
-        edge = sel[rep][near_cell]
-        order = np.argsort(cell, kind="stable")
-        self.cell_edge = edge[order]
-        self.cell_start = np.searchsorted(cell[order], np.arange(self.nx * self.ny + 1))
-        if self.shadows:
-            self.dnormal = face_normal_rates(geom)
+        # 32-bit while the table is built (a dense mesh's holds tens of millions of entries)
+        small = np.int32 if max(self.nx * self.ny, len(self.sA)) < 2**31 else np.int64
+        return (cy * self.nx + cx)[near_cell].astype(small), sel[rep][near_cell].astype(small)
+
+    def cell_counts(self, s: np.ndarray) -> np.ndarray:
+        """The candidates in each sample's cell: at least its (sample, candidate) pairs."""
+        c = self._cells(s)
+        return self.cell_start[c + 1] - self.cell_start[c]
+
+    def _cells(self, s):
+        c = self.cell
+        cx = np.clip(np.floor((s[:, 0] + 1) / c), 0, self.nx - 1).astype(np.int64)
+        cy = np.clip(np.floor((s[:, 1] + 1) / c), 0, self.ny - 1).astype(np.int64)
+        return cy * self.nx + cx
 
     def shadow_pairs(self, s, prim):
         """The shadow-edge candidates' ``(sample, τ, s − b, d, u, du/dτ, ∇τ)`` closer than ρ, for
@@ -238,10 +297,8 @@ class WarpEdges:
         coplanar faces (bounded by candidates), and the warp stays continuous on each piece;
         smooth faces are not pruned unless the pieces are planar (``planar``: their pieces
         otherwise span faces of different planes)."""
-        rho, c = self.radius, self.cell
-        cx = np.clip(np.floor((s[:, 0] + 1) / c), 0, self.nx - 1).astype(np.int64)
-        cy = np.clip(np.floor((s[:, 1] + 1) / c), 0, self.ny - 1).astype(np.int64)
-        c = cy * self.nx + cx
+        rho = self.radius
+        c = self._cells(s)
         start, cnt = self.cell_start[c], self.cell_start[c + 1] - self.cell_start[c]
         smp = np.repeat(np.arange(len(s)), cnt)
         k = self.cell_edge[np.repeat(start, cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
@@ -361,12 +418,30 @@ class ShadowEdges:
         return E + mu[:, None] * self.w, mu
 
     def pairs(self, band, s, prim, rho):
-        geom, cam = band.geom, band.cam
+        """``(sample, τ, s − b, d, u, du/dτ, ∇τ)`` of the samples on faces and the shadow
+        segments of their faces' planes closer than ρ; in groups of faces with at most
+        :data:`PAIRS_MAX` (face, edge) pairs each (a sample's pairs, all of its own face, come
+        in the same order: the sums over them are the same)."""
+        geom = band.geom
         on = np.flatnonzero(prim >= 0)
         if not band.planar:
             on = on[~geom.smooth[prim[on]]]
         if not len(on):
             return None
+        faces, inv = np.unique(prim[on], return_inverse=True)
+        group = max(1, PAIRS_MAX // max(1, len(self)))
+        if len(faces) <= group:
+            return self._pairs_on(band, s, prim, rho, on)
+        out = [self._pairs_on(band, s, prim, rho, on[(inv >= g) & (inv < g + group)])
+               for g in range(0, len(faces), group)]
+        out = [o for o in out if o is not None]
+        if not out:
+            return None
+        return tuple(np.concatenate([o[k] for o in out]) for k in range(7))
+
+    def _pairs_on(self, band, s, prim, rho, on):
+        """:meth:`pairs` of the samples ``on`` (on faces)."""
+        geom, cam = band.geom, band.cam
         faces, inv = np.unique(prim[on], return_inverse=True)
         F, E = len(faces), len(self)
         # every (face, edge): its shadow segment on the face's plane, in the image
@@ -494,7 +569,23 @@ class _Rows:
 def warp_weights(band: WarpEdges, s: np.ndarray, prim=None):
     """The construction's sums at the samples ``s`` within ρ of a candidate: ``(idx, S, K, KU,
     GK, GKU, KDU)`` with ``S = w_0 + Σκ``, ``K = Σκ``, ``KU = Σκ u_e`` (·,2), ``GK = Σ∇κ``
-    (·,2), ``GKU = Σ⟨∇κ, u_e⟩``, ``KDU = Σ κ ⟨du_e/dτ, ∇τ⟩`` (the samples' rows ``idx``)."""
+    (·,2), ``GKU = Σ⟨∇κ, u_e⟩``, ``KDU = Σ κ ⟨du_e/dτ, ∇τ⟩`` (the samples' rows ``idx``).
+
+    In runs of samples with at most :data:`PAIRS_MAX` candidates in their cells (a run is one
+    sample at least): each sample's sums are over its own pairs in the same order, so the runs
+    change nothing but the memory."""
+    ends = np.cumsum(band.cell_counts(s))
+    if not len(s) or ends[-1] <= PAIRS_MAX:
+        return _warp_weights(band, s, prim)
+    cut = np.unique(np.searchsorted(ends, np.arange(PAIRS_MAX, int(ends[-1]), PAIRS_MAX), side="right"))
+    bounds = [0] + [int(x) for x in cut if 0 < x < len(s)] + [len(s)]
+    parts = [_warp_weights(band, s[a:b], None if prim is None else prim[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    return (np.concatenate([p[0] + a for p, a in zip(parts, bounds)]),) + \
+        tuple(np.concatenate([p[i] for p in parts]) for i in range(1, 7))
+
+
+def _warp_weights(band: WarpEdges, s: np.ndarray, prim=None):
+    """:func:`warp_weights` of one run of samples."""
     rho = band.radius
     smp, k, tau, dv, d = band.pairs(s, prim)
     u, du = band.edge_velocity(k, tau)

@@ -261,3 +261,52 @@ def test_warp_does_not_depend_on_threads_or_work_items():
     assert np.array_equal(one, two)
     small = compute(a.scene(), estimators=("WARP",), spp=4, seed=2, tile_samples=500).passes["grad_warp"]
     assert np.abs(small - one).max() < 1e-5 * np.abs(one).max()
+
+
+def _dense_ball(subdivisions=5, size=48):
+    """A flat-shaded icosphere filling a small image under a point light, moving: every edge is
+    a crease (a warp candidate), and the light's silhouettes cast shadow candidates."""
+    v, f = icosphere(subdivisions)
+    m = np.eye(4)
+    m[:3, 3] = [0.0, 0.0, 3.2]
+    cam = Camera(lens=50.0, resolution_x=size, resolution_y=size, matrix_world=m)
+    ball = Mesh("Ball", v, f, velocity=np.tile([0.2, 0.0, 0.0], (len(v), 1)))
+    return Scene(cam, [ball], [Material("m", albedo=np.array([0.7, 0.7, 0.7]))],
+                 point_lights=[PointLight("L", np.array([1.0, 1.0, 4.0]), 300.0)])
+
+
+def test_the_warp_built_and_summed_in_runs_is_the_same_warp(monkeypatch):
+    """The candidates' cell table is built in runs of candidates and the sums over (sample,
+    candidate) pairs taken in runs of samples (and of faces for the shadow candidates), so that
+    a dense mesh's memory stays bounded: the runs change nothing, bit for bit."""
+    from core.passes import render_passes
+    from core.settings import Settings
+    scene = _dense_ball(4, 32)
+    whole = render_passes(SceneState(scene), Settings(spp=4, seed=0, threads=1), ("grad_warp", "warp_field"))
+    monkeypatch.setattr(warp, "PAIRS_MAX", 64)
+    monkeypatch.setattr(warp, "CELL_POINTS", 100)
+    state = SceneState(scene)
+    band = warp.edges_of(state)
+    assert len(band._segment_runs(np.flatnonzero(np.ones(len(band.sA), bool)), band.radius, band.cell)) > 10
+    runs = render_passes(state, Settings(spp=4, seed=0, threads=1), ("grad_warp", "warp_field"))
+    assert np.abs(whole["grad_warp"]).max() > 0
+    for name in whole:
+        assert np.array_equal(whole[name], runs[name]), name
+
+
+def test_the_warp_of_a_dense_mesh_keeps_its_memory_bounded():
+    """A 20 480-triangle flat-shaded ball on 48×48 px: ~50 candidates within reach of a sample.
+    All pairs at once and the cell table in one go peaked at 373 MB (tracemalloc); in runs,
+    67 MB."""
+    import tracemalloc
+    from core.passes import render_passes
+    from core.settings import Settings
+    state = SceneState(_dense_ball(5, 48))
+    tracemalloc.start()
+    try:
+        g = render_passes(state, Settings(spp=4, seed=0, threads=1), ("grad_warp",))["grad_warp"]
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert np.isfinite(g).all() and np.abs(g).max() > 0
+    assert peak < 120e6, peak / 1e6
