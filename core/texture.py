@@ -74,15 +74,18 @@ def _bspline(t: Dual):
 def sample(texture, u: Dual, v: Dual, interpolation: str = "Linear", extension: str = "REPEAT") -> Dual:
     """RGB (n,3) of ``texture`` (:class:`core.scene.Texture`) at texture coordinates ``(u, v)``
     (duals (n,)), linear colour (sRGB byte images decoded after interpolation)."""
-    px = np.asarray(texture.pixels, dtype=np.float64)
+    # the texels a lookup reads, gathered from the stored float32 image and widened (exactly):
+    # a whole 4K image in float64 would be 400 MB made again at every call
+    px = texture.pixels
     H, W = px.shape[:2]
-    rgb = px[..., :3] if px.shape[2] >= 3 else np.repeat(px[..., :1], 3, axis=2)
+    grey = px.shape[2] < 3
     u, v = lift(u), lift(v)
 
     def texel(ix, iy):
         x, okx = _wrap(ix, W, extension)
         y, oky = _wrap(iy, H, extension)
-        t = rgb[y, x]
+        t = px[y, x, :1] if grey else px[y, x, :3]
+        t = np.repeat(t, 3, axis=1).astype(np.float64) if grey else t.astype(np.float64)
         ok = okx if oky is None else oky if okx is None else okx & oky
         return t if ok is None else t * ok[:, None]
 

@@ -150,3 +150,30 @@ def test_scene_file_v3_round_trip_and_older_versions_still_load(tmp_path):
     with np.load(tmp_path / "v1.npz") as d:
         assert int(d["version"]) == 1
     np.testing.assert_array_equal(img(load_scene(tmp_path / "v1.npz")), img(plain))
+
+
+@pytest.mark.parametrize("channels", [3, 1])
+def test_a_lookup_reads_its_texels_without_widening_the_whole_image(channels):
+    """A lookup gathers its texels from the stored float32 image: it used to convert the whole
+    image to float64 at every call (a 4K image: 400 MB a work item, and 2.8 s against 1.0 s for
+    the user scene's radiance at 128×96 × 8 spp).  The values are the float64 image's, exactly."""
+    import tracemalloc
+    rng = np.random.default_rng(5)
+    px = rng.random((1024, 1024, channels), dtype=np.float32)
+    tex = Texture("big", px)
+    u, v = Dual(rng.random(2000)), Dual(rng.random(2000))
+    tracemalloc.start()
+    try:
+        out = {k: tx.sample(tex, u, v, k).v for k in ("Closest", "Linear", "Cubic")}
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 2e6, peak                          # the float64 image alone is 25 MB (3 channels)
+    wide = Texture("wide", px.astype(np.float64))     # stored float32 again: the same values
+    full = np.repeat(px, 3, axis=2).astype(np.float64) if channels == 1 else px.astype(np.float64)
+    for k, got in out.items():
+        ix = np.floor(u.v * 1024).astype(np.int64) % 1024
+        iy = np.floor(v.v * 1024).astype(np.int64) % 1024
+        if k == "Closest":
+            assert np.array_equal(got, full[iy, ix])
+        assert np.array_equal(got, tx.sample(wide, u, v, k).v)
