@@ -338,8 +338,14 @@ def material_values(mat, log, images: dict | None = None) -> dict:
 
 
 def default_material() -> dict:
+    """What Cycles renders on an empty slot or a mesh without material: Blender's default
+    surface, a Principled BSDF at its defaults (base 0.8, roughness 0.5, IOR 1.5), not a
+    plain diffuse (measured: identical to a new material's Principled in Cycles 5.0)."""
     return {"albedo": np.array(DEFAULT_ALBEDO), "emission": np.zeros(3),
-            "bsdfs": [{"kind": "diffuse", "weight": 1.0, "color": np.array(DEFAULT_ALBEDO), "roughness": 0.0, "maps": []}]}
+            "bsdfs": [{"kind": "principled", "weight": 1.0, "distribution": "MULTI_GGX",
+                       "color": np.array(DEFAULT_ALBEDO), "metallic": 0.0, "roughness": 0.5,
+                       "ior": 1.5, "specular_ior_level": 0.5, "specular_tint": np.ones(3),
+                       "diffuse_roughness": 0.0, "maps": []}]}
 
 
 def textured(values: dict) -> bool:
