@@ -402,10 +402,19 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
                                         flags, cached.uv)
             continue
         me = obj.data
-        if len(me.vertices) == 0 or len(me.polygons) == 0:
-            continue
-        co, tri, slot, smooth, cn = _mesh_arrays(me)
-        uv = mx.corner_uvs(me) if any(mx.textured(state.materials[n]) for n in names) else None
+        converted = False
+        if len(me.vertices) == 0 and orig.mode == "EDIT":
+            # an object in edit mode evaluates to an edit-mesh wrapper whose arrays read as
+            # empty: convert it (what Cycles renders: the edit mesh, flushed)
+            me, converted = obj.to_mesh(), True
+        try:
+            if len(me.vertices) == 0 or len(me.polygons) == 0:
+                continue
+            co, tri, slot, smooth, cn = _mesh_arrays(me)
+            uv = mx.corner_uvs(me) if any(mx.textured(state.materials[n]) for n in names) else None
+        finally:
+            if converted:
+                obj.to_mesh_clear()
         slot = np.clip(slot, 0, len(names) - 1)
         state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags, uv)
     if not state.materials:
