@@ -10,7 +10,8 @@ import bpy
 
 #: the ``bpy.data`` collections whose datablocks can carry animation data that moves the render
 ANIMATED_COLLECTIONS = ("objects", "meshes", "lights", "cameras", "materials", "worlds", "scenes",
-                        "shape_keys", "armatures", "node_groups", "curves")
+                        "shape_keys", "armatures", "node_groups", "curves", "lattices", "metaballs",
+                        "particles", "textures", "hair_curves", "pointclouds", "volumes")
 
 
 def animated_ids(context=None):
@@ -40,4 +41,32 @@ def fcurves(idb) -> list:
             cb = strip.channelbag(slot) if slot is not None else None
             if cb is not None:
                 out.extend(cb.fcurves)
+    return out
+
+
+def _action_fcurves(act, slot) -> list:
+    if act is None:
+        return []
+    if hasattr(act, "fcurves"):  # legacy API (< 5.0)
+        return list(act.fcurves)
+    out = []
+    for layer in act.layers:
+        for strip in layer.strips:
+            cb = strip.channelbag(slot) if slot is not None else None
+            if cb is not None:
+                out.extend(cb.fcurves)
+    return out
+
+
+def nla_fcurves(idb) -> list:
+    """The f-curves of the actions in ``idb``'s NLA strips (not the active action's): a frame
+    change overwrites the properties they animate too (for :class:`..operators.state.Snapshot`).
+    Their keys are in strip time, so they are not for key/kink lookups."""
+    ad = idb.animation_data
+    out = []
+    for track in getattr(ad, "nla_tracks", ()) if ad is not None else ():
+        if track.mute:
+            continue
+        for strip in track.strips:
+            out.extend(_action_fcurves(getattr(strip, "action", None), getattr(strip, "action_slot", None)))
     return out

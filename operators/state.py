@@ -12,7 +12,7 @@ keeps the user's previous step.
 """
 from __future__ import annotations
 
-from ..blender.animation import animated_ids, fcurves
+from ..blender.animation import animated_ids, fcurves, nla_fcurves
 
 
 class Snapshot:
@@ -28,7 +28,11 @@ class Snapshot:
         self.active = act.name if act is not None else None
         self.animated = []
         for idb in animated_ids(context):
-            for fc in fcurves(idb):
+            seen = set()
+            for fc in fcurves(idb) + nla_fcurves(idb):
+                if (fc.data_path, fc.array_index) in seen:
+                    continue
+                seen.add((fc.data_path, fc.array_index))
                 try:
                     v = idb.path_resolve(fc.data_path)
                 except (ValueError, AttributeError):
