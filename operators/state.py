@@ -21,6 +21,7 @@ class Snapshot:
         self.scene = context.scene
         self.view_layer = context.view_layer
         self.frame = (self.scene.frame_current, self.scene.frame_subframe)
+        self.camera = self.scene.camera      # a frame change switches it at camera markers
         self.param = param
         self.param_raw = param.raw_value() if (param is not None and param.kind == "PROPERTY") else None
         self.selected = {o.name for o in self.scene.objects if o.select_get(view_layer=self.view_layer)}
@@ -49,6 +50,11 @@ class Snapshot:
         if self.param_raw is not None:
             self.param.restore(self.param_raw)
         scene.frame_set(int(self.frame[0]), subframe=float(self.frame[1]))
+        if scene.camera != self.camera:
+            try:
+                scene.camera = self.camera
+            except ReferenceError:       # the camera was deleted meanwhile
+                pass
         for idb, path, index, val in self.animated:
             try:
                 owner_path, _, attr = path.rpartition(".")
