@@ -480,9 +480,22 @@ def _same_topology(a: RawState, b: RawState):
             raise ExportError(f"object '{ma.name}': topology changes with p (vertices {len(ma.local)} "
                               f"→ {len(mb.local)}, triangles {len(ma.triangles)} → {len(mb.triangles)} "
                               f"between p = {a.p:g} and p = {b.p:g}); velocities are undefined")
+    labels = {"materials": "materials", "points": "point lights", "suns": "sun lights",
+              "spots": "spot lights", "areas": "area lights"}
     for attr in ("materials", "points", "suns", "spots", "areas"):
-        if getattr(a, attr).keys() != getattr(b, attr).keys():
-            raise ExportError(f"the set of {attr} changes between p = {a.p:g} and p = {b.p:g}")
+        ka, kb = getattr(a, attr).keys(), getattr(b, attr).keys()
+        if ka != kb:
+            def names(keys):
+                ks = sorted(map(str, keys))
+                return ", ".join(f"'{k}'" for k in ks[:5]) + (f" and {len(ks) - 5} more" if len(ks) > 5 else "")
+            parts = []
+            if kb - ka:
+                parts.append(f"{names(kb - ka)} appear at p = {b.p:g}")
+            if ka - kb:
+                parts.append(f"{names(ka - kb)} vanish at p = {b.p:g}")
+            raise ExportError(f"the set of {labels[attr]} changes between p = {a.p:g} and p = {b.p:g} "
+                              f"({'; '.join(parts)}): velocities are undefined there (e.g. particles "
+                              f"being emitted); choose a p0 where the set stays the same within the steps")
 
 
 SIDES = ("CENTRED", "LEFT", "RIGHT")
