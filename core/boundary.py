@@ -744,5 +744,8 @@ def boundary_term(job) -> np.ndarray:
                             " vertex): visibility changes between bounces after it (shadows on later bounce"
                             " vertices, the visibility of later bounces) are not in it (fd shows the gap)")
     stats["coverage"] = boundary_coverage(state, settings)
+    for c in stats["coverage"]["not_covered"]:
+        if "pass through each other" in c:
+            job.warnings.append(f"grad_boundary leaves out {c}: fd shows the gap")
     job.sections["boundary"] = stats
     return img

@@ -86,6 +86,87 @@ def pass_stats(img: np.ndarray) -> dict:
             "rms": float(np.sqrt(np.mean(np.square(img, dtype=np.float64))))}
 
 
+def intersecting_meshes(state, limit: int = 5) -> list:
+    """Pairs of mesh names ``(a, b)`` whose surfaces pass through each other while they move
+    relative to each other (an edge of a triangle of one pierces a triangle of the other).  The
+    curve where they cross bounds what the camera and the lights see of both, it moves with
+    ``p``, and no mesh edge lies on it, so no boundary estimator samples it (only ``fd``)."""
+    g = state.geom
+    if len(g.triangles) == 0 or not np.any(g.velocity):
+        return []
+    return sorted(_edge_crossings(state) | _touching_and_pushing(state))[:limit]
+
+
+def _edge_crossings(state) -> set:
+    """Pairs whose surfaces cross at ``p0``: an edge of one pierces a triangle of the other."""
+    g = state.geom
+    if len(g.triangles) == 0 or not np.any(g.velocity):
+        return set()
+    tri = g.triangles
+    a = np.concatenate([g.vertices[tri[:, 0]], g.vertices[tri[:, 1]], g.vertices[tri[:, 2]]])
+    b = np.concatenate([g.vertices[tri[:, 1]], g.vertices[tri[:, 2]], g.vertices[tri[:, 0]]])
+    va = np.concatenate([g.velocity[tri[:, 0]], g.velocity[tri[:, 1]], g.velocity[tri[:, 2]]])
+    own = np.tile(g.owner, 3)
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    ok = length > 0
+    a, d, length, own, va = a[ok], d[ok] / length[ok, None], length[ok], own[ok], va[ok]
+    margin = state.tracer.end_margin(b[ok], length) + 1e-6 * length
+    hits = state.tracer.intersect(a, d, tnear=margin, tfar=length - margin, which="all")
+    h = np.flatnonzero(hits.hit)
+    if not len(h):
+        return set()
+    other = g.owner[hits.prim[h]]
+    # a real crossing, not an edge lying in (or grazing) the other surface: a coplanar contact
+    # (an object resting on a floor) has its boundary on mesh edges, which are sampled
+    cross = (other != own[h]) & (np.abs(np.einsum("ij,ij->i", d[h], g.face_normal[hits.prim[h]])) > 1e-3)
+    h, other = h[cross], other[cross]
+    if not len(h):
+        return set()
+    # strictly inside the pierced triangle (an edge running along the other's border, e.g. a
+    # floor's diagonal under an object's bottom edge, is a touching, not a crossing)
+    x = a[h] + hits.t[h, None] * d[h]
+    p0, p1, p2 = (g.vertices[tri[hits.prim[h], k]] for k in range(3))
+    n = np.cross(p1 - p0, p2 - p0)
+    nn = np.einsum("ij,ij->i", n, n)
+    w1 = np.einsum("ij,ij->i", np.cross(x - p0, p2 - p0), n) / nn
+    w2 = np.einsum("ij,ij->i", np.cross(p1 - p0, x - p0), n) / nn
+    inside = np.minimum(np.minimum(w1, w2), 1.0 - w1 - w2) > 1e-6
+    h, other = h[inside], other[inside]
+    if not len(h):
+        return set()
+    # relative motion at the crossing: the edge's velocity against the pierced triangle's
+    vt = g.velocity[tri[hits.prim[h]]].mean(axis=1)
+    rel = np.linalg.norm(va[h] - vt, axis=1) > 1e-12
+    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(own[h][rel], other[rel])}
+
+
+def _touching_and_pushing(state) -> set:
+    """Pairs where a moving vertex lies on another mesh's surface and moves through it (an
+    object resting on a floor and pushed into it: the crossing starts at ``p0``)."""
+    g = state.geom
+    speed = np.linalg.norm(g.velocity, axis=1)
+    idx = np.flatnonzero(speed > 0)
+    if not len(idx):
+        return set()
+    vowner = np.full(len(g.vertices), -1, np.int64)
+    vowner[g.triangles.ravel()] = np.repeat(g.owner, 3)
+    idx = idx[vowner[idx] >= 0]
+    x, v = g.vertices[idx], g.velocity[idx] / speed[idx, None]
+    span = np.ptp(g.vertices, axis=0).max() if len(g.vertices) else 1.0
+    eps = 1e-5 * max(span, 1e-12)
+    hits = state.tracer.intersect(x - eps * v, v, tnear=np.zeros(len(x)), tfar=np.full(len(x), 2 * eps), which="all")
+    h = np.flatnonzero(hits.hit)
+    if not len(h):
+        return set()
+    other = g.owner[hits.prim[h]]
+    n = g.face_normal[hits.prim[h]]
+    vt = g.velocity[g.triangles[hits.prim[h]]].mean(axis=1)
+    rel_n = np.abs(np.einsum("ij,ij->i", g.velocity[idx[h]] - vt, n))
+    ok = (other != vowner[idx[h]]) & (np.abs(np.einsum("ij,ij->i", v[h], n)) > 1e-3) & (rel_n > 1e-9)
+    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(vowner[idx[h]][ok], other[ok])}
+
+
 def boundary_coverage(state, settings) -> dict:
     """What ``grad_boundary`` holds for this scene and settings, what it leaves out, and its
     approximations (issue 12; the report's ``boundary.coverage``)."""
@@ -106,6 +187,10 @@ def boundary_coverage(state, settings) -> dict:
     no_shadow = [f.names[k] for f in lights.families if f is not lights.world for k in range(len(f)) if not f.shadow[k]]
     if no_shadow:
         out.append(f"lights that cast no shadow ({', '.join(no_shadow)}): nothing to cover")
+    crossing = intersecting_meshes(state)
+    if crossing:
+        out.append("the moving curve where two surfaces pass through each other (" +
+                   ", ".join(f"'{a}' and '{b}'" for a, b in crossing) + ")")
     out += ["the moving curve where a clipping plane cuts a moving surface",
             "the cone edge of a spot light of blend 0", "the shadow-edge shift of the terminator offset"]
     sph = [f for f in lights.families if f.kind == "sphere"]
