@@ -160,8 +160,8 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     if wt is None:
         state.background = _rgb(world.color)
         return
-    outs = [n for n in wt.nodes if n.bl_idname == "ShaderNodeOutputWorld"]
-    out = next((n for n in outs if getattr(n, "is_active_output", False)), outs[0] if outs else None)
+    from .materials import _output_node
+    out = _output_node(wt, "ShaderNodeOutputWorld")     # Cycles' choice (target, then active)
     if out is None or not out.inputs["Surface"].is_linked:
         return
     node = out.inputs["Surface"].links[0].from_node

@@ -48,13 +48,25 @@ def _rgb(v) -> np.ndarray:
 
 
 def _output_node(tree, kind):
-    outs = [n for n in tree.nodes if n.bl_idname == kind]
-    if not outs:
-        return None
-    for n in outs:
-        if getattr(n, "is_active_output", False) and getattr(n, "target", "ALL") in ("ALL", "CYCLES"):
-            return n
-    return outs[0]
+    """The output node Cycles uses (Blender's ``ntreeShaderOutputNode`` for target CYCLES): an
+    output of target Cycles before one of target All, the active one among equals; an output for
+    EEVEE only is never used."""
+    best = None
+    for n in tree.nodes:
+        if n.bl_idname != kind:
+            continue
+        target = getattr(n, "target", "ALL")
+        if target not in ("ALL", "CYCLES"):
+            continue
+        if best is None:
+            best = n
+            continue
+        bt = getattr(best, "target", "ALL")
+        if target == "CYCLES" and bt == "ALL":
+            best = n
+        elif target == bt and getattr(n, "is_active_output", False) and not getattr(best, "is_active_output", False):
+            best = n
+    return best
 
 
 def _source(socket):
