@@ -86,6 +86,11 @@ def _warn_unmodelled(obj, orig, light, name: str, log) -> None:
 def gather_light(state, obj, orig, name: str, M: np.ndarray, log) -> None:
     """One light instance (evaluated object ``obj``, world matrix ``M``) into ``state``."""
     light = obj.data
+    if light.type == "AREA" and getattr(getattr(light, "cycles", None), "is_portal", False):
+        # a portal emits nothing in Cycles: it only guides the world light's sampling (noise)
+        log.leave_out(name, "portal", "an area light set as a Portal emits nothing (in Cycles it only "
+                                      "guides the world's sampling)")
+        return
     _warn_unmodelled(obj, orig, light, name, log)
     common = {"power": _power(light), "color": _color(light), **_flags(light)}
     if light.type in ("POINT", "SPOT"):
