@@ -159,8 +159,20 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     world = bscene.world
     state.background = np.zeros(3)
     state.environment = None
+    fe = float(getattr(getattr(bscene, "cycles", None), "film_exposure", 1.0))
+    if abs(fe - 1.0) > 1e-6:
+        log.warn(f"Film > Exposure {fe:g} (Cycles multiplies its image by it) is ignored: every pass "
+                 f"here is at exposure 1", key=("film_exposure",))
     if world is None:
         return
+    vis = getattr(world, "cycles_visibility", None)
+    if vis is not None:
+        off = [label for attr, label in (("camera", "Camera"), ("diffuse", "Diffuse"), ("glossy", "Glossy"),
+                                          ("transmission", "Transmission"))
+               if not getattr(vis, attr, True)]
+        if off:
+            log.warn(f"world '{world.name}': Ray Visibility > {', '.join(off)} is off in Cycles, but those rays "
+                     f"see the world here", key=("worldvis",))
     wt = world.node_tree
     if wt is None:
         state.background = _rgb(world.color)
