@@ -106,7 +106,7 @@ class Parameter:
                 except TypeError:
                     ok = False
                 if not ok:
-                    raise ExportError(f"{self.who} is a {type(v).__name__} custom property, not a float "
+                    raise ExportError(f"{self.who} is {'an' if type(v).__name__[0] in 'aeiou' else 'a'} {type(v).__name__} custom property, not a float "
                                       f"or an array of floats; p must be a float")
                 self._check_index(n)
         else:
@@ -114,7 +114,7 @@ class Parameter:
             if prop is None:
                 raise ExportError(f"Data Path '{self.data_path}': {who} has no property '{self.attr}'")
             if prop.type != "FLOAT":
-                raise ExportError(f"{self.who} is a {prop.type.lower()} property; p must be a float property")
+                raise ExportError(f"{self.who} is {'an' if prop.type.lower()[0] in 'aeiou' else 'a'} {prop.type.lower()} property; p must be a float property")
             if prop.is_readonly:
                 raise ExportError(f"{self.who} is read-only")
             self.is_array = prop.is_array
