@@ -1,7 +1,8 @@
 """Shared helpers for the exploration repros: base scene, run + checks."""
 import json, math, os, sys, tempfile
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests"))
+# PWG_REPO=/work/main runs the repro against another checkout (default: this one)
+sys.path.insert(0, os.path.join(os.environ.get("PWG_REPO", os.path.dirname(HERE)), "tests"))
 import numpy as np
 import bpy
 import blender_util as bu
