@@ -226,3 +226,38 @@ def test_the_shadow_pilot_is_built_once_per_state_and_no_run_depends_on_another(
     after = boundary.shadow_boundary(state, Settings(spp=16, seed=5, threads=1))
     assert len(calls) == 2 * one                    # this state's pilot was not cast again
     assert np.abs(fresh).max() > 0 and np.array_equal(after, fresh)
+
+
+def _cube_on_floor(z, velocity):
+    """A unit cube centred at height ``z`` over a 4 × 4 floor (two triangles); ``velocity`` (8,3)
+    of the cube's vertices (the floor stays)."""
+    s = 0.5
+    v = np.array([(-s, -s, -s), (s, -s, -s), (s, s, -s), (-s, s, -s),
+                  (-s, -s, s), (s, -s, s), (s, s, s), (-s, s, s)]) + [0.0, 0.0, z]
+    quads = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    tri = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    cube = Mesh("Cube", v, tri, velocity=np.asarray(velocity, float))
+    floor = Mesh("Floor", [(-2, -2, 0), (2, -2, 0), (2, 2, 0), (-2, 2, 0)], [(0, 1, 2), (0, 2, 3)],
+                 velocity=np.zeros((4, 3)))
+    far = Mesh("Far", [(20, 0, 0), (21, 0, 0), (20, 1, 0)], [(0, 1, 2)], velocity=np.zeros((3, 3)))
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 0, -1, -6], [0, 1, 0, 1], [0, 0, 0, 1.0]]))
+    return Scene(camera=cam, meshes=[floor, cube, far], materials=[Material()])
+
+
+def test_intersecting_meshes_lists_a_moving_cube_sunk_into_the_floor_only():
+    """``report.intersecting_meshes`` (the boundary coverage's "surfaces pass through each
+    other"): a cube sunk 0.2 into the floor and moving up is listed, and so is a cube resting
+    on the floor and scaled into it (its bottom vertices pushed through); the same cube resting
+    on the floor and sliding along it, or nothing moving, gives [] (a coplanar contact's
+    boundary lies on mesh edges, which the estimators sample)."""
+    from core.report import intersecting_meshes
+    from core.state import SceneState
+    up = np.tile([0.0, 0.0, 1.0], (8, 1))
+    along = np.tile([1.0, 0.0, 0.0], (8, 1))
+    scale_z = np.zeros((8, 3))
+    scale_z[:4, 2], scale_z[4:, 2] = -0.5, 0.5       # d/ds of the corners of a cube scaled about its centre
+    assert intersecting_meshes(SceneState(_cube_on_floor(0.3, up))) == [("Cube", "Floor")]
+    assert intersecting_meshes(SceneState(_cube_on_floor(0.5, scale_z))) == [("Cube", "Floor")]
+    assert intersecting_meshes(SceneState(_cube_on_floor(0.5, along))) == []
+    assert intersecting_meshes(SceneState(_cube_on_floor(0.3, np.zeros((8, 3))))) == []
+    assert intersecting_meshes(SceneState(_cube_on_floor(1.0, up))) == []       # clear of the floor
