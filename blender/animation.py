@@ -29,22 +29,14 @@ def fcurves(idb) -> list:
     """The f-curves of ``idb``'s action: the legacy ``action.fcurves`` (< 5.0), or the channel bag
     of the datablock's slot in every strip of a layered action (5.0+)."""
     ad = idb.animation_data
-    act = ad.action if ad is not None else None
-    if act is None:
+    if ad is None:
         return []
-    if hasattr(act, "fcurves"):  # legacy API (< 5.0)
-        return list(act.fcurves)
-    out = []
-    slot = getattr(ad, "action_slot", None)
-    for layer in act.layers:
-        for strip in layer.strips:
-            cb = strip.channelbag(slot) if slot is not None else None
-            if cb is not None:
-                out.extend(cb.fcurves)
-    return out
+    return _action_fcurves(ad.action, getattr(ad, "action_slot", None))
 
 
 def _action_fcurves(act, slot) -> list:
+    """The f-curves of action ``act`` for ``slot`` (the datablock's slot in it; unused by the
+    legacy API), [] without an action: shared by the active action and the NLA strips."""
     if act is None:
         return []
     if hasattr(act, "fcurves"):  # legacy API (< 5.0)
@@ -65,8 +57,9 @@ def nla_fcurves(idb) -> list:
     ad = idb.animation_data
     out = []
     for track in getattr(ad, "nla_tracks", ()) if ad is not None else ():
-        if track.mute:
+        if track.mute:           # a muted track writes nothing at a frame change
             continue
         for strip in track.strips:
-            out.extend(_action_fcurves(getattr(strip, "action", None), getattr(strip, "action_slot", None)))
+            out.extend(_action_fcurves(getattr(strip, "action", None),
+                                       getattr(strip, "action_slot", None)))
     return out

@@ -745,6 +745,7 @@ def boundary_term(job) -> np.ndarray:
                             " vertices, the visibility of later bounces) are not in it (fd shows the gap)")
     stats["coverage"] = boundary_coverage(state, settings)
     for c in stats["coverage"]["not_covered"]:
+        # the one gap that depends on the scene's geometry, not on its settings: said as a warning
         if "pass through each other" in c:
             job.warnings.append(f"grad_boundary leaves out {c}: fd shows the gap")
     job.sections["boundary"] = stats

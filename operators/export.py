@@ -28,7 +28,8 @@ every object left out is recorded with the reason, for the report.
   data) keep their object-space vertices; their per-vertex motion then comes from
   ``d(matrix_world)/dp`` alone (§8: no mesh evaluation per step).
 * Materials: the node tree's BSDF nodes, image textures and emission (:mod:`.materials`);
-  textured meshes also export their per-corner UVs; no material → Blender's default surface (Principled at its defaults, as Cycles).
+  textured meshes also export their per-corner UVs; no material or an empty slot → Blender's
+  default surface (a Principled BSDF at its defaults, as Cycles renders it).
 * Lights and the world: every Blender light type, the world's Background colour × strength or
   an Environment Texture, in Cycles' units (:mod:`operators.lights`).
 * Camera: the scene camera, perspective only (anything else is an :class:`ExportError`), with

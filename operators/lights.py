@@ -167,12 +167,13 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
         return
     vis = getattr(world, "cycles_visibility", None)
     if vis is not None:
-        off = [label for attr, label in (("camera", "Camera"), ("diffuse", "Diffuse"), ("glossy", "Glossy"),
-                                          ("transmission", "Transmission"))
+        # Cycles hides the world from the rays of the kinds switched off; the core does not
+        off = [label for attr, label in (("camera", "Camera"), ("diffuse", "Diffuse"),
+                                          ("glossy", "Glossy"), ("transmission", "Transmission"))
                if not getattr(vis, attr, True)]
         if off:
-            log.warn(f"world '{world.name}': Ray Visibility > {', '.join(off)} is off in Cycles, but those rays "
-                     f"see the world here", key=("worldvis",))
+            log.warn(f"world '{world.name}': Ray Visibility > {', '.join(off)} is off in Cycles, but "
+                     f"those rays see the world here", key=("worldvis",))
     wt = world.node_tree
     if wt is None:
         state.background = _rgb(world.color)

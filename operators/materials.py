@@ -64,7 +64,8 @@ def _output_node(tree, kind):
         bt = getattr(best, "target", "ALL")
         if target == "CYCLES" and bt == "ALL":
             best = n
-        elif target == bt and getattr(n, "is_active_output", False) and not getattr(best, "is_active_output", False):
+        elif (target == bt and getattr(n, "is_active_output", False)
+              and not getattr(best, "is_active_output", False)):
             best = n
     return best
 

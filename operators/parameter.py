@@ -57,6 +57,11 @@ def _split_path(path: str):
     return prefix, attr, None
 
 
+def _a(word: str) -> str:
+    """``word`` after its indefinite article, for the messages ("an int", "a float")."""
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
+
+
 class Parameter:
     """``p`` as a frame or as one float property (see module docstring)."""
 
@@ -106,15 +111,16 @@ class Parameter:
                 except TypeError:
                     ok = False
                 if not ok:
-                    raise ExportError(f"{self.who} is {'an' if type(v).__name__[0] in 'aeiou' else 'a'} {type(v).__name__} custom property, not a float "
-                                      f"or an array of floats; p must be a float")
+                    raise ExportError(f"{self.who} is {_a(type(v).__name__)} custom property, not a "
+                                      f"float or an array of floats; p must be a float")
                 self._check_index(n)
         else:
             prop = self.parent.bl_rna.properties.get(self.attr)
             if prop is None:
                 raise ExportError(f"Data Path '{self.data_path}': {who} has no property '{self.attr}'")
             if prop.type != "FLOAT":
-                raise ExportError(f"{self.who} is {'an' if prop.type.lower()[0] in 'aeiou' else 'a'} {prop.type.lower()} property; p must be a float property")
+                raise ExportError(f"{self.who} is {_a(prop.type.lower())} property; p must be a float "
+                                  f"property")
             if prop.is_readonly:
                 raise ExportError(f"{self.who} is read-only")
             self.is_array = prop.is_array
@@ -469,7 +475,16 @@ def evaluate(context, param: Parameter, p: float, log: ExportLog, rigid_cache=No
     return raw
 
 
+def _some_names(keys) -> str:
+    """The first five of ``keys``, sorted and quoted, and how many more: an error message names
+    what changed without listing a thousand particles."""
+    ks = sorted(map(str, keys))
+    return ", ".join(f"'{k}'" for k in ks[:5]) + (f" and {len(ks) - 5} more" if len(ks) > 5 else "")
+
+
 def _same_topology(a: RawState, b: RawState):
+    """Refuse two evaluations whose objects, instances, materials or lights differ (velocities
+    are differences of the same items), naming what appears or vanishes and the remedy."""
     for k in a.meshes.keys() | b.meshes.keys():
         if k not in a.meshes or k not in b.meshes:
             who = (a.meshes.get(k) or b.meshes.get(k)).name
@@ -489,14 +504,11 @@ def _same_topology(a: RawState, b: RawState):
     for attr in ("materials", "points", "suns", "spots", "areas"):
         ka, kb = getattr(a, attr).keys(), getattr(b, attr).keys()
         if ka != kb:
-            def names(keys):
-                ks = sorted(map(str, keys))
-                return ", ".join(f"'{k}'" for k in ks[:5]) + (f" and {len(ks) - 5} more" if len(ks) > 5 else "")
             parts = []
             if kb - ka:
-                parts.append(f"{names(kb - ka)} appear at p = {b.p:g}")
+                parts.append(f"{_some_names(kb - ka)} appear at p = {b.p:g}")
             if ka - kb:
-                parts.append(f"{names(ka - kb)} vanish at p = {b.p:g}")
+                parts.append(f"{_some_names(ka - kb)} vanish at p = {b.p:g}")
             raise ExportError(f"the set of {labels[attr]} changes between p = {a.p:g} and p = {b.p:g} "
                               f"({'; '.join(parts)}): velocities are undefined there (e.g. particles "
                               f"being emitted); choose a p0 where the set stays the same within the steps")

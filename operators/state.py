@@ -29,7 +29,7 @@ class Snapshot:
         self.active = act.name if act is not None else None
         self.animated = []
         for idb in animated_ids(context):
-            seen = set()
+            seen = set()        # an NLA strip may animate what the active action does: once each
             for fc in fcurves(idb) + nla_fcurves(idb):
                 if (fc.data_path, fc.array_index) in seen:
                     continue
