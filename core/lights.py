@@ -1112,10 +1112,16 @@ class WorldLight:
         if self.env is not None:
             img = self.env.image
             self.H, self.W = img.shape[:2]
-            lum = vec.dot(np.maximum(img, 0), LUMINANCE)
+            lum = LUMINANCE[0] * np.maximum(img[..., 0], 0, dtype=np.float64)
+            for c in (1, 2):
+                lum += LUMINANCE[c] * np.maximum(img[..., c], 0, dtype=np.float64)
             pad = np.pad(lum, ((1, 1), (0, 0)), mode="edge")
             pad = np.concatenate([pad[:, -1:], pad, pad[:, :1]], axis=1)
-            dil = np.max([pad[i:i + self.H, j:j + self.W] for i in range(3) for j in range(3)], axis=0)
+            # the 3×3 maximum as a running one (not nine shifted copies at once: 600 MB for 4K)
+            dil = pad[0:self.H, 0:self.W].copy()
+            for i in range(3):
+                for j in range(3):
+                    np.maximum(dil, pad[i:i + self.H, j:j + self.W], out=dil)
             sin_t = np.sin(np.pi * (np.arange(self.H) + 0.5) / self.H)
             w = dil * sin_t[:, None]
             if w.sum() <= 0:

@@ -439,7 +439,11 @@ class Environment:
     d_strength: float = 0.0
 
     def __post_init__(self):
-        self.image = np.asarray(self.image, dtype=np.float64)
+        # a float32 image (Blender's float pixels, the exporter's) stays float32: a lookup widens
+        # what it reads, exactly, and a 4K world is 100 MB, not 200, in every process
+        self.image = np.asarray(self.image)
+        if self.image.dtype != np.float32:
+            self.image = self.image.astype(np.float64)
         if self.image.ndim == 2:
             self.image = np.repeat(self.image[..., None], 3, axis=2)
         self.strength, self.d_strength = float(self.strength), float(self.d_strength)
