@@ -32,7 +32,7 @@ import numpy as np
 
 from . import vec
 from .divergence import face_divergence
-from .dual import Dual, absolute, direction, dot, normalize
+from .dual import Dual, absolute, direction, dot, normalize, where
 from .geometry import Geometry
 from .surface import SurfaceVertex, surface_vertex
 
@@ -217,7 +217,16 @@ def contributions(state, verts, svs, pk, seed=None):
             w, inv_r2 = direction(sv.x - svs[k - 1].x[par])
             cos_o = absolute(dot(sv.ng, w))
             pdf_area = v.pdf_w * cos_o.v * inv_r2.v
-            T = prev.take(par).eval_cos(w) * (cos_o * inv_r2 * (1.0 / pdf_area)).col()
+            # a hit the bounce ray only grazes (cos_o = 0: a ray in the plane of the face it
+            # meets, at the corner of two axis-aligned walls) has no area density: f/pdf_w in
+            # solid angle, which the area form here cannot carry (0/0); an event of measure
+            # zero, dropped (it put a NaN in a room's image at 2048 spp)
+            ok = pdf_area > 0
+            inv = np.divide(1.0, pdf_area, out=np.zeros_like(pdf_area), where=ok)
+            g = cos_o * inv_r2 * inv
+            if not ok.all():
+                g = where(ok, g, 0.0)
+            T = prev.take(par).eval_cos(w) * g.col()
             P = T if P is None else P[par] * T
             C = P * E
         out.append(C)
