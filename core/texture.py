@@ -31,9 +31,11 @@ import numpy as np
 
 from .dual import Dual, chain, lift, param
 
-#: luminance of linear Rec.709 / sRGB primaries (Cycles' colour → float conversion, rgb_to_y;
-#: normalised so that grey stays grey)
-RGB_TO_Y = np.array([0.2126729, 0.7151522, 0.0721750]) / 1.0000001
+#: luminance of linear Rec.709 / sRGB primaries (Cycles' colour → float conversion, rgb_to_y):
+#: the coefficients Cycles 5.0 uses with Blender's OCIO config, measured (an Emission Strength
+#: fed by pure red, green, blue: 0.21263912, 0.71516913, 0.07219276; the textbook 0.2126729,
+#: 0.7151522, 0.0721750 are 1.6e-4 off on red), normalised so that grey stays grey
+RGB_TO_Y = np.array([0.21263912, 0.71516913, 0.07219276]) / 1.00000101
 
 
 def srgb_to_linear(c) -> Dual:

@@ -210,8 +210,12 @@ def _input_value(node, names, log: ExportLog, mat_name: str, what: str, default)
     if s is None:
         return default
     if s.is_linked:
-        log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked (texture or node "
-                 f"input); its unlinked value is used", key=("linked", mat_name, what))
+        try:
+            return mx.fold_input(s)              # a constant sub-tree, folded as Cycles does
+        except mx.NotConstant as e:
+            log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked to '{e.node.name}' "
+                     f"({e.node.bl_idname}), which is not a constant; its unlinked value is used",
+                     key=("linked", mat_name, what))
     v = s.default_value
     try:
         return np.array(tuple(v)[:3], dtype=np.float64)
