@@ -122,6 +122,7 @@ class RawState:
     spots: dict = field(default_factory=dict)        # name -> point fields + "matrix", "spot_size", "spot_blend"
     areas: dict = field(default_factory=dict)        # name -> {"matrix", "shape", "size", "size_y", "spread", …}
     environment: dict = None                         # {"name", "image", "strength"} or None (.lights)
+    film_exposure: float = 1.0                       # Cycles' Film > Exposure, in every emitter above
 
     # -------- the quantities that may depend on p, flattened (for velocities / checks)
     def quantities(self, with_vertices=True) -> dict:
@@ -424,6 +425,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
         state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags, uv)
     if not state.materials:
         material_name(None)
+    lights.apply_film_exposure(state, bscene)
     return state
 
 

@@ -10,6 +10,8 @@ Every Blender light type is exported with Cycles' meaning (``core/lights.py`` ha
   ``spread``);
 * SUN → :class:`core.scene.SunLight` (``angle``).
 
+Cycles' Film > Exposure multiplies every emitter (:func:`apply_film_exposure`).
+
 Power is ``energy × 2^exposure`` W (strength in W/m² for a sun), colour ``color`` (×
 ``temperature_color`` with *Use Temperature*); *Normalize*, *Cast Shadow* and *Multiple
 Importance* are honoured.  What Cycles has and the core does not model is warned by name: light
@@ -159,10 +161,6 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     world = bscene.world
     state.background = np.zeros(3)
     state.environment = None
-    fe = float(getattr(getattr(bscene, "cycles", None), "film_exposure", 1.0))
-    if abs(fe - 1.0) > 1e-6:
-        log.warn(f"Film > Exposure {fe:g} (Cycles multiplies its image by it) is ignored: every pass "
-                 f"here is at exposure 1", key=("film_exposure",))
     if world is None:
         return
     vis = getattr(world, "cycles_visibility", None)
@@ -211,6 +209,29 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
         return
     c = input_value(node, ("Color",), log, who, "Color", np.zeros(3))
     state.background = np.asarray(c, dtype=np.float64) * strength
+
+
+def apply_film_exposure(state, bscene) -> None:
+    """Cycles' Film > Exposure: Cycles multiplies its image by it.  Light transport is linear in
+    the emitters, so scaling every emitter — each light's power (a sun's strength), every
+    material's emission, the world's colour or image strength — by it scales the radiance and,
+    as they are read from these quantities, every derivative of it (each estimator, ``fd``'s
+    renders at ``p0 ± h``, an exposure animated as ``p`` itself) and nothing geometric (flow,
+    velocities, divergence of the velocity field).  ``state.film_exposure`` records it."""
+    fe = float(getattr(getattr(bscene, "cycles", None), "film_exposure", 1.0))
+    state.film_exposure = fe
+    if fe == 1.0:
+        return
+    for group in (state.points, state.spots, state.areas):
+        for d in group.values():
+            d["power"] = d["power"] * fe
+    for d in state.suns.values():
+        d["strength"] = d["strength"] * fe
+    state.background = np.asarray(state.background, dtype=np.float64) * fe
+    if state.environment is not None:
+        state.environment["strength"] = state.environment["strength"] * fe
+    for m in state.materials.values():
+        m["emission"] = np.asarray(m["emission"], dtype=np.float64) * fe
 
 
 def emission_sampling(mat) -> str:

@@ -119,7 +119,8 @@ def _export_states(context, s, param, cancel, log: export.ExportLog, seconds: di
             "normal_derivative_error_max": max((v["max_error"] for k, v in err_summary.items()
                                                 if k.endswith("/normals")), default=0.0),
             "velocity_error": err_summary,
-            "rigid_objects": rigid, "deforming_objects": deforming}
+            "rigid_objects": rigid, "deforming_objects": deforming,
+            "film_exposure": raw0.film_exposure}      # already in every emitter (lights.apply_film_exposure)
     scene = export.build_scene(raw0, deriv, info, log)
     states = []
     for i, (_label, k) in enumerate(fd_steps):

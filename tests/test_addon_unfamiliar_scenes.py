@@ -163,22 +163,48 @@ def test_an_area_light_set_as_a_portal_emits_nothing(tmp_path):
 @pytest.mark.parametrize("setting, needle", [
     ("camera", "Ray Visibility > Camera is off"),
     ("diffuse", "Ray Visibility > Diffuse is off"),
-    ("exposure", "Film > Exposure 2"),
 ])
-def test_world_ray_visibility_and_film_exposure_are_warned_about(tmp_path, setting, needle):
-    """The world's Ray Visibility (Camera or Diffuse off) and Cycles' Film > Exposure change
-    Cycles' image, and the core does not model them: before, they were ignored without a word
-    (radiance 22 %, 30 % and 50 % off Cycles on the mean, with a blue world of 0.3, 0.4, 0.6).
-    Now each is a warning naming the setting."""
+def test_world_ray_visibility_is_warned_about(tmp_path, setting, needle):
+    """The world's Ray Visibility (Camera or Diffuse off) changes Cycles' image, and the core
+    does not model it: before, it was ignored without a word (radiance 22 % and 30 % off Cycles
+    on the mean, with a blue world of 0.3, 0.4, 0.6).  Now each is a warning naming the
+    setting."""
     sc = base_scene()
     sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
-    if setting == "exposure":
-        sc.cycles.film_exposure = 2.0
-    else:
-        setattr(sc.world.cycles_visibility, setting, False)
+    setattr(sc.world.cycles_visibility, setting, False)
     res, err, report, imgs = run(tmp_path, spp=4)
     assert res == {"FINISHED"}, err
     assert any(needle in w for w in report["warnings"]), report["warnings"]
+
+
+# ------------------------------------------------------------------ (5b) film exposure
+def test_film_exposure_scales_the_radiance_and_every_gradient_as_in_cycles(tmp_path):
+    """Cycles' Film > Exposure multiplies its image.  Before, it was only warned about: at
+    exposure 2 the radiance was 50 % off Cycles on the mean (at 0.5: 100 % over), and every
+    gradient was at exposure 1.  Now every emitter is exported × exposure: the radiance matches
+    Cycles at 2 and at 0.5, and ``grad_fd`` / ``grad_interior`` at 2 are twice those at 1 (the
+    same seed: to rounding)."""
+    sc = base_scene()
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
+    cube = bpy.data.objects["Cube"]
+    got = {}
+    for fe in (1.0, 2.0, 0.5):
+        sc.cycles.film_exposure = fe
+        res, err, report, imgs = run(tmp_path / str(fe), ("FD", "INTERIOR"), spp=16, parameter="PROPERTY",
+                                     target=cube, data_path="location", array_index=0, p0=0.0, fd_step=0.05)
+        assert res == {"FINISHED"}, err
+        assert not [w for w in report["warnings"] if "Exposure" in w], report["warnings"]
+        got[fe] = imgs
+        if fe != 1.0:
+            mean_rel, worst = against_cycles(tmp_path, imgs, f"film exposure {fe:g}")
+            assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (fe, mean_rel, worst)
+    for name in ("radiance", "grad_fd", "grad_interior"):
+        a, b = got[1.0][name], got[2.0][name]
+        assert np.abs(a).max() > 0, name
+        ratio = float(np.sum(b * a) / np.sum(a * a))
+        print(f"\n[film exposure] {name}: exposure 2 / exposure 1 = {ratio:.6f}, "
+              f"max |I2 - 2 I1| {np.abs(b - 2 * a).max():.2e} of {np.abs(a).max():.2e}")
+        np.testing.assert_allclose(b, 2.0 * a, rtol=1e-4, atol=1e-5 * np.abs(a).max())
 
 
 # ------------------------------------------------------------------ (6) no material
