@@ -310,7 +310,7 @@ def _silhouette_paths(state, s, nB, Xe, Ve, scale, max_bounces, seed):
             L_b = mp.radiance()
             u_b[verts[0].sample] = np.column_stack([mp.sx.tangent(0), mp.sy.tangent(0)])
         miss = ~hits.hit
-        L_b[miss] = state.lights.background(d_out[miss])
+        L_b[miss] = state.lights.camera_background(d_out[miss])
         if cam.turns and miss.any():
             u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
         w = scale * np.sum((u_e - u_b) * nb, axis=1)

@@ -130,6 +130,6 @@ def background_terms(state, d_miss):
     X = Dual(cam.C + d_miss, np.broadcast_to(cam.dC, d_miss.shape)[None])
     sx, sy = cam.project_dual(X, PK)
     dpi = cam.dpi_dA_dual(X, Dual(-d_miss), PK)
-    Bd = state.lights.background_dual(d_miss, PK)
+    Bd = state.lights.camera_background_dual(d_miss, PK)
     B, dB = Bd.v, Bd.tangent(0)
     return (sx.d[0][:, None] * B, sy.d[0][:, None] * B, B * (dpi.d[0] / dpi.v)[:, None] + dB)

@@ -1249,6 +1249,7 @@ class LightSet:
                 SunDisks([l for l in scene.sun_lights if not l.delta])]
         self.mesh = MeshLights(geom, shading, scene.materials) if geom is not None and shading is not None else None
         self.world = WorldLight(scene)
+        self.camera_sees_world = bool(getattr(scene, "background_camera", True))
         fams += [f for f in (self.mesh, self.world) if f is not None]
         self.families = [f for f in fams if len(f)]
         self.slots = [(f, k) for f in self.families for k in range(len(f))]
@@ -1504,6 +1505,16 @@ class LightSet:
 
     def background_dual(self, d: np.ndarray, pk) -> Dual:
         return self.world.radiance(d, pk) if len(self.world) else Dual(np.zeros((len(d), 3)))
+
+    def camera_background(self, d: np.ndarray) -> np.ndarray:
+        """What *camera* rays along ``d`` that meet no geometry see: the background, or black
+        when the world is hidden from camera rays (``Scene.background_camera``, Cycles' world
+        Ray Visibility > Camera) — it still lights the scene through :meth:`background`."""
+        return self.background(d) if self.camera_sees_world else np.zeros((len(d), 3))
+
+    def camera_background_dual(self, d: np.ndarray, pk) -> Dual:
+        """:meth:`camera_background` on duals."""
+        return self.background_dual(d, pk) if self.camera_sees_world else Dual(np.zeros((len(d), 3)))
 
     @property
     def background_varies(self) -> bool:

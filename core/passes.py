@@ -102,14 +102,16 @@ def radiance_terms(w: TileWork, L=None) -> dict:
             L = paths.path_radiance(w.state, w.verts, w.n)
         else:
             L = np.zeros((w.n, 3))
-    L[w.miss] = w.state.lights.background(w.d[w.miss])
+    L[w.miss] = w.state.lights.camera_background(w.d[w.miss])
     return {"radiance": (None, None, L)}
 
 
 def _background_moves(state) -> bool:
     """The background seen past the geometry changes in the image: the camera turns, or the
-    world's strength or colour depends on p."""
+    world's strength or colour depends on p (never when camera rays do not see the world)."""
     lights = state.lights
+    if not lights.camera_sees_world:
+        return False
     return (state.camera.turns and len(lights.world) > 0) or lights.background_varies
 
 

@@ -40,7 +40,9 @@ Conventions (DESIGN §2):
   next-event estimation samples, as Cycles' material setting; the image does not depend on it).
 * ``background`` is the world's constant radiance (colour × strength): what rays that miss
   everything see, and a light; ``environment`` (optional) replaces it by an equirectangular
-  image × strength.
+  image × strength.  ``background_camera=False`` is Cycles' world Ray Visibility > Camera off:
+  camera rays that miss see black, while the world still lights the scene (bounces and
+  next-event estimation see it).
 
 :func:`Scene.validate` checks shapes, dtypes and finiteness and names the offending object.
 """
@@ -510,6 +512,7 @@ class Scene:
     area_lights: list = field(default_factory=list)
     d_background: np.ndarray = field(default_factory=lambda: np.zeros(3))
     environment: Optional[Environment] = None
+    background_camera: bool = True      # camera rays that miss see the world (Ray Visibility > Camera)
 
     def __post_init__(self):
         self.background = _vec(self.background)

@@ -22,6 +22,9 @@ point and sun lights (radius, angle, flags: header scalars), ``Material.emission
 ``Scene.d_background`` and ``Scene.environment`` (``environment/image`` and a header entry);
 written only when a scene uses them (:func:`file_version`), missing fields taking their defaults
 (no radius, no angle, no environment).
+
+Version 5 adds ``Scene.background_camera`` (a header scalar, written only when False: the world
+hidden from camera rays), so an older core refuses such a file rather than show the world.
 """
 from __future__ import annotations
 
@@ -38,8 +41,8 @@ from .scene import (AreaLight, Bsdf, Camera, Environment, FDStates, Material, Me
                     SpotLight, SunLight, Texture, TextureMap)
 
 FORMAT = "path-warp-gradient scene"
-VERSION = 4
-READS = (1, 2, 3, 4)
+VERSION = 5
+READS = (1, 2, 3, 4, 5)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
           ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight),
@@ -93,6 +96,8 @@ def _needs_v3(scene: Scene) -> bool:
 
 def _pack(scene: Scene, prefix: str, out: dict) -> dict:
     header = {"p0": float(scene.p0), "info": scene.info}
+    if not scene.background_camera:
+        header["background_camera"] = False
     out[prefix + "background"] = scene.background
     if np.any(scene.d_background != 0):
         out[prefix + "d_background"] = scene.d_background
@@ -154,6 +159,8 @@ def file_version(scene: Scene) -> int:
     """The lowest version that holds everything ``scene`` (with its fd states) uses."""
     states = [scene] + ([scene.fd_states.minus, scene.fd_states.plus] if scene.fd_states else [])
     states += [s for fd in scene.fd_extra for s in (fd.minus, fd.plus)]
+    if any(not s.background_camera for s in states):
+        return 5
     if any(_uses_v4(s) for s in states):
         return 4
     if any(_uses_v3(s) for s in states):
@@ -175,7 +182,8 @@ def _unpack(header: dict, data, prefix: str) -> Scene:
     env = _load(Environment, header["environment"], data, f"{prefix}environment/") if "environment" in header else None
     d_bg = data[prefix + "d_background"] if prefix + "d_background" in data.files else np.zeros(3)
     return Scene(camera=cam, background=data[prefix + "background"], p0=header["p0"],
-                 info=header.get("info", {}), d_background=d_bg, environment=env, **lists)
+                 info=header.get("info", {}), d_background=d_bg, environment=env,
+                 background_camera=bool(header.get("background_camera", True)), **lists)
 
 
 # What a damaged file raises somewhere inside numpy / zipfile / zlib / json: a truncated archive

@@ -682,14 +682,14 @@ def _background(state, s, d):
     directions at unit distance moving with the camera centre (:func:`core.interior.background_terms`)."""
     cam, lights = state.camera, state.lights
     n = len(d)
-    L = lights.background(d)
+    L = lights.camera_background(d)
     dL = np.zeros((n, 2, 3))
-    if len(lights.world) and lights.world.env is not None:
+    if len(lights.world) and lights.world.env is not None and lights.camera_sees_world:
         for k in range(2):
             step = np.zeros(2)
             step[k] = BG_STEP
-            dL[:, k] = (lights.background(cam.ray_directions(s + step))
-                        - lights.background(cam.ray_directions(s - step))) / (2 * BG_STEP)
+            dL[:, k] = (lights.camera_background(cam.ray_directions(s + step))
+                        - lights.camera_background(cam.ray_directions(s - step))) / (2 * BG_STEP)
     X = Dual(cam.C + d, np.broadcast_to(cam.dC, d.shape)[None])
     sx, sy = cam.project_dual(X, PK[:1])
     dpi = cam.dpi_dA_dual(X, Dual(-d), PK[:1])

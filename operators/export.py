@@ -123,6 +123,7 @@ class RawState:
     areas: dict = field(default_factory=dict)        # name -> {"matrix", "shape", "size", "size_y", "spread", …}
     environment: dict = None                         # {"name", "image", "strength"} or None (.lights)
     film_exposure: float = 1.0                       # Cycles' Film > Exposure, in every emitter above
+    background_camera: bool = True                   # the world's Ray Visibility > Camera (.lights)
 
     # -------- the quantities that may depend on p, flattened (for velocities / checks)
     def quantities(self, with_vertices=True) -> dict:

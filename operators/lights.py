@@ -18,7 +18,8 @@ Importance* are honoured.  What Cycles has and the core does not model is warned
 nodes, the diffuse/glossy/… factors, custom cut-off distances, max bounces per light, lights
 seen by camera rays or hidden from some ray types, light linking.
 
-The world: a Background node's colour × strength (the scene's constant world light), or an
+The world (its Ray Visibility > Camera honoured: off, camera rays that miss see black while the
+world still lights the scene): a Background node's colour × strength (the scene's constant world light), or an
 Environment Texture (equirectangular, default mapping) feeding its colour: the image's pixels
 (linear RGB; 8-bit sRGB images are decoded) × strength.  Anything else is warned and rendered
 black (as before).
@@ -161,13 +162,17 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     world = bscene.world
     state.background = np.zeros(3)
     state.environment = None
+    state.background_camera = True
     if world is None:
         return
     vis = getattr(world, "cycles_visibility", None)
     if vis is not None:
-        # Cycles hides the world from the rays of the kinds switched off; the core does not
-        off = [label for attr, label in (("camera", "Camera"), ("diffuse", "Diffuse"),
-                                          ("glossy", "Glossy"), ("transmission", "Transmission"))
+        # Camera off: camera rays that miss see black, the world still lights the scene (the
+        # core's Scene.background_camera).  Cycles hides the world from the bounce rays of the
+        # other kinds switched off too; the core does not
+        state.background_camera = bool(getattr(vis, "camera", True))
+        off = [label for attr, label in (("diffuse", "Diffuse"), ("glossy", "Glossy"),
+                                          ("transmission", "Transmission"))
                if not getattr(vis, attr, True)]
         if off:
             log.warn(f"world '{world.name}': Ray Visibility > {', '.join(off)} is off in Cycles, but "
@@ -306,4 +311,4 @@ def build(raw, deriv: dict) -> dict:
                              d_strength=ds("world/environment_strength"))
     return {"point_lights": points, "spot_lights": spots, "area_lights": areas, "sun_lights": suns,
             "background": raw.background, "d_background": d("world/background", raw.background),
-            "environment": env}
+            "environment": env, "background_camera": getattr(raw, "background_camera", True)}

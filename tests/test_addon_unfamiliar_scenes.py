@@ -159,22 +159,53 @@ def test_an_area_light_set_as_a_portal_emits_nothing(tmp_path):
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
 
 
-# ------------------------------------------------------------------ (5) not honoured: warned
-@pytest.mark.parametrize("setting, needle", [
-    ("camera", "Ray Visibility > Camera is off"),
-    ("diffuse", "Ray Visibility > Diffuse is off"),
-])
-def test_world_ray_visibility_is_warned_about(tmp_path, setting, needle):
-    """The world's Ray Visibility (Camera or Diffuse off) changes Cycles' image, and the core
-    does not model it: before, it was ignored without a word (radiance 22 % and 30 % off Cycles
-    on the mean, with a blue world of 0.3, 0.4, 0.6).  Now each is a warning naming the
+# ------------------------------------------------------------------ (5) the world's ray visibility
+@pytest.mark.parametrize("setting", ["diffuse", "glossy"])
+def test_world_ray_visibility_not_modelled_is_warned_about(tmp_path, setting):
+    """The world's Ray Visibility > Diffuse or Glossy off changes Cycles' image, and the core
+    does not model it: before, it was ignored without a word (radiance 30 % off Cycles on the
+    mean with Diffuse off, with a blue world of 0.3, 0.4, 0.6).  Now it is a warning naming the
     setting."""
     sc = base_scene()
     sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
     setattr(sc.world.cycles_visibility, setting, False)
     res, err, report, imgs = run(tmp_path, spp=4)
     assert res == {"FINISHED"}, err
+    needle = f"Ray Visibility > {setting.capitalize()} is off"
     assert any(needle in w for w in report["warnings"]), report["warnings"]
+
+
+def test_a_world_hidden_from_camera_rays_is_black_behind_the_scene_and_still_lights_it(tmp_path):
+    """The world's Ray Visibility > Camera off, a blue world (0.3, 0.4, 0.6) seen past the floor
+    and lighting it: Cycles shows black where camera rays miss and keeps the world's light on
+    the floor and the cube.  Before, the core showed the world there (warned about since the
+    last exploratory run): radiance 22 % off Cycles on the mean, 10 % in the worst 8×8 block.
+    Now the sky pixels are 0, the
+    floor still gets the world's light, the radiance matches Cycles (0.03 % / 0.16 %, mean /
+    worst block), and with the camera turning as p, grad_total (whose boundary term sees black
+    past the floor's edge) is within 3 % of grad_fd."""
+    sc = base_scene()
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
+    sc.world.cycles_visibility.camera = False
+    res, err, report, imgs = run(tmp_path, ("FD", "TOTAL"), spp=OUR_SPP, parameter="PROPERTY",
+                                 target=bpy.data.objects["Camera"], data_path="rotation_euler",
+                                 array_index=2, p0=0.0, fd_step=0.01)
+    assert res == {"FINISHED"}, err
+    assert not [w for w in report["warnings"] if "Ray Visibility" in w], report["warnings"]
+    mean_rel, worst = against_cycles(tmp_path, imgs, "world hidden from the camera")
+    rad = imgs["radiance"]
+    sky = rad[0].sum(axis=1) == 0                      # the top row looks past the floor
+    print(f"[world camera off] black top-row pixels {int(sky.sum())} of {len(sky)}; "
+          f"grad_total vs grad_fd, 8x8-block L2 {bu.block_rel(imgs['grad_total'], imgs['grad_fd']):.3f}")
+    assert sky.sum() >= len(sky) // 2, rad[0]
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+    # the camera turns: the floor's far edge moves against black, in the boundary term too
+    assert bu.block_rel(imgs["grad_total"], imgs["grad_fd"]) < 0.1
+    # the world still lights the floor: brighter than without it
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    res, err, _, dark = run(tmp_path / "dark", spp=OUR_SPP)
+    assert res == {"FINISHED"}, err
+    assert rad.mean() > 1.05 * dark["radiance"].mean(), (rad.mean(), dark["radiance"].mean())
 
 
 # ------------------------------------------------------------------ (5b) film exposure

@@ -210,3 +210,28 @@ def test_a_scene_from_another_import_of_the_package_saves(tmp_path):
     finally:
         for k in [k for k in sys.modules if k == "core_copy" or k.startswith("core_copy.")]:
             del sys.modules[k]
+
+
+def test_world_hidden_from_camera_rays_is_black_where_they_miss_and_still_lights(tmp_path):
+    """``Scene.background_camera=False`` (Cycles' world Ray Visibility > Camera off): a pixel
+    loses exactly the world's colour × the filter weight of its camera rays that miss (0 where
+    all miss), and keeps every bit of the light on the floor (the world still lights it: the
+    same samples, the same values); the flag survives the ``.npz`` (version 5; a scene with the
+    world visible stays at its version)."""
+    from core.scenefile import file_version
+    s = lit_scene()
+    s.meshes[0].vertices[:] *= 0.15                     # a small floor: the world around it
+    s.background = np.array([0.3, 0.4, 0.6])
+    seen = render_radiance(s, spp=4)
+    s.background_camera = False
+    hidden = render_radiance(s, spp=4)
+    alpha = (seen - hidden) / s.background               # the missing rays' weight, per channel
+    assert np.abs(alpha - alpha[..., :1]).max() < 1e-9 and alpha.min() > -1e-12 and alpha.max() < 1 + 1e-9
+    assert (alpha[..., 0] > 1 - 1e-9).sum() > 50 and np.all(hidden[alpha[..., 0] > 1 - 1e-9] == 0)
+    assert ((alpha[..., 0] < 1e-12) & (hidden.sum(axis=2) > 0)).sum() > 4      # floor-only pixels unchanged
+    assert file_version(s) == 5 and file_version(lit_scene()) == 1
+    p = tmp_path / "hidden.npz"
+    save_scene(p, s)
+    b = load_scene(p)
+    assert b.background_camera is False and int(np.load(p)["version"]) == 5
+    np.testing.assert_array_equal(render_radiance(b, spp=4), hidden)
