@@ -346,3 +346,29 @@ def test_a_keyframed_node_inside_a_constant_sub_tree_has_its_derivative():
                                atol=1e-6)
     np.testing.assert_allclose(b.d_color, want, atol=1e-5)
     assert abs(b.d_roughness - 0.15) < 1e-5, b.d_roughness
+
+
+def test_a_sub_tree_that_is_not_constant_keeps_the_warning_naming_the_node_that_blocks_it():
+    """A Mix (Multiply) on Base Color whose B is a Noise Texture is not a constant: the export
+    warns, naming the Mix and the Noise Texture, and uses the unlinked Base Color (as before for
+    every linked input); a Principled Coat Weight fed by a Value node of 0 is the neutral value
+    and is not reported as coat."""
+    bu.reset_scene(RES)
+    m = bpy.data.materials.new("noisy")
+    nt = m.node_tree
+    p = nt.nodes["Principled BSDF"]
+    p.inputs["Base Color"].default_value = (0.1, 0.2, 0.3, 1.0)
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    nt.links.new(noise.outputs["Color"], _by_id(mix.inputs, "B_Color"))
+    nt.links.new(_by_id(mix.outputs, "Result_Color"), p.inputs["Base Color"])
+    nt.links.new(_val(nt, 0.0), p.inputs["Coat Weight"])
+    bu.add_plane("Plane", 8.0, m)
+    bu.add_camera((0, -3, 2), (0, 0, 0), 35.0)
+    bu.add_point_light((0.0, 2.0, 1.5), 300.0)
+    scene, log = bu.export(parameter="FRAME", p0=1.0)
+    w = [x for x in log.warnings if "material 'noisy'" in x]
+    assert len(w) == 1 and "'Base Color'" in w[0] and "'Mix'" in w[0] and "'Noise Texture'" in w[0], w
+    b = next(mm for mm in scene.materials if mm.name == "noisy").bsdfs[0]
+    np.testing.assert_allclose(b.color, [0.1, 0.2, 0.3], atol=1e-7)
