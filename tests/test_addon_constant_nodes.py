@@ -372,3 +372,38 @@ def test_a_sub_tree_that_is_not_constant_keeps_the_warning_naming_the_node_that_
     assert len(w) == 1 and "'Base Color'" in w[0] and "'Mix'" in w[0] and "'Noise Texture'" in w[0], w
     b = next(mm for mm in scene.materials if mm.name == "noisy").bsdfs[0]
     np.testing.assert_allclose(b.color, [0.1, 0.2, 0.3], atol=1e-7)
+
+
+def test_a_value_node_as_the_data_path_has_its_gradient(tmp_path):
+    """p = a Value node's value reached from the object (``active_material.node_tree.nodes
+    ["Rough"].outputs[0].default_value``, 0.6), × 0.5 by a Math node on Roughness.  Before,
+    the Roughness stayed at its unlinked 0.5 whatever p: grad_fd and grad_interior were exactly
+    0.  Now ``d_roughness`` = 0.5 and grad_interior agrees with grad_fd (0.8 % in 8×8-block
+    L2 at 16 samples)."""
+    bu.reset_scene(RES)
+    m = bpy.data.materials.new("vp")
+    nt = m.node_tree
+    v = nt.nodes.new("ShaderNodeValue")
+    v.name = "Rough"
+    v.outputs[0].default_value = 0.6
+    rough = nt.nodes.new("ShaderNodeMath")
+    rough.operation = "MULTIPLY"
+    rough.inputs[1].default_value = 0.5
+    nt.links.new(v.outputs[0], rough.inputs[0])
+    nt.links.new(rough.outputs[0], nt.nodes["Principled BSDF"].inputs["Roughness"])
+    ob = bu.add_plane("Plane", 8.0, m)
+    bu.add_camera((0, -3, 2), (0, 0, 0), 35.0)
+    bu.add_point_light((0.0, 2.0, 1.5), 300.0)
+    path = 'active_material.node_tree.nodes["Rough"].outputs[0].default_value'
+    scene, log = bu.export(parameter="PROPERTY", target=ob, data_path=path, p0=0.6, fd_step=0.05)
+    b = scene.materials[0].bsdfs[0]
+    assert abs(b.roughness - 0.3) < 1e-6 and abs(b.d_roughness - 0.5) < 1e-5, (b.roughness, b.d_roughness)
+    res, err = bu.run_operator(parameter="PROPERTY", target=ob, data_path=path, p0=0.6, fd_step=0.05, spp=16,
+                               estimators={"FD", "INTERIOR"}, output_dir="")
+    assert res == {"FINISHED"}, err
+    from path_warp_gradient.blender import images
+    fd = np.asarray(images.get_image("grad_fd"), float)
+    gi = np.asarray(images.get_image("grad_interior"), float)
+    rel = bu.block_rel(gi, fd)
+    print(f"\n[fold] Value node as p: grad_interior vs grad_fd, 8x8-block L2 {rel:.4f}; max |grad_fd| {np.abs(fd).max():.3g}")
+    assert np.abs(fd).max() > 1.0 and rel < 0.03, (np.abs(fd).max(), rel)
