@@ -25,7 +25,8 @@ with one warning per material and node, naming both.
 **Constant sub-trees are folded** (:func:`fold_input`), as Cycles folds them before rendering:
 an input fed by RGB and Value nodes through Math, Mix (Float / Vector / Color, the legacy
 MixRGB too), Map Range (Float), Clamp, Invert, Gamma, Bright/Contrast, Hue/Saturation/Value,
-Combine / Separate XYZ and Color (RGB, HSV), reroutes and muted nodes gets the value Cycles
+Combine / Separate XYZ and Color (RGB, HSV), Color Ramp (Cycles' 256-entry table), node groups,
+reroutes and muted nodes gets the value Cycles
 computes, with Blender's implicit conversions (colour → float the luminance, float → colour
 grey).  Anything else in such a sub-tree keeps the warning and the unlinked value.
 
@@ -128,15 +129,16 @@ def _default(sock):
         return float(v)
 
 
-def fold_input(sock, depth: int = 0):
+def fold_input(sock, depth=(0, ())):
     """The value Cycles uses for the input socket ``sock`` (float, or (3,) for a colour or a
     vector): its unlinked value, or the constant sub-tree feeding it evaluated as Cycles folds it.
     Raises :class:`NotConstant` naming the first node that is not a constant this exporter folds
-    (a texture, a coordinate, a node group, ...)."""
-    if depth > 64:
+    (a texture, a coordinate, ...).  ``depth``: (nodes walked, the group nodes entered) — inside
+    a node group its Group Input reads the group node's inputs, as Cycles expands groups."""
+    if depth[0] > 64:
         raise NotConstant(sock.node, "the node chain is too deep")
     node, out = _source(sock)
-    v = None if node is None else _linked_value(node, out, depth + 1)
+    v = None if node is None else _linked_value(node, out, (depth[0] + 1, depth[1]))
     return _default(sock) if v is None else _convert(v, out.type, sock.type)
 
 
@@ -153,7 +155,7 @@ def _linked_value(node, out, depth):
     if link is None:
         return None
     n2, o2 = _source(link.from_socket)
-    v = None if n2 is None else _linked_value(n2, o2, depth + 1)
+    v = None if n2 is None else _linked_value(n2, o2, (depth[0] + 1, depth[1]))
     return None if v is None else _convert(v, o2.type, out.type)
 
 
@@ -167,6 +169,24 @@ def _inp(node, ident, depth):
 def _node_output(node, out, depth):
     """The constant value of output ``out`` of ``node`` (its own socket type)."""
     kind = node.bl_idname
+    if kind == "ShaderNodeGroup":
+        tree = node.node_tree
+        outs = [n for n in getattr(tree, "nodes", ()) if n.bl_idname == "NodeGroupOutput"]
+        gout = next((n for n in outs if getattr(n, "is_active_output", False)), outs[0] if outs else None)
+        sock = None if gout is None else next((x for x in gout.inputs if x.identifier == out.identifier), None)
+        if sock is None:
+            raise NotConstant(node, "a node group without that output")
+        return fold_input(sock, (depth[0] + 1, depth[1] + (node,)))
+    if kind == "NodeGroupInput":
+        if not depth[1]:
+            raise NotConstant(node, "a Group Input outside its group")
+        outer = depth[1][-1]
+        sock = next((x for x in outer.inputs if x.identifier == out.identifier), None)
+        if sock is None:
+            raise NotConstant(node, "a group input the group node lacks")
+        return fold_input(sock, (depth[0] + 1, depth[1][:-1]))
+    if kind == "ShaderNodeValToRGB":
+        return _color_ramp(node, out, float(_inp(node, "Fac", depth)))
     if kind == "ShaderNodeValue":
         return float(out.default_value)
     if kind == "ShaderNodeRGB":
@@ -225,6 +245,26 @@ def _node_output(node, out, depth):
             raise NotConstant(node, f"mode {node.mode}")
         return float(c[("Red", "Green", "Blue").index(out.identifier)])
     raise NotConstant(node)
+
+
+#: Cycles' table size for colour ramps and curves (RAMP_TABLE_SIZE)
+RAMP_TABLE_SIZE = 256
+
+
+def _color_ramp(node, out, f: float):
+    """Cycles' Color Ramp: Blender bakes the ramp into a table of ``RAMP_TABLE_SIZE`` entries
+    (``evaluate(i / 255)``), and the kernel reads it at ``clamp(f, 0, 1) · 255`` with linear
+    interpolation between entries unless the ramp's interpolation is Constant
+    (``rgb_ramp_lookup``); Color or Alpha output."""
+    ramp = node.color_ramp
+    x = min(max(f, 0.0), 1.0) * (RAMP_TABLE_SIZE - 1)
+    i = min(max(int(x), 0), RAMP_TABLE_SIZE - 1)
+    t = x - i
+    a = np.array(ramp.evaluate(i / (RAMP_TABLE_SIZE - 1)), dtype=np.float64)
+    if ramp.interpolation != "CONSTANT" and t > 0.0:
+        b = np.array(ramp.evaluate((i + 1) / (RAMP_TABLE_SIZE - 1)), dtype=np.float64)
+        a = (1.0 - t) * a + t * b
+    return float(a[3]) if out.identifier == "Alpha" else a[:3]
 
 
 def _math(op, a, b, c, node):

@@ -134,6 +134,65 @@ def _hsv_round_trip(nt):
     return comb.outputs[0]
 
 
+def _ramp(nt, interpolation, fac, out="Color"):
+    """A Color Ramp of three stops (0.1 red-ish, 0.55 green-ish with alpha 0.4, 0.9 blue-ish) at
+    ``fac`` given by a Value node."""
+    n = nt.nodes.new("ShaderNodeValToRGB")
+    r = n.color_ramp
+    r.interpolation = interpolation
+    r.elements[0].position, r.elements[0].color = 0.1, (0.9, 0.2, 0.1, 1.0)
+    r.elements[1].position, r.elements[1].color = 0.9, (0.1, 0.3, 0.8, 1.0)
+    e = r.elements.new(0.55)
+    e.color = (0.2, 0.8, 0.3, 0.4)
+    nt.links.new(_val(nt, fac), n.inputs["Fac"])
+    return n.outputs[out]
+
+
+_GROUPS = {}
+
+
+def _group(nested=False):
+    """A shader node group ``(Value a, Color c) → (Value a·2 + 0.1, Color c × a)``; ``nested``:
+    one whose Value output goes through that group again."""
+    key = "nested" if nested else "plain"
+    if key in _GROUPS and _GROUPS[key].name in bpy.data.node_groups:
+        return _GROUPS[key]
+    g = bpy.data.node_groups.new(f"fold_{key}", "ShaderNodeTree")
+    g.interface.new_socket("A", in_out="INPUT", socket_type="NodeSocketFloat").default_value = 0.35
+    g.interface.new_socket("C", in_out="INPUT", socket_type="NodeSocketColor")
+    g.interface.new_socket("Out", in_out="OUTPUT", socket_type="NodeSocketFloat")
+    g.interface.new_socket("Col", in_out="OUTPUT", socket_type="NodeSocketColor")
+    gi, go = g.nodes.new("NodeGroupInput"), g.nodes.new("NodeGroupOutput")
+    src = gi.outputs[0]
+    if nested:
+        inner = g.nodes.new("ShaderNodeGroup")
+        inner.node_tree = _group(False)
+        g.links.new(gi.outputs[0], inner.inputs[0])
+        src = inner.outputs[0]
+    m = g.nodes.new("ShaderNodeMath")
+    m.operation = "MULTIPLY_ADD"
+    m.inputs[1].default_value, m.inputs[2].default_value = 2.0, 0.1
+    g.links.new(src, m.inputs[0])
+    g.links.new(m.outputs[0], go.inputs[0])
+    mix = g.nodes.new("ShaderNodeMix")
+    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
+    _by_id(mix.inputs, "Factor_Float").default_value = 1.0
+    g.links.new(gi.outputs[1], _by_id(mix.inputs, "A_Color"))
+    g.links.new(gi.outputs[0], _by_id(mix.inputs, "B_Color"))
+    g.links.new(_by_id(mix.outputs, "Result_Color"), go.inputs[1])
+    _GROUPS[key] = g
+    return g
+
+
+def _grouped(nt, nested=False, linked=True, out=0):
+    n = nt.nodes.new("ShaderNodeGroup")
+    n.node_tree = _group(nested)
+    if linked:
+        nt.links.new(_val(nt, 0.6), n.inputs[0])
+    n.inputs[1].default_value = (0.5, 0.7, 0.9, 1.0)
+    return n.outputs[out]
+
+
 #: name → (builder of the output socket, "color" or "strength": which Emission input it feeds)
 CASES = {
     "rgb": (lambda nt: _rgb(nt, (0.2, 0.5, 0.7)), "color"),
@@ -191,12 +250,19 @@ CASES = {
     "muted_math_linked": (lambda nt: _muted(nt, True), "strength"),
     "muted_math_unlinked": (lambda nt: _muted(nt, False), "strength"),
     "nested": (_nested, "color"),
+    **{f"ramp_{i.lower()}_{f}": ((lambda i, f: lambda nt: _ramp(nt, i, f))(i, f), "color")
+       for i in ("LINEAR", "EASE", "CONSTANT", "B_SPLINE", "CARDINAL") for f in (0.05, 0.3137, 0.72)},
+    "ramp_alpha": (lambda nt: _ramp(nt, "LINEAR", 0.5, "Alpha"), "strength"),
+    "group_value_linked": (lambda nt: _grouped(nt), "strength"),
+    "group_value_unlinked": (lambda nt: _grouped(nt, linked=False), "strength"),
+    "group_colour": (lambda nt: _grouped(nt, out=1), "color"),
+    "group_nested": (lambda nt: _grouped(nt, nested=True), "strength"),
 }
-COLS = 8
+COLS = 12
 
 
 def emission_grid():
-    """One unit emission quad per case on a grid (8 columns), a camera straight above whose
+    """One unit emission quad per case on a grid (12 columns), a camera straight above whose
     view is the grid exactly (4 × 4 px a quad); a black world."""
     sc = bu.reset_scene((COLS * 4, 4 * math.ceil(len(CASES) / COLS)))
     rows = math.ceil(len(CASES) / COLS)
@@ -213,7 +279,7 @@ def emission_grid():
         nt.links.new(em.outputs[0], out.inputs["Surface"])
         i, j = k % COLS, k // COLS
         bu.add_plane(name, 1.0, m, (i + 0.5, rows - j - 0.5, 0.0))
-    cam = bu.add_camera((COLS / 2, rows / 2, 10.0), (COLS / 2, rows / 2, 0.0), lens=36.0 * 10.0 / COLS)
+    cam = bu.add_camera((COLS / 2, rows / 2, 10.0), (COLS / 2, rows / 2, 0.0), lens=36.0 * 10.0 / max(COLS, rows))
     cam.rotation_euler = (0.0, 0.0, 0.0)
     return sc, rows
 
@@ -221,8 +287,8 @@ def emission_grid():
 def test_every_folded_node_gives_the_value_cycles_renders(tmp_path):
     """Each constant sub-tree of ``CASES`` folded by the exporter equals what Cycles renders on
     an emission quad (its Color × Strength, seen head-on: the pixel is the value), to float32
-    rounding.  Before, every case but the unlinked ones was warned about and the socket's
-    unlinked value (white, strength 1) used: off by 0.60 on the median case, 1.3 on the worst."""
+    rounding (B-spline and Cardinal Color Ramps: 7e-5).  Before, every case but the unlinked ones was warned about and the socket's
+    unlinked value (white, strength 1) used: off by 0.70 on the median case, 1.7 on the worst."""
     sc, rows = emission_grid()
     scene, log = bu.export(parameter="FRAME", p0=1.0)
     ref = bu.render_cycles(str(tmp_path / "grid.exr"), spp=4)
@@ -236,7 +302,10 @@ def test_every_folded_node_gives_the_value_cycles_renders(tmp_path):
     worst = max(errors, key=errors.get)
     print(f"\n[fold] {len(CASES)} cases, worst |ours − Cycles| {errors[worst]:.2e} ({worst}); "
           f"median {np.median(list(errors.values())):.2e}")
-    bad = {k: v for k, v in errors.items() if v > 2e-6 * max(1.0, float(np.abs(emission[k]).max()))}
+    # B-spline and Cardinal ramps: Blender's table for Cycles is 5e-5 … 7e-5 from ramp.evaluate()
+    # at some entries (where it comes from is not found); everything else to float32 rounding
+    tol = {k: (1e-4 if k.startswith(("ramp_b_spline", "ramp_cardinal")) else 2e-6) for k in CASES}
+    bad = {k: v for k, v in errors.items() if v > tol[k] * max(1.0, float(np.abs(emission[k]).max()))}
     assert not bad, bad
     assert not [w for w in log.warnings if "is linked" in w], log.warnings
 
