@@ -25,7 +25,8 @@ with one warning per material and node, naming both.
 **Constant sub-trees are folded** (:func:`fold_input`), as Cycles folds them before rendering:
 an input fed by RGB and Value nodes through Math, Mix (Float / Vector / Color, the legacy
 MixRGB too), Map Range (Float), Clamp, Invert, Gamma, Bright/Contrast, Hue/Saturation/Value,
-Combine / Separate XYZ and Color (RGB, HSV), Color Ramp (Cycles' 256-entry table), node groups,
+Combine / Separate XYZ and Color (RGB, HSV), Color Ramp and RGB Curves (Cycles' 256-entry
+tables), node groups,
 reroutes and muted nodes gets the value Cycles
 computes, with Blender's implicit conversions (colour → float the luminance, float → colour
 grey).  Anything else in such a sub-tree keeps the warning and the unlinked value.
@@ -187,6 +188,8 @@ def _node_output(node, out, depth):
         return fold_input(sock, (depth[0] + 1, depth[1][:-1]))
     if kind == "ShaderNodeValToRGB":
         return _color_ramp(node, out, float(_inp(node, "Fac", depth)))
+    if kind == "ShaderNodeRGBCurve":
+        return _rgb_curves(node, float(_inp(node, "Fac", depth)), _inp(node, "Color", depth))
     if kind == "ShaderNodeValue":
         return float(out.default_value)
     if kind == "ShaderNodeRGB":
@@ -265,6 +268,52 @@ def _color_ramp(node, out, f: float):
         b = np.array(ramp.evaluate((i + 1) / (RAMP_TABLE_SIZE - 1)), dtype=np.float64)
         a = (1.0 - t) * a + t * b
     return float(a[3]) if out.identifier == "Alpha" else a[:3]
+
+
+def _ramp_lookup(table, f, interpolate: bool, extrapolate: bool):
+    """Cycles' ``rgb_ramp_lookup`` of a baked table (N, C) at ``f``."""
+    n = len(table)
+    if (0.0 <= f <= 1.0) or not extrapolate:
+        x = min(max(f, 0.0), 1.0) * (n - 1)
+        i = min(max(int(x), 0), n - 1)
+        t = x - i
+        a = table[i]
+        if interpolate and t > 0.0:
+            a = (1.0 - t) * a + t * table[min(i + 1, n - 1)]
+        return a
+    if f < 0.0:
+        return table[0] + f * (table[0] - table[1]) * (n - 1)
+    return table[-1] + (f - 1.0) * (table[-1] - table[-2]) * (n - 1)
+
+
+def _rgb_curves(node, fac: float, color):
+    """Cycles' RGB Curves: Blender bakes ``R(C(t))``, ``G(C(t))``, ``B(C(t))`` at
+    ``RAMP_TABLE_SIZE`` points ``t`` over the curves' x range (the first and last points' x of
+    all four curves), and the kernel looks each channel up at ``(c − min_x) / range`` —
+    extrapolated linearly past the table when the mapping extends by extrapolation — then mixes
+    with the input by Fac."""
+    cm = node.mapping
+    curves = list(cm.curves)
+    if len(curves) < 4:
+        raise NotConstant(node, "a curve mapping without its four curves")
+    pts = [c.points for c in curves[:4] if len(c.points)]
+    lo = min(float(p[0].location[0]) for p in pts)
+    hi = max(float(p[len(p) - 1].location[0]) for p in pts)
+    if not hi > lo:
+        raise NotConstant(node, "an empty curve range")
+    try:
+        cm.initialize()
+    except (AttributeError, RuntimeError):
+        pass
+    ts = lo + np.arange(RAMP_TABLE_SIZE) / (RAMP_TABLE_SIZE - 1) * (hi - lo)
+    table = np.empty((RAMP_TABLE_SIZE, 3))
+    for k, t in enumerate(ts):
+        ci = cm.evaluate(curves[3], float(t))
+        table[k] = [cm.evaluate(curves[j], ci) for j in range(3)]
+    extrapolate = getattr(cm, "extend", "EXTRAPOLATED") == "EXTRAPOLATED"
+    rel = (np.asarray(color, dtype=np.float64) - lo) / (hi - lo)
+    out = np.array([_ramp_lookup(table[:, j], float(rel[j]), True, extrapolate) for j in range(3)])
+    return (1.0 - fac) * np.asarray(color, dtype=np.float64) + fac * out
 
 
 def _math(op, a, b, c, node):

@@ -148,6 +148,21 @@ def _ramp(nt, interpolation, fac, out="Color"):
     return n.outputs[out]
 
 
+def _curves(nt, which, extend="HORIZONTAL", fac=1.0, color=(0.2, 0.5, 1.3)):
+    """RGB Curves with a point added on curve ``which`` (3 = C, 0 = R) at (0.4, 0.7), the
+    colour an RGB node (blue 1.3: past the curve's range)."""
+    n = nt.nodes.new("ShaderNodeRGBCurve")
+    cm = n.mapping
+    cm.extend = extend
+    cm.curves[which].points.new(0.4, 0.7)
+    if which == 0:
+        cm.curves[3].points[1].location = (1.0, 0.9)
+    cm.update()
+    n.inputs["Fac"].default_value = fac
+    nt.links.new(_rgb(nt, color), n.inputs["Color"])
+    return n.outputs[0]
+
+
 _GROUPS = {}
 
 
@@ -253,6 +268,10 @@ CASES = {
     **{f"ramp_{i.lower()}_{f}": ((lambda i, f: lambda nt: _ramp(nt, i, f))(i, f), "color")
        for i in ("LINEAR", "EASE", "CONSTANT", "B_SPLINE", "CARDINAL") for f in (0.05, 0.3137, 0.72)},
     "ramp_alpha": (lambda nt: _ramp(nt, "LINEAR", 0.5, "Alpha"), "strength"),
+    "curves_c": (lambda nt: _curves(nt, 3), "color"),
+    "curves_r_and_c": (lambda nt: _curves(nt, 0), "color"),
+    "curves_c_extrapolated": (lambda nt: _curves(nt, 3, "EXTRAPOLATED"), "color"),
+    "curves_c_fac_0.6": (lambda nt: _curves(nt, 3, fac=0.6, color=(0.33, 0.61, 0.05)), "color"),
     "group_value_linked": (lambda nt: _grouped(nt), "strength"),
     "group_value_unlinked": (lambda nt: _grouped(nt, linked=False), "strength"),
     "group_colour": (lambda nt: _grouped(nt, out=1), "color"),
@@ -287,8 +306,8 @@ def emission_grid():
 def test_every_folded_node_gives_the_value_cycles_renders(tmp_path):
     """Each constant sub-tree of ``CASES`` folded by the exporter equals what Cycles renders on
     an emission quad (its Color × Strength, seen head-on: the pixel is the value), to float32
-    rounding (B-spline and Cardinal Color Ramps: 7e-5).  Before, every case but the unlinked ones was warned about and the socket's
-    unlinked value (white, strength 1) used: off by 0.70 on the median case, 1.7 on the worst."""
+    rounding (RGB Curves 3e-6, B-spline and Cardinal Color Ramps 7e-5).  Before, every case but the unlinked ones was warned about and the socket's
+    unlinked value (white, strength 1) used: off by 0.68 on the median case, 1.7 on the worst."""
     sc, rows = emission_grid()
     scene, log = bu.export(parameter="FRAME", p0=1.0)
     ref = bu.render_cycles(str(tmp_path / "grid.exr"), spp=4)
@@ -303,8 +322,10 @@ def test_every_folded_node_gives_the_value_cycles_renders(tmp_path):
     print(f"\n[fold] {len(CASES)} cases, worst |ours − Cycles| {errors[worst]:.2e} ({worst}); "
           f"median {np.median(list(errors.values())):.2e}")
     # B-spline and Cardinal ramps: Blender's table for Cycles is 5e-5 … 7e-5 from ramp.evaluate()
-    # at some entries (where it comes from is not found); everything else to float32 rounding
-    tol = {k: (1e-4 if k.startswith(("ramp_b_spline", "ramp_cardinal")) else 2e-6) for k in CASES}
+    # at some entries (where it comes from is not found); RGB Curves 3e-6 (float32 tables and
+    # extrapolation); everything else to float32 rounding
+    tol = {k: (1e-4 if k.startswith(("ramp_b_spline", "ramp_cardinal")) else 1e-5 if k.startswith("curves")
+               else 2e-6) for k in CASES}
     bad = {k: v for k, v in errors.items() if v > tol[k] * max(1.0, float(np.abs(emission[k]).max()))}
     assert not bad, bad
     assert not [w for w in log.warnings if "is linked" in w], log.warnings
