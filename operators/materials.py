@@ -151,7 +151,11 @@ def _linked_value(node, out, depth):
     value (measured: a muted Math node of unlinked input 0.45 on an Emission Strength renders
     1, the Strength's own value)."""
     if not node.mute:
-        return _node_output(node, out, depth)
+        try:
+            return _node_output(node, out, depth)
+        except (AttributeError, KeyError, TypeError, ValueError, IndexError) as e:
+            # a node of another Blender version than the one this was checked on: not folded
+            raise NotConstant(node, f"could not be read ({type(e).__name__})") from None
     link = next((l for l in getattr(node, "internal_links", ()) if l.to_socket.identifier == out.identifier), None)
     if link is None:
         return None
@@ -161,9 +165,9 @@ def _linked_value(node, out, depth):
 
 
 def _inp(node, ident, depth):
-    s = next((x for x in node.inputs if x.identifier == ident), None)
+    s = next((x for x in node.inputs if x.identifier == ident), None) or node.inputs.get(ident)
     if s is None:
-        s = node.inputs[ident]
+        raise NotConstant(node, f"it has no input '{ident}'")
     return fold_input(s, depth)
 
 
