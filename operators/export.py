@@ -122,6 +122,8 @@ class RawState:
     spots: dict = field(default_factory=dict)        # name -> point fields + "matrix", "spot_size", "spot_blend"
     areas: dict = field(default_factory=dict)        # name -> {"matrix", "shape", "size", "size_y", "spread", …}
     environment: dict = None                         # {"name", "image", "strength"} or None (.lights)
+    film_exposure: float = 1.0                       # Cycles' Film > Exposure, in every emitter above
+    background_camera: bool = True                   # the world's Ray Visibility > Camera (.lights)
 
     # -------- the quantities that may depend on p, flattened (for velocities / checks)
     def quantities(self, with_vertices=True) -> dict:
@@ -210,8 +212,12 @@ def _input_value(node, names, log: ExportLog, mat_name: str, what: str, default)
     if s is None:
         return default
     if s.is_linked:
-        log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked (texture or node "
-                 f"input); its unlinked value is used", key=("linked", mat_name, what))
+        try:
+            return mx.fold_input(s)              # a constant sub-tree, folded as Cycles does
+        except mx.NotConstant as e:
+            log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked to '{e.node.name}' "
+                     f"({e.node.bl_idname}), which is not a constant; its unlinked value is used",
+                     key=("linked", mat_name, what))
     v = s.default_value
     try:
         return np.array(tuple(v)[:3], dtype=np.float64)
@@ -420,6 +426,7 @@ def gather(context, log: ExportLog, p: float, rigid_cache: dict | None = None,
         state.meshes[key] = RawMesh(key, name, M, co, tri, names, slot, cn, smooth, rigid, flags, uv)
     if not state.materials:
         material_name(None)
+    lights.apply_film_exposure(state, bscene)
     return state
 
 

@@ -10,13 +10,16 @@ Every Blender light type is exported with Cycles' meaning (``core/lights.py`` ha
   ``spread``);
 * SUN → :class:`core.scene.SunLight` (``angle``).
 
+Cycles' Film > Exposure multiplies every emitter (:func:`apply_film_exposure`).
+
 Power is ``energy × 2^exposure`` W (strength in W/m² for a sun), colour ``color`` (×
 ``temperature_color`` with *Use Temperature*); *Normalize*, *Cast Shadow* and *Multiple
 Importance* are honoured.  What Cycles has and the core does not model is warned by name: light
 nodes, the diffuse/glossy/… factors, custom cut-off distances, max bounces per light, lights
 seen by camera rays or hidden from some ray types, light linking.
 
-The world: a Background node's colour × strength (the scene's constant world light), or an
+The world (its Ray Visibility > Camera honoured: off, camera rays that miss see black while the
+world still lights the scene): a Background node's colour × strength (the scene's constant world light), or an
 Environment Texture (equirectangular, default mapping) feeding its colour: the image's pixels
 (linear RGB; 8-bit sRGB images are decoded) × strength.  Anything else is warned and rendered
 black (as before).
@@ -159,17 +162,17 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     world = bscene.world
     state.background = np.zeros(3)
     state.environment = None
-    fe = float(getattr(getattr(bscene, "cycles", None), "film_exposure", 1.0))
-    if abs(fe - 1.0) > 1e-6:
-        log.warn(f"Film > Exposure {fe:g} (Cycles multiplies its image by it) is ignored: every pass "
-                 f"here is at exposure 1", key=("film_exposure",))
+    state.background_camera = True
     if world is None:
         return
     vis = getattr(world, "cycles_visibility", None)
     if vis is not None:
-        # Cycles hides the world from the rays of the kinds switched off; the core does not
-        off = [label for attr, label in (("camera", "Camera"), ("diffuse", "Diffuse"),
-                                          ("glossy", "Glossy"), ("transmission", "Transmission"))
+        # Camera off: camera rays that miss see black, the world still lights the scene (the
+        # core's Scene.background_camera).  Cycles hides the world from the bounce rays of the
+        # other kinds switched off too; the core does not
+        state.background_camera = bool(getattr(vis, "camera", True))
+        off = [label for attr, label in (("diffuse", "Diffuse"), ("glossy", "Glossy"),
+                                          ("transmission", "Transmission"))
                if not getattr(vis, attr, True)]
         if off:
             log.warn(f"world '{world.name}': Ray Visibility > {', '.join(off)} is off in Cycles, but "
@@ -211,6 +214,29 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
         return
     c = input_value(node, ("Color",), log, who, "Color", np.zeros(3))
     state.background = np.asarray(c, dtype=np.float64) * strength
+
+
+def apply_film_exposure(state, bscene) -> None:
+    """Cycles' Film > Exposure: Cycles multiplies its image by it.  Light transport is linear in
+    the emitters, so scaling every emitter — each light's power (a sun's strength), every
+    material's emission, the world's colour or image strength — by it scales the radiance and,
+    as they are read from these quantities, every derivative of it (each estimator, ``fd``'s
+    renders at ``p0 ± h``, an exposure animated as ``p`` itself) and nothing geometric (flow,
+    velocities, divergence of the velocity field).  ``state.film_exposure`` records it."""
+    fe = float(getattr(getattr(bscene, "cycles", None), "film_exposure", 1.0))
+    state.film_exposure = fe
+    if fe == 1.0:
+        return
+    for group in (state.points, state.spots, state.areas):
+        for d in group.values():
+            d["power"] = d["power"] * fe
+    for d in state.suns.values():
+        d["strength"] = d["strength"] * fe
+    state.background = np.asarray(state.background, dtype=np.float64) * fe
+    if state.environment is not None:
+        state.environment["strength"] = state.environment["strength"] * fe
+    for m in state.materials.values():
+        m["emission"] = np.asarray(m["emission"], dtype=np.float64) * fe
 
 
 def emission_sampling(mat) -> str:
@@ -285,4 +311,4 @@ def build(raw, deriv: dict) -> dict:
                              d_strength=ds("world/environment_strength"))
     return {"point_lights": points, "spot_lights": spots, "area_lights": areas, "sun_lights": suns,
             "background": raw.background, "d_background": d("world/background", raw.background),
-            "environment": env}
+            "environment": env, "background_camera": getattr(raw, "background_camera", True)}

@@ -159,26 +159,83 @@ def test_an_area_light_set_as_a_portal_emits_nothing(tmp_path):
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
 
 
-# ------------------------------------------------------------------ (5) not honoured: warned
-@pytest.mark.parametrize("setting, needle", [
-    ("camera", "Ray Visibility > Camera is off"),
-    ("diffuse", "Ray Visibility > Diffuse is off"),
-    ("exposure", "Film > Exposure 2"),
-])
-def test_world_ray_visibility_and_film_exposure_are_warned_about(tmp_path, setting, needle):
-    """The world's Ray Visibility (Camera or Diffuse off) and Cycles' Film > Exposure change
-    Cycles' image, and the core does not model them: before, they were ignored without a word
-    (radiance 22 %, 30 % and 50 % off Cycles on the mean, with a blue world of 0.3, 0.4, 0.6).
-    Now each is a warning naming the setting."""
+# ------------------------------------------------------------------ (5) the world's ray visibility
+@pytest.mark.parametrize("setting", ["diffuse", "glossy"])
+def test_world_ray_visibility_not_modelled_is_warned_about(tmp_path, setting):
+    """The world's Ray Visibility > Diffuse or Glossy off changes Cycles' image, and the core
+    does not model it: before, it was ignored without a word (radiance 30 % off Cycles on the
+    mean with Diffuse off, with a blue world of 0.3, 0.4, 0.6).  Now it is a warning naming the
+    setting."""
     sc = base_scene()
     sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
-    if setting == "exposure":
-        sc.cycles.film_exposure = 2.0
-    else:
-        setattr(sc.world.cycles_visibility, setting, False)
+    setattr(sc.world.cycles_visibility, setting, False)
     res, err, report, imgs = run(tmp_path, spp=4)
     assert res == {"FINISHED"}, err
+    needle = f"Ray Visibility > {setting.capitalize()} is off"
     assert any(needle in w for w in report["warnings"]), report["warnings"]
+
+
+def test_a_world_hidden_from_camera_rays_is_black_behind_the_scene_and_still_lights_it(tmp_path):
+    """The world's Ray Visibility > Camera off, a blue world (0.3, 0.4, 0.6) seen past the floor
+    and lighting it: Cycles shows black where camera rays miss and keeps the world's light on
+    the floor and the cube.  Before, the core showed the world there (warned about since the
+    last exploratory run): radiance 22 % off Cycles on the mean, 10 % in the worst 8×8 block.
+    Now the sky pixels are 0, the
+    floor still gets the world's light, the radiance matches Cycles (0.03 % / 0.16 %, mean /
+    worst block), and with the camera turning as p, grad_total (whose boundary term sees black
+    past the floor's edge) is within 3 % of grad_fd."""
+    sc = base_scene()
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
+    sc.world.cycles_visibility.camera = False
+    res, err, report, imgs = run(tmp_path, ("FD", "TOTAL"), spp=OUR_SPP, parameter="PROPERTY",
+                                 target=bpy.data.objects["Camera"], data_path="rotation_euler",
+                                 array_index=2, p0=0.0, fd_step=0.01)
+    assert res == {"FINISHED"}, err
+    assert not [w for w in report["warnings"] if "Ray Visibility" in w], report["warnings"]
+    mean_rel, worst = against_cycles(tmp_path, imgs, "world hidden from the camera")
+    rad = imgs["radiance"]
+    sky = rad[0].sum(axis=1) == 0                      # the top row looks past the floor
+    print(f"[world camera off] black top-row pixels {int(sky.sum())} of {len(sky)}; "
+          f"grad_total vs grad_fd, 8x8-block L2 {bu.block_rel(imgs['grad_total'], imgs['grad_fd']):.3f}")
+    assert sky.sum() >= len(sky) // 2, rad[0]
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+    # the camera turns: the floor's far edge moves against black, in the boundary term too
+    assert bu.block_rel(imgs["grad_total"], imgs["grad_fd"]) < 0.1
+    # the world still lights the floor: brighter than without it
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
+    res, err, _, dark = run(tmp_path / "dark", spp=OUR_SPP)
+    assert res == {"FINISHED"}, err
+    assert rad.mean() > 1.05 * dark["radiance"].mean(), (rad.mean(), dark["radiance"].mean())
+
+
+# ------------------------------------------------------------------ (5b) film exposure
+def test_film_exposure_scales_the_radiance_and_every_gradient_as_in_cycles(tmp_path):
+    """Cycles' Film > Exposure multiplies its image.  Before, it was only warned about: at
+    exposure 2 the radiance was 50 % off Cycles on the mean (at 0.5: 100 % over), and every
+    gradient was at exposure 1.  Now every emitter is exported × exposure: the radiance matches
+    Cycles at 2 and at 0.5, and ``grad_fd`` / ``grad_interior`` at 2 are twice those at 1 (the
+    same seed: to rounding)."""
+    sc = base_scene()
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.3, 0.4, 0.6, 1.0)
+    cube = bpy.data.objects["Cube"]
+    got = {}
+    for fe in (1.0, 2.0, 0.5):
+        sc.cycles.film_exposure = fe
+        res, err, report, imgs = run(tmp_path / str(fe), ("FD", "INTERIOR"), spp=16, parameter="PROPERTY",
+                                     target=cube, data_path="location", array_index=0, p0=0.0, fd_step=0.05)
+        assert res == {"FINISHED"}, err
+        assert not [w for w in report["warnings"] if "Exposure" in w], report["warnings"]
+        got[fe] = imgs
+        if fe != 1.0:
+            mean_rel, worst = against_cycles(tmp_path, imgs, f"film exposure {fe:g}")
+            assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (fe, mean_rel, worst)
+    for name in ("radiance", "grad_fd", "grad_interior"):
+        a, b = got[1.0][name], got[2.0][name]
+        assert np.abs(a).max() > 0, name
+        ratio = float(np.sum(b * a) / np.sum(a * a))
+        print(f"\n[film exposure] {name}: exposure 2 / exposure 1 = {ratio:.6f}, "
+              f"max |I2 - 2 I1| {np.abs(b - 2 * a).max():.2e} of {np.abs(a).max():.2e}")
+        np.testing.assert_allclose(b, 2.0 * a, rtol=1e-4, atol=1e-5 * np.abs(a).max())
 
 
 # ------------------------------------------------------------------ (6) no material
