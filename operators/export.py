@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import scene as cs
-from . import lights
+from . import constant_nodes, lights
 from . import materials as mx
 
 DEFAULT_MATERIAL = "PathWarp default grey"
@@ -213,8 +213,8 @@ def _input_value(node, names, log: ExportLog, mat_name: str, what: str, default)
         return default
     if s.is_linked:
         try:
-            return mx.fold_input(s)              # a constant sub-tree, folded as Cycles does
-        except mx.NotConstant as e:
+            return constant_nodes.fold_input(s)  # a constant sub-tree, folded as Cycles does
+        except constant_nodes.NotConstant as e:
             log.warn(f"material '{mat_name}': {what} of node '{node.name}' is linked to '{e.node.name}' "
                      f"({e.node.bl_idname}), which is not a constant; its unlinked value is used",
                      key=("linked", mat_name, what))
