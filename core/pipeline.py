@@ -19,7 +19,7 @@ from . import estimators as est
 from . import heap, samples, secondary, workers
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
-from .report import pass_stats, scene_summary, what_moves
+from .report import pass_stats, scene_summary, sliding_contacts, what_moves
 from .scene import Scene
 from .parallel import worker_processes
 from .settings import Settings, settings_of
@@ -234,6 +234,13 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
     if {"PATHWARP", "INTERIOR"} & set(names):
         warnings.append("grad_pathwarp and grad_interior hold the interior term only: moving silhouettes"
                         " and shadow edges (the boundary term, the seed's missing velocity) are not in them")
+    if settings.max_bounces > 0 and moves["meshes"] and {"PATHWARP", "INTERIOR", "TOTAL", "WARP"} & set(names):
+        sliding = sliding_contacts(state)
+        if sliding:
+            warnings.append("with a bounce traced, the interior term is heavy-tailed near the contact of "
+                            + ", ".join(f"'{a}' and '{b}'" for a, b in sliding)
+                            + " (faces lying on each other, one sliding along the other): its noise there does"
+                            " not fall as 1/√N; fd, or a small gap between the surfaces, avoids it")
     if "WARP" in names and state.lights.sized_lights():
         warnings.append(f"lights with a size ({', '.join(state.lights.sized_lights())}): their penumbrae are not in"
                         " grad_warp (its area form covers primary silhouettes and the hard shadows of point, spot"

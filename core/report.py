@@ -107,6 +107,61 @@ def intersecting_meshes(state, limit: int = 5) -> list:
     return sorted(_edge_crossings(state, tris) | _touching_and_pushing(state, meshes, eps))[:limit]
 
 
+def sliding_contacts(state, limit: int = 5) -> list:
+    """Pairs of mesh names ``(a, b)`` with faces lying on each other (coplanar, facing each
+    other, their boxes in the plane overlapping) while one slides along the other: a box resting
+    on a floor and moved along it.
+
+    With a bounce traced, the interior term follows each path vertex with its own material, and
+    between a vertex on the floor and one on the box the geometry factor's derivative grows as
+    ``1/r`` towards the contact line (``r`` their distance): not square-integrable there, so the
+    noise of ``grad_interior`` (and ``grad_total``, ``grad_pathwarp``) does not fall as 1/√N
+    (measured: a room with a box sliding on its floor, one bounce, ``grad_total`` 146 % off a
+    finite difference at 256 spp; 3.9 % with the box 5 cm above the floor)."""
+    g = state.geom
+    if len(g.triangles) == 0 or not np.any(g.velocity):
+        return []
+    span = float(np.ptp(g.vertices, axis=0).max())
+    eps = 1e-5 * max(span, 1e-12)
+    tris, _ = _near_moving(g, pad=2 * eps)
+    if not len(tris):
+        return []
+    n = g.face_normal[tris]
+    # one orientation per plane (the first non-zero component positive), its offset in eps units
+    flip = np.where(n[np.arange(len(n)), np.argmax(np.abs(n) > 1e-9, axis=1)] < 0, -1.0, 1.0)
+    m = n * flip[:, None]
+    a = g.vertices[g.triangles[tris, 0]]
+    key = np.column_stack([np.round(m * 1e4), np.round(np.einsum("ij,ij->i", m, a) / eps)]).astype(np.int64)
+    _, plane = np.unique(key, axis=0, return_inverse=True)
+    plane = plane.ravel()
+    corners = g.vertices[g.triangles[tris]]
+    lo, hi = corners.min(axis=1) - eps, corners.max(axis=1) + eps
+    vel = g.velocity[g.triangles[tris]].mean(axis=1)
+    owner = g.owner[tris]
+    out = set()
+    order = np.lexsort((owner, plane))
+    starts = np.flatnonzero(np.r_[True, (plane[order][1:] != plane[order][:-1]) | (owner[order][1:] != owner[order][:-1])])
+    groups = [order[s:e] for s, e in zip(starts, np.r_[starts[1:], len(order)])]
+    by_plane = {}
+    for gi in groups:
+        by_plane.setdefault(int(plane[gi[0]]), []).append(gi)
+    for members in by_plane.values():
+        if len(members) < 2:
+            continue
+        for i, A in enumerate(members):
+            for B in members[i + 1:]:
+                # facing each other (a floor's top under a box's bottom), boxes overlapping
+                if np.dot(n[A[0]], n[B[0]]) > 0:
+                    continue
+                if not np.all((lo[A].min(0) <= hi[B].max(0)) & (lo[B].min(0) <= hi[A].max(0))):
+                    continue
+                rel = vel[A].mean(0) - vel[B].mean(0)
+                nn = m[A[0]]
+                if np.linalg.norm(rel) > 0 and abs(float(rel @ nn)) <= 1e-6 * np.linalg.norm(rel):
+                    out.add(tuple(sorted((g.names[owner[A[0]]], g.names[owner[B[0]]]))))
+    return sorted(out)[:limit]
+
+
 def _near_moving(g, pad: float):
     """The triangles (indices) that lie in the box of another mesh where one of the two moves,
     and the meshes (bool (M,)) that have such a partner; boxes grown by ``pad``.  The meshes'

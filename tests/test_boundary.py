@@ -261,3 +261,26 @@ def test_intersecting_meshes_lists_a_moving_cube_sunk_into_the_floor_only():
     assert intersecting_meshes(SceneState(_cube_on_floor(0.5, along))) == []
     assert intersecting_meshes(SceneState(_cube_on_floor(0.3, np.zeros((8, 3))))) == []
     assert intersecting_meshes(SceneState(_cube_on_floor(1.0, up))) == []       # clear of the floor
+
+
+def test_a_box_sliding_on_the_floor_is_named_where_a_bounce_makes_the_interior_term_heavy_tailed():
+    """``report.sliding_contacts``: faces lying on each other while one slides along the other.
+    With a bounce, the interior term's geometry factor between a floor vertex and a box vertex
+    has a ``1/r`` derivative at the contact line, which is not square-integrable (a room with a
+    box sliding on its floor, one bounce: ``grad_total`` 146 % off a finite difference at 256
+    spp, 3.9 % with the box 5 cm up).  The run says so, only where it applies."""
+    from core.report import sliding_contacts
+    from core.state import SceneState
+    along = np.tile([1.0, 0.0, 0.0], (8, 1))
+    up = np.tile([0.0, 0.0, 1.0], (8, 1))
+    assert sliding_contacts(SceneState(_cube_on_floor(0.5, along))) == [("Cube", "Floor")]
+    assert sliding_contacts(SceneState(_cube_on_floor(0.55, along))) == []      # 5 cm above the floor
+    assert sliding_contacts(SceneState(_cube_on_floor(0.5, up))) == []          # lifted off: no sliding
+    assert sliding_contacts(SceneState(_cube_on_floor(0.5, np.zeros((8, 3))))) == []
+
+    def said(scene, bounces):
+        r = compute(scene, estimators=("TOTAL",), spp=1, seed=0, threads=1, max_bounces=bounces)
+        return any("'Cube' and 'Floor'" in w and "heavy-tailed" in w for w in r.warnings)
+    assert said(_cube_on_floor(0.5, along), 1)
+    assert not said(_cube_on_floor(0.5, along), 0)
+    assert not said(_cube_on_floor(0.55, along), 1)
