@@ -335,6 +335,14 @@ def test_every_folded_node_gives_the_value_cycles_renders(tmp_path):
 RES = (32, 24)
 
 
+def _multiply_mix(nt, factor):
+    """A Mix node (Color, Multiply) of factor ``factor`` in the tree ``nt``."""
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
+    _by_id(mix.inputs, "Factor_Float").default_value = factor
+    return mix
+
+
 def folded_scene():
     """A Principled plane under a point light and a blue world, every colour and float input of
     both a constant sub-tree whose value is far from the socket's unlinked one: Base Color =
@@ -345,9 +353,7 @@ def folded_scene():
     m = bpy.data.materials.new("folded")
     nt = m.node_tree
     p = nt.nodes["Principled BSDF"]
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
-    _by_id(mix.inputs, "Factor_Float").default_value = 0.8
+    mix = _multiply_mix(nt, 0.8)
     nt.links.new(_rgb(nt, (0.9, 0.5, 0.2)), _by_id(mix.inputs, "A_Color"))
     nt.links.new(_rgb(nt, (0.7, 0.9, 0.6)), _by_id(mix.inputs, "B_Color"))
     nt.links.new(_by_id(mix.outputs, "Result_Color"), p.inputs["Base Color"])
@@ -403,9 +409,7 @@ def test_a_keyframed_node_inside_a_constant_sub_tree_has_its_derivative():
     m = bpy.data.materials.new("keyed")
     nt = m.node_tree
     p = nt.nodes["Principled BSDF"]
-    mix = nt.nodes.new("ShaderNodeMix")
-    mix.data_type, mix.blend_type = "RGBA", "MULTIPLY"
-    _by_id(mix.inputs, "Factor_Float").default_value = 0.5
+    mix = _multiply_mix(nt, 0.5)
     a = _rgb(nt, (0.2, 0.4, 0.6))
     nt.links.new(a, _by_id(mix.inputs, "A_Color"))
     _by_id(mix.inputs, "B_Color").default_value = (0.5, 1.0, 0.2, 1.0)
