@@ -96,15 +96,22 @@ def intersecting_meshes(state, limit: int = 5) -> list:
     moving mesh's box are looked at, and of those only the triangles inside a partner's box:
     surfaces that cross or touch lie in each other's boxes (800 k triangles, one moving mesh
     clear of the rest: 1.3 s → 0.06 s)."""
-    g = state.geom
-    if len(g.triangles) == 0 or not np.any(g.velocity):
+    near = _near_moving_of(state.geom)
+    if near is None:
         return []
-    span = float(np.ptp(g.vertices, axis=0).max())
-    eps = 1e-5 * max(span, 1e-12)          # the touching tolerance of _touching_and_pushing
-    tris, meshes = _near_moving(g, pad=2 * eps)
-    if not len(tris):
-        return []
+    eps, tris, meshes = near
     return sorted(_edge_crossings(state, tris) | _touching_and_pushing(state, meshes, eps))[:limit]
+
+
+def _near_moving_of(g):
+    """``(eps, triangles, meshes)`` of :func:`_near_moving` with the touching tolerance ``eps``
+    (1e-5 of the scene's extent) and boxes grown by ``2 eps``, or None when nothing moves or no
+    mesh lies near a moving one."""
+    if len(g.triangles) == 0 or not np.any(g.velocity):
+        return None
+    eps = 1e-5 * max(float(np.ptp(g.vertices, axis=0).max()), 1e-12)
+    tris, meshes = _near_moving(g, pad=2 * eps)
+    return (eps, tris, meshes) if len(tris) else None
 
 
 def sliding_contacts(state, limit: int = 5) -> list:
@@ -119,13 +126,10 @@ def sliding_contacts(state, limit: int = 5) -> list:
     (measured: a room with a box sliding on its floor, one bounce, ``grad_total`` 146 % off a
     finite difference at 256 spp; 3.9 % with the box 5 cm above the floor)."""
     g = state.geom
-    if len(g.triangles) == 0 or not np.any(g.velocity):
+    near = _near_moving_of(g)
+    if near is None:
         return []
-    span = float(np.ptp(g.vertices, axis=0).max())
-    eps = 1e-5 * max(span, 1e-12)
-    tris, _ = _near_moving(g, pad=2 * eps)
-    if not len(tris):
-        return []
+    eps, tris, _ = near
     n = g.face_normal[tris]
     # one orientation per plane (the first non-zero component positive), its offset in eps units
     flip = np.where(n[np.arange(len(n)), np.argmax(np.abs(n) > 1e-9, axis=1)] < 0, -1.0, 1.0)
