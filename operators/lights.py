@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from ..core import scene as cs
+from .materials import output_node
 
 EMISSION_SAMPLING = ("AUTO", "NONE", "FRONT", "BACK", "FRONT_BACK")
 
@@ -181,8 +182,7 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     if wt is None:
         state.background = _rgb(world.color)
         return
-    from .materials import _output_node
-    out = _output_node(wt, "ShaderNodeOutputWorld")     # Cycles' choice (target, then active)
+    out = output_node(wt)                  # the one Cycles renders from
     if out is None or not out.inputs["Surface"].is_linked:
         return
     node = out.inputs["Surface"].links[0].from_node

@@ -59,27 +59,11 @@ def _rgb(v) -> np.ndarray:
     return np.array(tuple(v)[:3], dtype=np.float64)
 
 
-def _output_node(tree, kind):
-    """The output node Cycles uses (Blender's ``ntreeShaderOutputNode`` for target CYCLES): an
-    output of target Cycles before one of target All, the active one among equals; an output for
-    EEVEE only is never used."""
-    best = None
-    for n in tree.nodes:
-        if n.bl_idname != kind:
-            continue
-        target = getattr(n, "target", "ALL")
-        if target not in ("ALL", "CYCLES"):
-            continue
-        if best is None:
-            best = n
-            continue
-        bt = getattr(best, "target", "ALL")
-        if target == "CYCLES" and bt == "ALL":
-            best = n
-        elif (target == bt and getattr(n, "is_active_output", False)
-              and not getattr(best, "is_active_output", False)):
-            best = n
-    return best
+def output_node(tree):
+    """The output node Cycles renders ``tree`` (a material's or the world's) from, or None:
+    Blender's own rule (``NodeTree.get_output_node("CYCLES")``: an output of target Cycles before
+    one of target All, the active one among equals, never an EEVEE-only one)."""
+    return tree.get_output_node("CYCLES")
 
 
 class MaterialReader:
@@ -102,7 +86,7 @@ class MaterialReader:
         if tree is None:
             c = _rgb(self.mat.diffuse_color)
             return self._result([{"kind": "diffuse", "weight": 1.0, "color": c, "roughness": 0.0}], c)
-        out = _output_node(tree, "ShaderNodeOutputMaterial")
+        out = output_node(tree)
         if out is None or not out.inputs["Surface"].is_linked:
             self.warn(None, "no connected Material Output; rendered black", "noout")
             return self._result([], np.zeros(3))
