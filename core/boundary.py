@@ -231,6 +231,7 @@ def add_primary(state, settings, acc, stats=None) -> None:
     lengths = length[sel]
     total = float(lengths.sum())
     n = max(1, int(np.ceil(spp * total)))
+    t_sampling = time.perf_counter()         # from here on, seconds ∝ n (core.samples' cost model)
     rng = streams.rng(seed, streams.PRIMARY_EDGE)
     k, frac = _stratified_on_lengths(lengths, n, rng)
 
@@ -243,15 +244,15 @@ def add_primary(state, settings, acc, stats=None) -> None:
     if stats is not None:
         stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
                      silhouette_length_px=total)
-    if not len(s):
-        return
-    scale = total / n
-
-    # work items of at most tile_samples edge samples on the cores, summed in order
-    job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
-    for part in map_job(job, spans(len(s), settings.tile_samples), settings):
-        settings.check_cancel()
-        _add(acc, part)
+    if len(s):
+        scale = total / n
+        # work items of at most tile_samples edge samples on the cores, summed in order
+        job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
+        for part in map_job(job, spans(len(s), settings.tile_samples), settings):
+            settings.check_cancel()
+            _add(acc, part)
+    if stats is not None:
+        stats["primary_sampling_seconds"] = time.perf_counter() - t_sampling
     state.timer.add("boundary_primary", t_start)
 
 
@@ -383,6 +384,7 @@ def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> No
     if len(seen):
         prob = 0.1 * lw[seen] / lw[seen].sum() + 0.9 * img_len[seen] / img_len[seen].sum()
         parts.append((seen, prob, max(len(seen), int(np.ceil(spp * img_len.sum() * width_px))), 1))
+    fixed = len(unseen)              # samples at any spp (what the sample-count pilot must not scale)
     if len(unseen):
         prob = lw[unseen] / lw[unseen].sum()
         n_unseen = len(unseen)
@@ -396,6 +398,7 @@ def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> No
     items = [(q, span) for q, (_, _, n, _) in enumerate(parts) for span in spans(n, settings.tile_samples)]
     n_all = sum(p[2] for p in parts)
     used = 0
+    t_sampling = time.perf_counter()
     # both estimates in one job (no core waits for the other between them); each core draws the
     # samples from the seeds itself: the same numbers, and no need to send them (56 bytes a
     # sample, a few hundred MB at 256 spp on the user scene)
@@ -406,10 +409,23 @@ def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> No
             used += r[0]
             _add(acc, r[1])
     if stats is not None:
+        # the samples' seconds, the share of them that scales with spp (core.samples' cost model)
+        sampling = (time.perf_counter() - t_sampling) * (1.0 - fixed / n_all)
         stats[f"shadow_{side.name}"] = {"edges": int(len(edges)), "samples": int(n_all), "used": int(used),
+                                        "fixed_samples": int(fixed), "sampling_seconds": sampling,
                                         "pilot_points_per_edge": _pilot_points(len(edges)),
                                         "shadow_length_px": float(img_len.sum()),
                                         "penumbra_width_px": None if side.delta else width_px}
+
+
+def sampling_seconds(stats: dict) -> float:
+    """The seconds of a run of the boundary terms (its ``stats``) that scale with their sample
+    counts: the silhouette samples' and the shadow-edge samples' work, without each term's
+    set-up (silhouette and candidate edges, pilots, proposals) and without the samples that do
+    not scale — the shadow edges the pilot did not see in the image get one each at any count
+    (:func:`_add_shadow_of_light`), which on a dense scene out of view are most of them."""
+    return stats.get("primary_sampling_seconds", 0.0) + sum(
+        v["sampling_seconds"] for k, v in stats.items() if k.startswith("shadow_"))
 
 
 def _pilot_points(n_edges: int) -> int:

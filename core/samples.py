@@ -32,7 +32,12 @@ with timing noise; square-ish film strata) and clamped to ``[1, 4·spp]``.
 **The pilot.**  Each part is rendered twice at ``p = max(1, spp // 16)`` with seeds independent
 of the run's: ``σ_i² = p · Σ_pixels (a − b)² / 2`` (the pixel variances of one render, times its
 count) and ``c_i`` the faster render's seconds over ``p`` (the first may build per-state
-tables).  The image part samples only every ``k``-th row of the sample grid
+tables).  Of a boundary part only the seconds its samples take count in ``c_i``
+(:func:`core.boundary.sampling_seconds`): not its set-up, nor the shadow edges the pilot did not
+see in the image, which get one sample each at any count.  On a tiny scene the set-up is most of
+a 1-spp render, on a dense one those edges are; the rest is a fixed cost, which moves no count
+(the optimum above depends on ``c_i`` alone) but is in the predicted time.  The image part
+samples only every ``k``-th row of the sample grid
 (:class:`core.film.Film` ``rows``; ``k ≤ PILOT_ROW_STRIDE``, at least ``PILOT_MIN_SAMPLES``
 samples) on a film of ``m − 2`` pixel rows for its ``m`` rows, whose pixels sum independent
 cells' contributions as the image's do: ``σ²`` of the image is ``H / (m − 2)`` times the film's
@@ -92,12 +97,14 @@ def split(spp: int, sigma2: dict, cost: dict) -> dict:
     return {k: pow2(scale * s[k] / np.sqrt(c[k]), MAX_FACTOR * int(spp)) for k in s}
 
 
-def predicted(spp: int, counts: dict, sigma2: dict, cost: dict) -> dict:
-    """Variance and seconds of ``counts`` relative to every count at ``spp``."""
+def predicted(spp: int, counts: dict, sigma2: dict, cost: dict, fixed: dict = None) -> dict:
+    """Variance and seconds of ``counts`` relative to every count at ``spp`` (``fixed``: each
+    part's seconds at any count)."""
+    f = sum((fixed or {}).values())
     v_spp = sum(sigma2.values()) / spp
-    t_spp = sum(cost.values()) * spp
+    t_spp = f + sum(cost.values()) * spp
     v = sum(sigma2[k] / counts[k] for k in sigma2)
-    t = sum(cost[k] * counts[k] for k in sigma2)
+    t = f + sum(cost[k] * counts[k] for k in sigma2)
     return {"variance_ratio": v / v_spp if v_spp > 0 else 1.0, "time_ratio": t / t_spp if t_spp > 0 else 1.0}
 
 
@@ -118,22 +125,30 @@ def row_shares(rows, height: int) -> tuple:
     return (m - 2) / height, m / (height + 2)
 
 
-def _pilot(state, settings: Settings, parts: dict, p: int) -> tuple:
+def _pilot(state, settings: Settings, parts: dict, p: int, fixed: dict = None) -> tuple:
     """``(sigma2, cost)`` of each part of ``parts`` (name → ``(render(settings) → image,
     (variance share, cost share))``: the render's summed pixel variance and seconds are these
-    fractions of the part's)."""
+    fractions of the part's).  A render may return ``(image, seconds)``, the seconds of it that
+    scale with the count: ``cost`` is then those per count, and the rest goes into ``fixed``
+    (name → seconds), when given."""
     sigma2, cost = {}, {}
     for name, (render, (var_share, cost_share)) in parts.items():
-        imgs, secs = [], []
+        imgs, secs, scaled = [], [], []
         for k in range(2):
             st = settings.with_(seed=settings.seed + PILOT_SEED_OFFSET + k, spp=p, image_spp=p,
                                 primary_spp=p, shadow_spp=p, progress=_quiet, cancel=settings.cancel)
             t0 = time.perf_counter()
-            imgs.append(np.asarray(render(st), dtype=np.float64))
+            out = render(st)
             secs.append(time.perf_counter() - t0)
+            out, s = out if isinstance(out, tuple) else (out, secs[-1])
+            imgs.append(np.asarray(out, dtype=np.float64))
+            scaled.append(min(s, secs[-1]))
             settings.check_cancel()
         sigma2[name] = p * float(np.sum((imgs[0] - imgs[1]) ** 2)) / 2.0 / var_share
-        cost[name] = min(secs) / p / cost_share
+        k = int(np.argmin(secs))         # the faster render (the first may build per-state tables)
+        cost[name] = scaled[k] / p / cost_share
+        if fixed is not None:
+            fixed[name] = (secs[k] - scaled[k]) / cost_share
     return sigma2, cost
 
 
@@ -195,18 +210,24 @@ def _auto_total(state, settings, image_passes, moves, counts, free, section):
             imgs = render_passes(state, st, wanted, rows=rows)
             return sum(imgs[k] for k in ("grad_interior", "grad_boundary_bounce") if k in imgs)
         parts["image"] = (image_part, row_shares(rows, state.camera.height))
+    def boundary_part(render):
+        def part(st):
+            stats = {}
+            return render(state, st, stats), boundary.sampling_seconds(stats)
+        return part, (1.0, 1.0)
     if "primary" in free and (moves["meshes"] or moves["camera"]):
-        parts["primary"] = (lambda st: boundary.primary_boundary(state, st, {}), (1.0, 1.0))
+        parts["primary"] = boundary_part(boundary.primary_boundary)
     if "shadow" in free:             # zero (so one sample) where no shadow edge moves
-        parts["shadow"] = (lambda st: boundary.shadow_boundary(state, st, {}), (1.0, 1.0))
+        parts["shadow"] = boundary_part(boundary.shadow_boundary)
     t0 = time.perf_counter()
-    sigma2, cost = _pilot(state, settings, parts, p)
+    fixed = {}
+    sigma2, cost = _pilot(state, settings, parts, p, fixed)
     chosen = split(spp, sigma2, cost) if parts else {}
     counts = dict(counts, **chosen)
     section["pilot"] = {"spp": p, "seconds": time.perf_counter() - t0,
                         "image_rows": [int(len(rows)), state.camera.height + 2],   # sampled, of the grid's
-                        "sigma2": sigma2, "seconds_per_count": cost,
-                        **(predicted(spp, chosen, sigma2, cost) if parts else {})}
+                        "sigma2": sigma2, "seconds_per_count": cost, "fixed_seconds": fixed,
+                        **(predicted(spp, chosen, sigma2, cost, fixed) if parts else {})}
     skipped = [k for k in free if k not in parts]
     section["why"] = ("pilot: counts ∝ σ/√c at the variance of every count at spp (minimum error × time)"
                       + (f"; {', '.join(skipped)} not run by this scene (spp)" if skipped else ""))

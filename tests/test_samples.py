@@ -1,15 +1,17 @@
 """Separate sample counts for the image passes and each boundary term (issue 13, core.samples)."""
+import dataclasses
 import itertools
 
 import numpy as np
 import pytest
 
-from core import samples
+from core import boundary, samples
 from core.analytic import moving_square, shadow_square
 from core.errors import SceneError
 from core.film import Film
 from core.passes import render_passes
 from core.pipeline import compute
+from core.scene import Mesh
 from core.settings import Settings
 from core.state import SceneState
 
@@ -182,3 +184,42 @@ def test_bad_counts_are_named():
                      (dict(sample_split="HALF"), "sample_split")):
         with pytest.raises(SceneError, match=name):
             Settings(**kw).checked()
+
+
+def _crumpled_grid(n, corner):
+    """A moving n×n grid of triangles, every edge a crease (so every edge is a shadow-edge
+    candidate), its lower corner at ``corner``."""
+    u = np.linspace(0.0, 2.0, n + 1)
+    X, Y = np.meshgrid(u, u)
+    v = np.column_stack([X.ravel() + corner[0], Y.ravel() + corner[1], np.full(X.size, corner[2])])
+    v[:, 2] += 0.05 * np.sin(37 * v[:, 0]) * np.cos(29 * v[:, 1])
+    i = np.arange(n * (n + 1)).reshape(n, n + 1)[:, :n].ravel()
+    f = np.concatenate([np.column_stack([i, i + 1, i + n + 2]), np.column_stack([i, i + n + 2, i + n + 1])])
+    return Mesh("Far", v, f, material=np.ones(len(f), np.int32), velocity=np.tile([0.3, 0.0, 0.0], (len(v), 1)))
+
+
+def test_shadow_edges_out_of_view_are_a_fixed_cost_not_a_cost_per_sample():
+    """A dense moving grid far out of view, its shadow too, beside the shadow of a square: its
+    ~7 000 candidate edges get one shadow-edge sample each at any count, and the pilot must not
+    take them for a cost of the shadow term's count (that made AUTO give the shadow edges of a
+    dense scene one sample per pixel).  The stats say which samples are fixed; the pilot's
+    seconds per count with the grid stay those without it (they were 3.5× with it), the rest
+    is in its fixed seconds; and the image is the same with or without the grid."""
+    a = shadow_square(64, 48)
+    plain = a.scene()
+    crowded = dataclasses.replace(plain, meshes=list(plain.meshes) + [_crumpled_grid(150, (14.0, 14.0, 1.0))])
+    cost, fixed, imgs = {}, {}, {}
+    for name, sc in (("plain", plain), ("crowded", crowded)):
+        st = SceneState(sc)
+        stats = {}
+        imgs[name] = boundary.shadow_boundary(st, Settings(spp=8, seed=2), stats)
+        s = stats["shadow_Light"]
+        assert s["fixed_samples"] == (s["edges"] - 4 if name == "crowded" else 4)   # the square's 4 are seen
+        runs = [compute(sc, estimators=("TOTAL",), spp=32, seed=k, sample_split="AUTO").report["samples"]["pilot"]
+                for k in range(3)]
+        cost[name] = min(r["seconds_per_count"]["shadow"] for r in runs)
+        fixed[name] = min(r["fixed_seconds"]["shadow"] for r in runs)
+    assert stats["shadow_Light"]["edges"] > 6000
+    assert cost["crowded"] < 1.5 * cost["plain"], cost
+    assert fixed["crowded"] > fixed["plain"] > 0, fixed
+    np.testing.assert_allclose(imgs["crowded"], imgs["plain"], rtol=0, atol=1e-12)
