@@ -1386,7 +1386,7 @@ class LightSet:
         tr = self.tracer
         off = tr.face_offset[prim] if M else np.zeros(0)
         lift = terminator.lift_at(tr.geom, prim, x, ng) if M else None
-        draws = []
+        out = []
         for fam, vi, li, uu in groups:
             nsv = vec.rows(ns, vi)
             d = fam.draw(li, vec.rows(x, vi), vec.rows(ng, vi), nsv, uu)
@@ -1394,13 +1394,11 @@ class LightSet:
             amount = None if lift is None else terminator.offset_amount(np.abs(cos), ngl, vec.rows(lift[1], vi))
             ok = d.ok & (cos > 0) & ((ngl > 0) | (amount is not None and amount > 0)) & (d.dist > vec.rows(off, vi))
             del cos, ngl, nsv                        # (memory in flight: the shadow rays come next)
-            # each family's shadow rays on their own: one family's rays in flight, not every family's
+            # each family on its own, its draw dropped once its samples are kept: one family's
+            # rays and draw in flight, not every family's
             i = np.flatnonzero(ok & fam.shadow[li])
             if len(i):
                 ok[i] &= ~self._occluded(x, ng, prim, lift, fam, vi, d, amount, i)
-            draws.append((fam, vi, li, d, ok))
-        out = []
-        for fam, vi, li, d, ok in draws:
             j = np.flatnonzero(ok)
             vj = j if vi is None else vi[j]
             ps = 1.0 if self.every else self._p_select(fam, li[j], x[vj], ns[vj])
