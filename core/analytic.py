@@ -225,6 +225,54 @@ def shadow_square(width: int = 32, height: int = 32, light: str = "point") -> An
                          "(shadow-edge term only)")
 
 
+def _clip_above(X: np.ndarray) -> np.ndarray:
+    """The polygon ``X`` (K,3) cut to ``z ≥ 0`` (Sutherland–Hodgman), corners in order."""
+    out = []
+    for k in range(len(X)):
+        a, b = X[k], X[(k + 1) % len(X)]
+        if a[2] >= 0:
+            out.append(a)
+        if (a[2] >= 0) != (b[2] >= 0):
+            out.append(a + a[2] / (a[2] - b[2]) * (b - a))
+    return np.array(out)
+
+
+def crossing_quad(width: int = 32, height: int = 32) -> AnalyticScene:
+    """An emitting square tilted 50° about x, sinking into (and sliding over) an emitting floor
+    of another radiance, under a camera looking down: the curve where the two cross moves over
+    both materials and lies on no mesh edge (:mod:`core.crossings`).  The image is the floor's
+    radiance ``L_B`` but where the square's part above the floor, ``Q(p) = A(p) ∩ {z ≥ 0}``, is
+    seen, so ``dI_j/dp = (L_A − L_B) ∮_{∂π(Q)} h_j ⟨u, n⟩ dl`` (:func:`polygon_flux`) with the
+    corners of ``Q`` moving as they do: the square's own with it, the two on the floor along
+    the square's edges (their velocities by a central difference of the exact corners, to
+    ~1e-9)."""
+    L_A, L_B = np.array([1.0, 0.5, 0.25]), np.array([0.1, 0.3, 0.6])
+    a = np.radians(50.0)
+    sq = np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]])
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    X0 = sq @ R.T + [0.05, 0.1, 0.12]
+    V = np.tile([0.25, 0.1, -0.4], (4, 1))
+    p0 = 0.0
+    cam = _look_down_camera(width, height, lens=35.0)
+
+    def at(p):
+        quad = Mesh("Square", X0 + (p - p0) * V, [[0, 1, 2], [0, 2, 3]], material=[1, 1], velocity=V)
+        floor = Mesh("Floor", [[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]], [[0, 1, 2], [0, 2, 3]],
+                     velocity=np.zeros((4, 3)))
+        mats = [Material("Floor", albedo=np.zeros(3), emission=L_B), Material("Square", albedo=np.zeros(3), emission=L_A)]
+        return Scene(cam, [floor, quad], mats, background=np.zeros(3), p0=p)
+
+    def exact():
+        h = 1e-6
+        Q = _clip_above(X0)
+        VQ = (_clip_above(X0 + h * V) - _clip_above(X0 - h * V)) / (2 * h)
+        return polygon_flux(PinholeCamera(cam), Q, VQ) * (L_A - L_B)
+
+    return AnalyticScene("crossing_quad", at, p0, exact,
+                         "emitting square sinking into an emitting floor: the crossing curve moves")
+
+
 ANALYTIC_SCENES = {f"square_{k}": (lambda k=k: moving_square(k)) for k in SQUARE_KINDS}
 ANALYTIC_SCENES["shadow_square"] = shadow_square
 ANALYTIC_SCENES["sun_shadow_square"] = lambda: shadow_square(light="sun")
+ANALYTIC_SCENES["crossing_quad"] = crossing_quad

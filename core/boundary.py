@@ -40,10 +40,11 @@ weights unnormalised (no film weight), at ``Λ/N`` per sample for ``N`` samples 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import paths, secondary, streams
+from . import crossings, paths, secondary, streams
 from .dual import Dual, cross, dot, normalize
 from .vec import dot as vec_dot
 from .edges import silhouettes
@@ -197,15 +198,183 @@ def _alone(add, state, settings, stats) -> np.ndarray:
 
 def add_primary(state, settings, acc, stats=None) -> None:
     """:func:`primary_boundary` added into ``acc``, a :meth:`core.film.Film.new_image`
-    accumulator (the estimator sums its terms in one: no full-size image per term)."""
-    spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
+    accumulator (the estimator sums its terms in one: no full-size image per term): the
+    silhouettes, and the curves where moving surfaces cross (:func:`add_crossings`)."""
     t_start = time.perf_counter()
+    _add_silhouettes(state, settings, acc, stats)
+    add_crossings(state, settings, acc, stats)
+    state.timer.add("boundary_primary", t_start)
+
+
+def _add_silhouettes(state, settings, acc, stats) -> None:
+    spp, seed, max_bounces = settings.primary, settings.seed, settings.max_bounces
     cam, geom = state.camera, state.geom
     edges = silhouettes(geom, state.edges, point=cam.C)
     edges = edges.take(geom.visible_camera[edges.f0])       # meshes camera rays skip have none
     if len(edges) == 0:
         return
     A, B = geom.vertices[edges.a], geom.vertices[edges.b]
+    seg = image_segments(cam, A, B)
+    if seg is None:
+        return
+    sel = seg.sel
+    lengths = seg.length[sel]
+    total = float(lengths.sum())
+    n = max(1, int(np.ceil(spp * total)))
+    t_sampling = time.perf_counter()         # from here on, seconds ∝ n (core.samples' cost model)
+    rng = streams.rng(seed, streams.PRIMARY_EDGE)
+    k, frac = _stratified_on_lengths(lengths, n, rng)
+
+    # the visible samples in drawing order (their index numbers their paths below: the same
+    # random numbers however the work is cut)
+    geo = (sel[k], frac, seg, A, B, edges)
+    parts = list(map_job(Job(_edge_points, state, geo), spans(n, settings.tile_samples), settings))
+    s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
+    del parts
+    if stats is not None:
+        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
+                     silhouette_length_px=total)
+    if len(s):
+        scale = total / n
+        # work items of at most tile_samples edge samples on the cores, summed in order
+        job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
+        for part in map_job(job, spans(len(s), settings.tile_samples), settings):
+            settings.check_cancel()
+            _add(acc, part)
+    if stats is not None:
+        stats["primary_sampling_seconds"] = stats.get("primary_sampling_seconds", 0.0) + time.perf_counter() - t_sampling
+
+
+def add_crossings(state, settings, acc, stats=None) -> None:
+    """The primary boundary term on the curves where moving surfaces cross
+    (:mod:`core.crossings`), added into ``acc``:
+
+        X_j = ∫_C h_j(s) [L_1 ⟨u_c − u_1, n⟩ − L_2 ⟨u_c − u_2, n⟩] dl,
+
+    ``n`` the curve's image normal from side 1 to side 2, ``L_k`` and ``u_k`` the radiance (all
+    bounces) and image velocity of the material point seen just on side ``k`` (a ray
+    :data:`OUTSIDE_PX` off the curve on each side), ``u_c`` the image velocity of the curve point
+    moving with ``ẋ`` (:func:`core.crossings.curve_velocity`).  It is Reynolds' theorem on each
+    side's image region in its own material, which the interior term moves with that material:
+    the region's border moves at ``u_c``, its material at ``u_k``.  (A silhouette is the case
+    ``u_c = u_2``, the curve being the occluder's own edge: the background-side formula of the
+    module docstring.)  ``settings.primary`` samples per px of curve in the image, stratified by
+    image length; only curve points the camera sees."""
+    cr = crossings_of(state)
+    if cr is None or not len(cr):
+        return
+    spp, seed = settings.primary, settings.seed
+    cam = state.camera
+    seg = image_segments(cam, cr.a, cr.b)
+    if seg is None:
+        return
+    lengths = seg.length[seg.sel]
+    total = float(lengths.sum())
+    n = max(1, int(np.ceil(spp * total)))
+    t_sampling = time.perf_counter()
+    k, frac = _stratified_on_lengths(lengths, n, streams.rng(seed, streams.CROSSING_EDGE))
+    e = seg.sel[k]
+    s, X = seg.at(e, frac)
+    seen = np.flatnonzero(_seen_from_camera(state, X, cr.fa[e], cr.fb[e]))
+    e, s, X = e[seen], s[seen], X[seen]
+    u_c = cam.image_velocity(X, crossings.curve_velocity(state.geom, cr.fa[e], cr.fb[e], X))
+    job = Job(_crossing_paths, state, (s, seg.normal(e), u_c, total / n, settings.max_bounces, seed))
+    for part in map_job(job, spans(len(s), settings.tile_samples), settings):
+        settings.check_cancel()
+        _add(acc, part)
+    if stats is not None:
+        stats["primary_sampling_seconds"] = stats.get("primary_sampling_seconds", 0.0) + time.perf_counter() - t_sampling
+        stats.update(crossing_segments=int(len(cr)), crossing_samples=int(n), crossing_visible=int(len(s)),
+                     crossing_length_px=total)
+
+
+def crossings_of(state):
+    """The camera-seen crossing segments of the scene state (:func:`core.crossings.segments`),
+    found once per state (None when no mesh moves or none lies near a moving one)."""
+    key = "crossings"
+    if key not in state.tables:
+        near = crossings.near_moving(state.geom)
+        state.tables[key] = None if near is None else crossings.segments(state, near[1])
+    return state.tables[key]
+
+
+def _crossing_paths(state, s, nrm, u_c, scale, max_bounces, seed):
+    """Work function of the visible crossing samples: span → their splat of
+    ``L_1 ⟨u_c − u_1, n⟩ − L_2 ⟨u_c − u_2, n⟩`` (:func:`add_crossings`)."""
+    cam = state.camera
+    film = Film(cam.width, cam.height, 1)
+
+    def work(span):
+        c, sl = span[0], slice(*span)
+        m = len(s[sl])
+        # side 1 and side 2 of sample i are paths 2i and 2i + 1 (the same random numbers however
+        # the work is cut)
+        pts = np.empty((2 * m, 2))
+        pts[0::2] = s[sl] - OUTSIDE_PX * nrm[sl]
+        pts[1::2] = s[sl] + OUTSIDE_PX * nrm[sl]
+        L, u = _seen_through(state, pts, max_bounces, streams.PathStreams(seed, 2 * c, 2 * m, streams.CROSSING_EDGE_PATHS))
+        un = np.sum((u_c[sl] - u[0::2]) * nrm[sl], axis=1)
+        un2 = np.sum((u_c[sl] - u[1::2]) * nrm[sl], axis=1)
+        return _splat(film, s[sl], scale * (L[0::2] * un[:, None] - L[1::2] * un2[:, None]))
+    return work
+
+
+def _seen_through(state, pts, max_bounces, rand):
+    """``(L, u)``: the radiance (all bounces, (N,3)) and the image velocity of the material point
+    ((N,2)) seen through the image points ``pts``, the background's where the ray misses."""
+    cam = state.camera
+    d = cam.ray_directions(pts)
+    o = np.ascontiguousarray(np.broadcast_to(cam.C, d.shape))
+    hits, verts = paths.trace_paths(state, o, d, max_bounces, rand)
+    n = len(d)
+    L, u = np.zeros((n, 3)), np.zeros((n, 2))
+    if len(verts[0].sample):
+        mp = MaterialPaths(state, verts, n)
+        L = mp.radiance()
+        u[verts[0].sample] = np.column_stack([mp.sx.tangent(0), mp.sy.tangent(0)])
+    miss = ~hits.hit
+    L[miss] = state.lights.camera_background(d[miss])
+    if cam.turns and miss.any():
+        u[miss] = cam.image_velocity(cam.C + d[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
+    return L, u
+
+
+@dataclass
+class ImageSegments:
+    """World segments ``A → B`` as the camera sees them: cut at the near and far planes
+    (``A2 → B2``), projected (``sA → sB``, depths ``zA2``, ``zB2``), the part inside the image
+    grown by 1 px at image parameters ``[t0, t1]``, of ``length`` px; ``sel`` the segments with
+    some length."""
+
+    sel: np.ndarray
+    length: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    sA: np.ndarray
+    sB: np.ndarray
+    zA2: np.ndarray
+    zB2: np.ndarray
+    A2: np.ndarray
+    B2: np.ndarray
+
+    def at(self, e, fr):
+        """``(s, X)``: the image point at ``fr`` of segment ``e``'s part in the image and the
+        world point it shows (the image parameter taken to the world segment's by the
+        perspective division)."""
+        tau = self.t0[e] + fr * (self.t1[e] - self.t0[e])
+        s = self.sA[e] + tau[:, None] * (self.sB[e] - self.sA[e])
+        ta = tau * self.zA2[e] / (tau * self.zA2[e] + (1 - tau) * self.zB2[e])
+        return s, self.A2[e] + ta[:, None] * (self.B2[e] - self.A2[e])
+
+    def normal(self, e):
+        """Unit image normals (N,2) of segments ``e``, ``sB − sA`` turned by +90°."""
+        d = self.sB[e] - self.sA[e]
+        return np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def image_segments(cam, A, B) -> ImageSegments | None:
+    """:class:`ImageSegments` of the world segments ``A → B`` (N,3) seen by ``cam`` (None when
+    none has a length in the image)."""
     zA, zB = -cam.to_camera(A)[:, 2], -cam.to_camera(B)[:, 2]
     # near plane per edge, relative to its own depth: what is clipped lies within NEAR_REL of
     # the pinhole at the edge's scale, and the clipped end projects to ≤ 1/NEAR_REL × its size;
@@ -226,55 +395,24 @@ def add_primary(state, settings, acc, stats=None) -> None:
     length = np.linalg.norm(sB - sA, axis=1) * np.where(ok, t1 - t0, 0.0)
     ok &= length > 0
     if not ok.any():
-        return
-    sel = np.flatnonzero(ok)
-    lengths = length[sel]
-    total = float(lengths.sum())
-    n = max(1, int(np.ceil(spp * total)))
-    t_sampling = time.perf_counter()         # from here on, seconds ∝ n (core.samples' cost model)
-    rng = streams.rng(seed, streams.PRIMARY_EDGE)
-    k, frac = _stratified_on_lengths(lengths, n, rng)
-
-    # the visible samples in drawing order (their index numbers their paths below: the same
-    # random numbers however the work is cut)
-    geo = (sel[k], frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges)
-    parts = list(map_job(Job(_edge_points, state, geo), spans(n, settings.tile_samples), settings))
-    s, nB, Xe, Ve = (np.concatenate([p[q] for p in parts]) for q in range(4))
-    del parts
-    if stats is not None:
-        stats.update(primary_edges=int(len(sel)), primary_samples=int(n), primary_visible=int(len(s)),
-                     silhouette_length_px=total)
-    if len(s):
-        scale = total / n
-        # work items of at most tile_samples edge samples on the cores, summed in order
-        job = Job(_silhouette_paths, state, (s, nB, Xe, Ve, scale, max_bounces, seed))
-        for part in map_job(job, spans(len(s), settings.tile_samples), settings):
-            settings.check_cancel()
-            _add(acc, part)
-    if stats is not None:
-        stats["primary_sampling_seconds"] = time.perf_counter() - t_sampling
-    state.timer.add("boundary_primary", t_start)
+        return None
+    return ImageSegments(np.flatnonzero(ok), length, t0, t1, sA, sB, zA2, zB2, A2, B2)
 
 
-def _edge_points(state, e_of, frac, t0, t1, sA, sB, zA2, zB2, A2, B2, A, B, edges):
+def _edge_points(state, e_of, frac, seg, A, B, edges):
     """Work function of the drawn silhouette samples (edge ``e_of[i]`` at ``frac[i]`` of its
-    clipped image segment): span → image point, outward image normal, material point and
-    velocity of those the camera sees (:func:`primary_boundary`)."""
+    clipped image segment, :class:`ImageSegments` ``seg``): span → image point, outward image
+    normal, material point and velocity of those the camera sees (:func:`primary_boundary`)."""
     cam, geom = state.camera, state.geom
 
     def edge_points(span):
         sl = slice(*span)
         e, fr = e_of[sl], frac[sl]
-        tau = t0[e] + fr * (t1[e] - t0[e])
-        s = sA[e] + tau[:, None] * (sB[e] - sA[e])
-        # image parameter -> material parameter on the (near-clipped) world segment
-        ta = tau * zA2[e] / (tau * zA2[e] + (1 - tau) * zB2[e])
-        Xe = A2[e] + ta[:, None] * (B2[e] - A2[e])
+        s, Xe = seg.at(e, fr)
         tw = np.linalg.norm(Xe - A[e], axis=1) / np.maximum(np.linalg.norm(B[e] - A[e], axis=1), 1e-300)
         Ve = (1 - tw)[:, None] * geom.velocity[edges.a[e]] + tw[:, None] * geom.velocity[edges.b[e]]
+        nB = seg.normal(e)
         # image normal into the occluder: towards the projection of the opposite vertex
-        d = sB[e] - sA[e]
-        nB = np.column_stack([-d[:, 1], d[:, 0]]) / np.linalg.norm(d, axis=1, keepdims=True)
         sq, zq = cam.project(geom.vertices[edges.q[e]])
         side = np.sum((sq - s) * nB, axis=1)
         valid = (np.abs(side) > 1e-9) & (zq > 0)
@@ -299,21 +437,8 @@ def _silhouette_paths(state, s, nB, Xe, Ve, scale, max_bounces, seed):
         sl = slice(*span)
         ss, nb = s[sl], nB[sl]
         u_e = cam.image_velocity(Xe[sl], Ve[sl])
-        d_out = cam.ray_directions(ss - OUTSIDE_PX * nb)
-        o = np.ascontiguousarray(np.broadcast_to(cam.C, d_out.shape))
-        hits, verts = paths.trace_paths(state, o, d_out, max_bounces,
-                                        streams.PathStreams(seed, c, len(d_out), streams.PRIMARY_EDGE_PATHS))
-        m = len(ss)
-        L_b = np.zeros((m, 3))
-        u_b = np.zeros((m, 2))
-        if len(verts[0].sample):
-            mp = MaterialPaths(state, verts, m)
-            L_b = mp.radiance()
-            u_b[verts[0].sample] = np.column_stack([mp.sx.tangent(0), mp.sy.tangent(0)])
-        miss = ~hits.hit
-        L_b[miss] = state.lights.camera_background(d_out[miss])
-        if cam.turns and miss.any():
-            u_b[miss] = cam.image_velocity(cam.C + d_out[miss], np.broadcast_to(cam.dC, (int(miss.sum()), 3)))
+        L_b, u_b = _seen_through(state, ss - OUTSIDE_PX * nb, max_bounces,
+                                 streams.PathStreams(seed, c, len(ss), streams.PRIMARY_EDGE_PATHS))
         w = scale * np.sum((u_e - u_b) * nb, axis=1)
         return _splat(film, ss, L_b * w[:, None])
     return work
@@ -761,8 +886,8 @@ def boundary_term(job) -> np.ndarray:
                             " vertices, the visibility of later bounces) are not in it (fd shows the gap)")
     stats["coverage"] = boundary_coverage(state, settings)
     for c in stats["coverage"]["not_covered"]:
-        # the one gap that depends on the scene's geometry, not on its settings: said as a warning
-        if "pass through each other" in c:
+        # the gaps that depend on the scene's geometry, not on its settings: said as warnings
+        if "seen from the first bounce" in c or "pushed into each other" in c:
             job.warnings.append(f"grad_boundary leaves out {c}: fd shows the gap")
     job.sections["boundary"] = stats
     return img

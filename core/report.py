@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from . import crossings
 from .scene import Scene
 
 
@@ -88,30 +89,29 @@ def pass_stats(img: np.ndarray) -> dict:
 
 def intersecting_meshes(state, limit: int = 5) -> list:
     """Pairs of mesh names ``(a, b)`` whose surfaces pass through each other while they move
-    relative to each other (an edge of a triangle of one pierces a triangle of the other).  The
-    curve where they cross bounds what the camera and the lights see of both, it moves with
-    ``p``, and no mesh edge lies on it, so no boundary estimator samples it (only ``fd``).
+    relative to each other: crossing at ``p0`` (an edge of a triangle of one pierces a triangle
+    of the other), or touching at ``p0`` and pushed into each other.  The curve where they cross
+    bounds what the camera and the lights see of both, it moves with ``p``, and no mesh edge
+    lies on it (:mod:`core.crossings`).  :func:`crossing_and_pushed` tells the two apart."""
+    crossing, pushed = crossing_and_pushed(state)
+    return sorted(crossing | pushed)[:limit]
+
+
+def crossing_and_pushed(state) -> tuple:
+    """``(crossing, pushed)``: sets of mesh-name pairs whose surfaces cross at ``p0`` while they
+    move relative to each other, and of those that only touch at ``p0`` and are pushed into each
+    other (the crossing starts at ``p0``: its derivative there is one-sided).
 
     It runs in every boundary run's coverage, so only meshes whose bounding boxes overlap a
     moving mesh's box are looked at, and of those only the triangles inside a partner's box:
     surfaces that cross or touch lie in each other's boxes (800 k triangles, one moving mesh
     clear of the rest: 1.3 s → 0.06 s)."""
-    near = _near_moving_of(state.geom)
+    near = crossings.near_moving(state.geom)
     if near is None:
-        return []
+        return set(), set()
     eps, tris, meshes = near
-    return sorted(_edge_crossings(state, tris) | _touching_and_pushing(state, meshes, eps))[:limit]
-
-
-def _near_moving_of(g):
-    """``(eps, triangles, meshes)`` of :func:`_near_moving` with the touching tolerance ``eps``
-    (1e-5 of the scene's extent) and boxes grown by ``2 eps``, or None when nothing moves or no
-    mesh lies near a moving one."""
-    if len(g.triangles) == 0 or not np.any(g.velocity):
-        return None
-    eps = 1e-5 * max(float(np.ptp(g.vertices, axis=0).max()), 1e-12)
-    tris, meshes = _near_moving(g, pad=2 * eps)
-    return (eps, tris, meshes) if len(tris) else None
+    crossing = _edge_crossings(state, tris)
+    return crossing, _touching_and_pushing(state, meshes, eps) - crossing
 
 
 def sliding_contacts(state, limit: int = 5) -> list:
@@ -126,7 +126,7 @@ def sliding_contacts(state, limit: int = 5) -> list:
     (measured: a room with a box sliding on its floor, one bounce, ``grad_total`` 146 % off a
     finite difference at 256 spp; 3.9 % with the box 5 cm above the floor)."""
     g = state.geom
-    near = _near_moving_of(g)
+    near = crossings.near_moving(g)
     if near is None:
         return []
     eps, tris, _ = near
@@ -166,95 +166,13 @@ def sliding_contacts(state, limit: int = 5) -> list:
     return sorted(out)[:limit]
 
 
-def _near_moving(g, pad: float):
-    """The triangles (indices) that lie in the box of another mesh where one of the two moves,
-    and the meshes (bool (M,)) that have such a partner; boxes grown by ``pad``.  The meshes'
-    boxes come from their vertices; triangle boxes are made for the partners' triangles only."""
-    tri, M = g.triangles, len(g.names)
-    vowner = np.full(len(g.vertices), -1, np.int64)
-    vowner[tri.ravel()] = np.repeat(g.owner, 3)
-    vorder, vstarts = _groups(vowner, M)
-    lo, hi = np.full((M, 3), np.inf), np.full((M, 3), -np.inf)
-    moves = np.zeros(M, bool)
-    have = vstarts[1:] > vstarts[:-1]
-    if have.any():
-        s = vstarts[:-1][have]
-        lo[have] = np.minimum.reduceat(g.vertices[vorder], s) - pad
-        hi[have] = np.maximum.reduceat(g.vertices[vorder], s) + pad
-        moves[have] = np.logical_or.reduceat(np.any(g.velocity[vorder] != 0, axis=1), s)
-    partners = [set() for _ in range(M)]
-    for i in np.flatnonzero(moves):
-        near = np.flatnonzero(np.all((lo[i] <= hi) & (lo <= hi[i]), axis=1))
-        for j in near[near != i]:
-            partners[i].add(int(j))
-            partners[j].add(int(i))
-    torder, tstarts = _groups(g.owner, M)
-    picked = []
-    for i in range(M):
-        if not partners[i]:
-            continue
-        idx = torder[tstarts[i]:tstarts[i + 1]]
-        c = g.vertices[tri[idx]]                       # (n, 3 corners, 3)
-        tlo, thi = c.min(axis=1) - pad, c.max(axis=1) + pad
-        keep = np.zeros(len(idx), bool)
-        for j in partners[i]:
-            keep |= np.all((tlo <= hi[j]) & (lo[j] <= thi), axis=1)
-        picked.append(idx[keep])
-    tris = np.concatenate(picked) if picked else np.zeros(0, np.int64)
-    return tris, np.array([bool(p) for p in partners], bool)
-
-
-def _groups(keys: np.ndarray, M: int):
-    """``order, starts``: ``keys[order]`` sorted, group ``k`` (of ``0..M-1``) at
-    ``order[starts[k]:starts[k + 1]]``; negative keys come first and belong to no group.  The
-    geometry stores each mesh's vertices and triangles together, so the sort is usually skipped."""
-    keys = np.asarray(keys)
-    order = np.arange(len(keys)) if np.all(keys[1:] >= keys[:-1]) else np.argsort(keys, kind="stable")
-    return order, np.searchsorted(keys[order], np.arange(M + 1))
-
-
 def _edge_crossings(state, tris: np.ndarray) -> set:
-    """Pairs whose surfaces cross at ``p0``: an edge of one of the triangles ``tris`` pierces a
-    triangle of another mesh."""
+    """Pairs whose surfaces cross at ``p0`` while they move relative to each other: an edge of
+    one of the triangles ``tris`` pierces a triangle of another mesh
+    (:func:`core.crossings.piercings`)."""
     g = state.geom
-    tri = g.triangles[tris]
-    a = np.concatenate([g.vertices[tri[:, 0]], g.vertices[tri[:, 1]], g.vertices[tri[:, 2]]])
-    b = np.concatenate([g.vertices[tri[:, 1]], g.vertices[tri[:, 2]], g.vertices[tri[:, 0]]])
-    va = np.concatenate([g.velocity[tri[:, 0]], g.velocity[tri[:, 1]], g.velocity[tri[:, 2]]])
-    own = np.tile(g.owner[tris], 3)
-    d = b - a
-    length = np.linalg.norm(d, axis=1)
-    ok = length > 0
-    a, d, length, own, va = a[ok], d[ok] / length[ok, None], length[ok], own[ok], va[ok]
-    margin = state.tracer.end_margin(b[ok], length) + 1e-6 * length
-    hits = state.tracer.intersect(a, d, tnear=margin, tfar=length - margin, which="all")
-    h = np.flatnonzero(hits.hit)
-    if not len(h):
-        return set()
-    other = g.owner[hits.prim[h]]
-    # a real crossing, not an edge lying in (or grazing) the other surface: a coplanar contact
-    # (an object resting on a floor) has its boundary on mesh edges, which are sampled
-    slant = np.abs(np.einsum("ij,ij->i", d[h], g.face_normal[hits.prim[h]]))
-    cross = (other != own[h]) & (slant > 1e-3)
-    h, other = h[cross], other[cross]
-    if not len(h):
-        return set()
-    # strictly inside the pierced triangle (an edge running along the other's border, e.g. a
-    # floor's diagonal under an object's bottom edge, is a touching, not a crossing)
-    x = a[h] + hits.t[h, None] * d[h]
-    p0, p1, p2 = (g.vertices[g.triangles[hits.prim[h], k]] for k in range(3))
-    n = np.cross(p1 - p0, p2 - p0)
-    nn = np.einsum("ij,ij->i", n, n)
-    w1 = np.einsum("ij,ij->i", np.cross(x - p0, p2 - p0), n) / nn
-    w2 = np.einsum("ij,ij->i", np.cross(p1 - p0, x - p0), n) / nn
-    inside = np.minimum(np.minimum(w1, w2), 1.0 - w1 - w2) > 1e-6
-    h, other = h[inside], other[inside]
-    if not len(h):
-        return set()
-    # relative motion at the crossing: the edge's velocity against the pierced triangle's
-    vt = g.velocity[g.triangles[hits.prim[h]]].mean(axis=1)
-    rel = np.linalg.norm(va[h] - vt, axis=1) > 1e-12
-    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(own[h][rel], other[rel])}
+    pc = crossings.piercings(state, tris)
+    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[pc.face[pc.rel]], g.owner[pc.hit[pc.rel]])}
 
 
 def _touching_and_pushing(state, meshes: np.ndarray, eps: float) -> set:
@@ -287,6 +205,10 @@ def _touching_and_pushing(state, meshes: np.ndarray, eps: float) -> set:
     return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(vowner[idx[h]][ok], other[ok])}
 
 
+def _pairs(pairs: set, limit: int = 5) -> str:
+    return ", ".join(f"'{a}' and '{b}'" for a, b in sorted(pairs)[:limit])
+
+
 def boundary_coverage(state, settings) -> dict:
     """What ``grad_boundary`` holds for this scene and settings, what it leaves out, and its
     approximations (issue 12; the report's ``boundary.coverage``)."""
@@ -307,10 +229,17 @@ def boundary_coverage(state, settings) -> dict:
     no_shadow = [f.names[k] for f in lights.families if f is not lights.world for k in range(len(f)) if not f.shadow[k]]
     if no_shadow:
         out.append(f"lights that cast no shadow ({', '.join(no_shadow)}): nothing to cover")
-    crossing = intersecting_meshes(state)
+    crossing, pushed = crossing_and_pushed(state)
     if crossing:
-        out.append("the moving curve where two surfaces pass through each other (" +
-                   ", ".join(f"'{a}' and '{b}'" for a, b in crossing) + ")")
+        pairs = _pairs(crossing)
+        covered.append(f"the moving curve where two surfaces pass through each other, as the camera sees it ({pairs})")
+        out.append(f"the shadow cast by the curve where two surfaces pass through each other, where it is a"
+                   f" light's silhouette ({pairs})")
+        if settings.max_bounces > 0:
+            out.append(f"the curve where two surfaces pass through each other seen from the first bounce ({pairs})")
+    if pushed:
+        out.append(f"surfaces touching at p0 and pushed into each other, the curve where they pass through each"
+                   f" other starting at p0 ({_pairs(pushed)}): one-sided there")
     out += ["the moving curve where a clipping plane cuts a moving surface",
             "the cone edge of a spot light of blend 0", "the shadow-edge shift of the terminator offset"]
     sph = [f for f in lights.families if f.kind == "sphere"]

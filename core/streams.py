@@ -30,6 +30,10 @@ LIGHT = 8
 PRIMARY_EDGE = 11
 #: the paths traced just outside primary silhouettes (:mod:`core.boundary`)
 PRIMARY_EDGE_PATHS = 12
+#: points on the curves where moving surfaces cross, and the paths traced either side of
+#: them (:func:`core.boundary.add_crossings`)
+CROSSING_EDGE = 13
+CROSSING_EDGE_PATHS = 14
 #: points on shadow edges, per light and part (1: edges whose shadow the pilot saw, 2: the
 #: others; :mod:`core.boundary`)
 SHADOW_EDGE = 21

@@ -84,6 +84,14 @@ class Tracer:
                 prims = np.flatnonzero(keep)
                 self._subsets[which] = (self._build(prims), prims)
 
+    def with_subset(self, which: str, prims: np.ndarray) -> str:
+        """Register the triangles ``prims`` as a BVH that ``which`` rays query (built once per
+        name; e.g. only the other meshes near a moving one, :mod:`core.crossings`)."""
+        if which not in self._subsets:
+            prims = np.asarray(prims, np.int64)
+            self._subsets[which] = (self._build(prims), prims)
+        return which
+
     def _build(self, prims):
         """An Embree scene of the triangles ``prims`` (None when there are none)."""
         if not len(prims):

@@ -64,27 +64,29 @@ def against_cycles(tmp_path, imgs, tag):
 
 
 # ------------------------------------------------------------------ (1) surfaces crossing
-def test_moving_surfaces_that_pass_through_each_other_are_named_as_not_covered(tmp_path):
+def test_moving_surfaces_that_pass_through_each_other_have_their_crossing_curve_in_the_boundary(tmp_path):
     """A cube sunk 0.2 into the floor and moving up: the curve where the two surfaces cross
-    moves with ``p`` and lies on no mesh edge, so ``grad_boundary`` misses it.  Before, the
-    report's boundary coverage did not say so and nothing warned, while grad_total was 0.70 off
-    grad_fd in 8×8-block L2 (0.21 with the cube clear of the floor: the noise of 16 samples).
-    Now the pair is in ``not_covered`` and in a warning; the same motion clear of the floor
-    names nothing."""
+    moves with ``p`` and lies on no mesh edge.  Before, ``grad_boundary`` missed it: grad_total
+    was 0.70 off grad_fd in 8×8-block L2 at 16 spp and 0.47 at 64 (0.21 and 0.06 with the cube
+    clear of the floor: the noise).  Now the curve is sampled (``core.crossings``,
+    ``boundary.add_crossings``): 0.07 at 64 spp, as close to grad_fd sunk as clear; the pair is
+    named among what is covered, and nothing is warned about (no bounce traced)."""
     base_scene()
     cube = bpy.data.objects["Cube"]
-    found = {}
+    rel, found = {}, {}
     for label, z in (("sunk", 0.3), ("clear", 1.0)):
         cube.location.z = z
-        res, err, report, imgs = run(tmp_path / label, ("FD", "TOTAL"), spp=16, parameter="PROPERTY",
+        res, err, report, imgs = run(tmp_path / label, ("FD", "TOTAL"), spp=64, parameter="PROPERTY",
                                      target=cube, data_path="location", array_index=2, p0=z, fd_step=0.05)
         assert res == {"FINISHED"}, err
-        cov = " ".join(report["boundary"]["coverage"]["not_covered"])
+        cov = report["boundary"]["coverage"]
         warned = [w for w in report["warnings"] if "pass through each other" in w]
-        found[label] = ("'Cube' and 'Floor'" in cov, bool(warned))
-        print(f"\n[crossing, {label}] grad_total vs grad_fd block L2 "
-              f"{bu.block_rel(imgs['grad_total'], imgs['grad_fd']):.3f}; named {found[label]}")
-    assert found == {"sunk": (True, True), "clear": (False, False)}, found
+        found[label] = (any("'Cube' and 'Floor'" in c for c in cov["covered"]), bool(warned))
+        rel[label] = bu.block_rel(imgs["grad_total"], imgs["grad_fd"])
+        print(f"\n[crossing, {label}] grad_total vs grad_fd block L2 {rel[label]:.3f}; covered, warned {found[label]}"
+              f"; crossing samples {report['boundary'].get('crossing_samples')}")
+    assert found == {"sunk": (True, False), "clear": (False, False)}, found
+    assert rel["sunk"] < 1.5 * rel["clear"] + 0.03, rel
 
 
 # ------------------------------------------------------------------ (2) Edit Mode

@@ -34,7 +34,8 @@ def _series(name, spps=SPPS, seed=3):
 BOUNDARY_ONLY = [k for k, (emitter, _, _) in SQUARE_KINDS.items() if not emitter] + ["shadow"]
 
 
-@pytest.mark.parametrize("name", [f"square_{k}" for k in SQUARE_KINDS] + ["shadow_square", "sun_shadow_square"])
+@pytest.mark.parametrize("name", [f"square_{k}" for k in SQUARE_KINDS] + ["shadow_square", "sun_shadow_square",
+                                                                        "crossing_quad"])
 def test_total_converges_to_the_exact_gradient(name, capsys):
     a, exact, rows = _series(name)
     with capsys.disabled():
@@ -49,7 +50,8 @@ def test_total_converges_to_the_exact_gradient(name, capsys):
         assert np.all(last["boundary"] == 0)
     else:
         # boundary-only scenes: the interior term is (nearly) nothing, grad_boundary is the answer
-        assert _rel(last["boundary"], exact) < 0.05 or name == "square_camera"
+        # (a square sinking into the floor moves in depth too: there the interior term is part of it)
+        assert _rel(last["boundary"], exact) < 0.05 or name in ("square_camera", "crossing_quad")
 
 
 def test_boundary_alone_matches_the_exact_boundary_part():
