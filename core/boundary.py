@@ -260,7 +260,7 @@ def add_crossings(state, settings, acc, stats=None) -> None:
     ``u_c = u_2``, the curve being the occluder's own edge: the background-side formula of the
     module docstring.)  ``settings.primary`` samples per px of curve in the image, stratified by
     image length; only curve points the camera sees."""
-    cr = crossings_of(state)
+    cr = crossings.segments_of(state)
     if cr is None or not len(cr):
         return
     spp, seed = settings.primary, settings.seed
@@ -286,16 +286,6 @@ def add_crossings(state, settings, acc, stats=None) -> None:
         stats["primary_sampling_seconds"] = stats.get("primary_sampling_seconds", 0.0) + time.perf_counter() - t_sampling
         stats.update(crossing_segments=int(len(cr)), crossing_samples=int(n), crossing_visible=int(len(s)),
                      crossing_length_px=total)
-
-
-def crossings_of(state):
-    """The camera-seen crossing segments of the scene state (:func:`core.crossings.segments`),
-    found once per state (None when no mesh moves or none lies near a moving one)."""
-    key = "crossings"
-    if key not in state.tables:
-        near = crossings.near_moving(state.geom)
-        state.tables[key] = None if near is None else crossings.segments(state, near[1])
-    return state.tables[key]
 
 
 def _crossing_paths(state, s, nrm, u_c, scale, max_bounces, seed):

@@ -130,12 +130,28 @@ def velocity_at(g, prim: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.einsum("nk,nkd->nd", bary, g.velocity[g.triangles[prim]])
 
 
-def segments(state, tris: np.ndarray, camera_only: bool = True) -> Segments:
-    """The crossing segments of the triangles ``tris`` with other meshes' triangles where the two
-    move relative to each other (both seen by the camera, with ``camera_only``): the pair's two
-    piercing points, whichever triangle's edges they lie on."""
+def piercings_of(state) -> Piercings | None:
+    """:func:`piercings` of the triangles near a moving mesh (:func:`near_moving`), found once
+    per scene state (None when nothing moves or nothing lies near what moves)."""
+    if "piercings" not in state.tables:
+        near = near_moving(state.geom)
+        state.tables["piercings"] = None if near is None else piercings(state, near[1])
+    return state.tables["piercings"]
+
+
+def segments_of(state) -> Segments | None:
+    """:func:`segments` of the scene state's piercings, found once per state."""
+    if "crossing_segments" not in state.tables:
+        pc = piercings_of(state)
+        state.tables["crossing_segments"] = None if pc is None else segments(state, pc)
+    return state.tables["crossing_segments"]
+
+
+def segments(state, pc: Piercings, camera_only: bool = True) -> Segments:
+    """The crossing segments of the piercings ``pc`` where the two triangles move relative to
+    each other (both seen by the camera, with ``camera_only``): each pair's two piercing points,
+    whichever triangle's edges they lie on."""
     g = state.geom
-    pc = piercings(state, tris)
     sel = pc.rel
     if camera_only:
         sel &= g.visible_camera[pc.face] & g.visible_camera[pc.hit]

@@ -109,8 +109,9 @@ def crossing_and_pushed(state) -> tuple:
     near = crossings.near_moving(state.geom)
     if near is None:
         return set(), set()
-    eps, tris, meshes = near
-    crossing = _edge_crossings(state, tris)
+    eps, _, meshes = near
+    g, pc = state.geom, crossings.piercings_of(state)
+    crossing = {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[pc.face[pc.rel]], g.owner[pc.hit[pc.rel]])}
     return crossing, _touching_and_pushing(state, meshes, eps) - crossing
 
 
@@ -164,15 +165,6 @@ def sliding_contacts(state, limit: int = 5) -> list:
                 if np.linalg.norm(rel) > 0 and abs(float(rel @ nn)) <= 1e-6 * np.linalg.norm(rel):
                     out.add(tuple(sorted((g.names[owner[A[0]]], g.names[owner[B[0]]]))))
     return sorted(out)[:limit]
-
-
-def _edge_crossings(state, tris: np.ndarray) -> set:
-    """Pairs whose surfaces cross at ``p0`` while they move relative to each other: an edge of
-    one of the triangles ``tris`` pierces a triangle of another mesh
-    (:func:`core.crossings.piercings`)."""
-    g = state.geom
-    pc = crossings.piercings(state, tris)
-    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[pc.face[pc.rel]], g.owner[pc.hit[pc.rel]])}
 
 
 def _touching_and_pushing(state, meshes: np.ndarray, eps: float) -> set:

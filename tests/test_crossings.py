@@ -25,7 +25,7 @@ def _cube_on_floor(z, velocity, turn=0.0):
 
 def _segments(st):
     near = crossings.near_moving(st.geom)
-    return crossings.segments(st, near[1]) if near is not None else None
+    return crossings.segments(st, crossings.piercings(st, near[1])) if near is not None else None
 
 
 def test_the_crossing_curve_of_a_cube_sunk_into_a_floor_is_its_outline_at_the_floor():
