@@ -77,7 +77,8 @@ def test_moving_surfaces_that_pass_through_each_other_have_their_crossing_curve_
     for label, z in (("sunk", 0.3), ("clear", 1.0)):
         cube.location.z = z
         res, err, report, imgs = run(tmp_path / label, ("FD", "TOTAL"), spp=64, parameter="PROPERTY",
-                                     target=cube, data_path="location", array_index=2, p0=z, fd_step=0.05)
+                                     target=cube, data_path="location", array_index=2, p0=z, fd_step=0.05,
+                                     sample_split="SPP")
         assert res == {"FINISHED"}, err
         cov = report["boundary"]["coverage"]
         warned = [w for w in report["warnings"] if "pass through each other" in w]
