@@ -67,10 +67,10 @@ def against_cycles(tmp_path, imgs, tag):
 def test_moving_surfaces_that_pass_through_each_other_have_their_crossing_curve_in_the_boundary(tmp_path):
     """A cube sunk 0.2 into the floor and moving up: the curve where the two surfaces cross
     moves with ``p`` and lies on no mesh edge.  Before, ``grad_boundary`` missed it: grad_total
-    was 0.70 off grad_fd in 8×8-block L2 at 16 spp and 0.47 at 64 (0.21 and 0.06 with the cube
-    clear of the floor: the noise).  Now the curve is sampled (``core.crossings``,
-    ``boundary.add_crossings``): 0.07 at 64 spp, as close to grad_fd sunk as clear; the pair is
-    named among what is covered, and nothing is warned about (no bounce traced)."""
+    was 0.45 off grad_fd in 8×8-block L2 at 64 spp (0.05 with the cube clear of the floor: the
+    noise).  Now the curve is sampled (``core.crossings``, ``boundary.add_crossings``): 0.075,
+    about as close to grad_fd sunk as clear; the pair is named among what is covered, and
+    nothing is warned about (no bounce traced)."""
     base_scene()
     cube = bpy.data.objects["Cube"]
     rel, found = {}, {}
