@@ -63,9 +63,8 @@ class Segments:
 
 def piercings(state, tris: np.ndarray) -> Piercings:
     """Where the edges of the triangles ``tris`` pierce the triangles ``tris`` of other meshes
-    at ``p0``: strictly inside the pierced triangle (an edge running along the other's border,
-    e.g. a floor's diagonal under an object's bottom edge, is a touching, not a crossing) and at
-    a slant of at least :data:`MIN_SLANT`.  Each mesh's edges are traced against the others'
+    at ``p0``, at a slant of at least :data:`MIN_SLANT` (an edge lying in the other surface, as
+    an object's bottom edge on a floor, is a touching, not a crossing).  Each mesh's edges are traced against the others'
     triangles only (an edge lies in its own triangles, which would stop a closest-hit query at
     ``t = 0``), hit after hit, up to :data:`MAX_LAYERS` times."""
     g, tracer = state.geom, state.tracer
@@ -81,7 +80,7 @@ def piercings(state, tris: np.ndarray) -> Piercings:
         return Piercings(z, z, np.zeros((0, 3)), np.zeros(0, bool))
     f, hp, x = (np.concatenate([o[k] for o in out]) for k in range(3))
     bary = g.barycentric(hp, x)
-    keep = bary.min(axis=1) > 1e-6
+    keep = bary.min(axis=1) > -1e-9
     f, hp, x = f[keep], hp[keep], x[keep]
     rel = np.linalg.norm(velocity_at(g, f, x) - velocity_at(g, hp, x), axis=1) > 1e-12
     return Piercings(f, hp, x, rel)
@@ -139,40 +138,116 @@ def piercings_of(state) -> Piercings | None:
     return state.tables["piercings"]
 
 
-def segments_of(state) -> Segments | None:
-    """:func:`segments` of the scene state's piercings, found once per state."""
-    if "crossing_segments" not in state.tables:
+def segments_of(state, camera_only: bool = True) -> Segments | None:
+    """:func:`segments` of the scene state's piercings, found once per state (``camera_only``:
+    between surfaces the camera sees; else between any)."""
+    key = ("crossing_segments", camera_only)
+    if key not in state.tables:
         pc = piercings_of(state)
-        state.tables["crossing_segments"] = None if pc is None else segments(state, pc)
-    return state.tables["crossing_segments"]
+        state.tables[key] = None if pc is None else segments(state, pc, near_moving(state.geom)[1], camera_only)
+    return state.tables[key]
 
 
-def segments(state, pc: Piercings, camera_only: bool = True) -> Segments:
-    """The crossing segments of the piercings ``pc`` where the two triangles move relative to
-    each other (both seen by the camera, with ``camera_only``): each pair's two piercing points,
-    whichever triangle's edges they lie on."""
+def segments(state, pc: Piercings, tris: np.ndarray, camera_only: bool = True) -> Segments:
+    """The crossing segments where the triangles the piercings ``pc`` found cross triangles of
+    another mesh that moves relative to them (both seen by the camera, with ``camera_only``).
+    A piercing names the pair it lies on; where it lies on (or next to) a corner or edge of a
+    triangle, the crossing also runs through that triangle's neighbours, so every pair of a
+    triangle of one with a triangle of ``tris`` around (sharing a corner with) the other is
+    tried, and each pair's segment is computed from the two triangles themselves
+    (:func:`_pair_segments`)."""
     g = state.geom
-    sel = pc.rel
+    sel = pc.rel.copy()
     if camera_only:
         sel &= g.visible_camera[pc.face] & g.visible_camera[pc.hit]
-    f, h, x = pc.face[sel], pc.hit[sel], pc.x[sel]
-    lo, hi = np.minimum(f, h), np.maximum(f, h)
-    key = lo * np.int64(len(g.triangles)) + hi
-    # an edge shared by two triangles of the same pair is found from each: one point each
-    key_x = np.column_stack([key, np.round(x / max(float(np.ptp(g.vertices, axis=0).max()), 1e-12) * 1e9)])
-    _, first = np.unique(key_x, axis=0, return_index=True)
+    f, h = pc.face[sel], pc.hit[sel]
+    if not len(f):
+        return _no_segments()
+    ring = _one_ring(g, tris)
+    pairs = np.concatenate([np.column_stack(_around(g, ring, f, h)), np.column_stack(_around(g, ring, h, f))[:, ::-1]])
+    pairs = pairs[g.owner[pairs[:, 0]] != g.owner[pairs[:, 1]]]
+    if camera_only:
+        pairs = pairs[g.visible_camera[pairs[:, 0]] & g.visible_camera[pairs[:, 1]]]
+    pairs = np.unique(np.sort(pairs, axis=1), axis=0)
+    a, b, ok = _pair_segments(g, pairs[:, 0], pairs[:, 1])
+    fa, fb, a, b = pairs[ok, 0], pairs[ok, 1], a[ok], b[ok]
+    mid = 0.5 * (a + b)
+    rel = np.linalg.norm(velocity_at(g, fa, mid) - velocity_at(g, fb, mid), axis=1) > 1e-12
+    fa, fb, a, b = fa[rel], fb[rel], a[rel], b[rel]
+    # a curve running along an edge of one triangle is found from both triangles of that edge
+    scale = max(float(np.ptp(g.vertices, axis=0).max()), 1e-12)
+    ends = np.round(np.sort(np.stack([a, b], axis=1) / scale * 1e9, axis=1).reshape(len(a), 6))
+    _, first = np.unique(ends, axis=0, return_index=True)
     first = np.sort(first)
-    key, lo, hi, x = key[first], lo[first], hi[first], x[first]
-    order = np.argsort(key, kind="stable")
-    key, lo, hi, x = key[order], lo[order], hi[order], x[order]
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    counts = np.diff(np.r_[starts, len(key)])
-    two = starts[counts == 2]
-    a, b, fa, fb = x[two], x[two + 1], lo[two], hi[two]
-    # planes too close to parallel place no curve (and would divide by ~0 in its velocity)
-    c = vec.dot(g.face_normal[fa], g.face_normal[fb])
-    ok = (1.0 - c * c > MIN_SIN2) & np.any(a != b, axis=1)
-    return Segments(a[ok], b[ok], fa[ok], fb[ok], dropped=int(np.count_nonzero(counts != 2) + np.count_nonzero(~ok)))
+    return Segments(a[first], b[first], fa[first], fb[first], dropped=int(len(a) - len(first)))
+
+
+def _no_segments():
+    z = np.zeros(0, np.int64)
+    return Segments(np.zeros((0, 3)), np.zeros((0, 3)), z, z)
+
+
+def _one_ring(g, tris):
+    """``(v, t)``: the corners ``v`` of the triangles ``tris`` sorted, ``t`` their triangles."""
+    v = g.triangles[tris].ravel()
+    t = np.repeat(np.asarray(tris, np.int64), 3)
+    order = np.argsort(v, kind="stable")
+    return v[order], t[order]
+
+
+def _around(g, ring, f, h):
+    """``(f', h')``: each pair ``(f, h)`` with ``h`` replaced by every triangle of ``ring``
+    (:func:`_one_ring`) sharing a corner with it, ``h`` itself among them."""
+    v, t = ring
+    c = g.triangles[h].ravel()
+    lo, hi = np.searchsorted(v, c, "left"), np.searchsorted(v, c, "right")
+    n = hi - lo
+    idx = np.repeat(lo - np.r_[0, np.cumsum(n)[:-1]], n) + np.arange(int(n.sum()))
+    return np.r_[np.repeat(np.repeat(f, 3), n), f], np.r_[t[idx], h]
+
+
+def _plane_cut(P, s):
+    """Where the triangles with corners ``P`` (K,3,3) cross the plane their corners' signed
+    distances ``s`` (K,3) are to: ``(x0, x1, ok)``, the two points on their border (corners on
+    the plane count as on its positive side), ``ok`` where it crosses."""
+    pos = s >= 0
+    pts = np.zeros((len(P), 2, 3))
+    count = np.zeros(len(P), np.int64)
+    for i in range(3):
+        j = (i + 1) % 3
+        cut = pos[:, i] != pos[:, j]
+        w = np.where(cut, s[:, i] / np.where(cut, s[:, i] - s[:, j], 1.0), 0.0)
+        x = P[:, i] + w[:, None] * (P[:, j] - P[:, i])
+        slot = np.minimum(count, 1)
+        k = np.flatnonzero(cut)
+        pts[k, slot[k]] = x[k]
+        count += cut
+    return pts[:, 0], pts[:, 1], count == 2
+
+
+def _pair_segments(g, t1, t2):
+    """``(a, b, ok)``: the segments where triangles ``t1`` and ``t2`` cross (``ok`` where they
+    do, their planes not near parallel, :data:`MIN_SIN2`).  Each triangle meets the other's
+    plane in a segment of the planes' common line; the crossing is the overlap of the two."""
+    n1, n2 = g.face_normal[t1], g.face_normal[t2]
+    P1, P2 = g.vertices[g.triangles[t1]], g.vertices[g.triangles[t2]]
+    u = np.cross(n1, n2)
+    ok = vec.dot(u, u) > MIN_SIN2
+    s1 = np.einsum("kij,kj->ki", P1 - P2[:, :1], n2)       # t1's corners against t2's plane
+    s2 = np.einsum("kij,kj->ki", P2 - P1[:, :1], n1)
+    a1, b1, ok1 = _plane_cut(P1, s1)
+    a2, b2, ok2 = _plane_cut(P2, s2)
+    ok &= ok1 & ok2
+    # the four points on the common line, by their parameter along u
+    pa1, pb1, pa2, pb2 = (vec.dot(x, u) for x in (a1, b1, a2, b2))
+    lo1, hi1 = np.where((pa1 <= pb1)[:, None], a1, b1), np.where((pa1 <= pb1)[:, None], b1, a1)
+    lo2, hi2 = np.where((pa2 <= pb2)[:, None], a2, b2), np.where((pa2 <= pb2)[:, None], b2, a2)
+    plo1, phi1 = np.minimum(pa1, pb1), np.maximum(pa1, pb1)
+    plo2, phi2 = np.minimum(pa2, pb2), np.maximum(pa2, pb2)
+    a = np.where((plo1 >= plo2)[:, None], lo1, lo2)
+    b = np.where((phi1 <= phi2)[:, None], hi1, hi2)
+    ok &= np.maximum(plo1, plo2) < np.minimum(phi1, phi2)
+    return a, b, ok
 
 
 def curve_velocity(g, fa: np.ndarray, fb: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -89,8 +89,8 @@ def pass_stats(img: np.ndarray) -> dict:
 
 def intersecting_meshes(state, limit: int = 5) -> list:
     """Pairs of mesh names ``(a, b)`` whose surfaces pass through each other while they move
-    relative to each other: crossing at ``p0`` (an edge of a triangle of one pierces a triangle
-    of the other), or touching at ``p0`` and pushed into each other.  The curve where they cross
+    relative to each other: crossing at ``p0`` (:func:`core.crossings.segments_of`), or touching
+    at ``p0`` and pushed into each other.  The curve where they cross
     bounds what the camera and the lights see of both, it moves with ``p``, and no mesh edge
     lies on it (:mod:`core.crossings`).  :func:`crossing_and_pushed` tells the two apart."""
     crossing, pushed = crossing_and_pushed(state)
@@ -110,8 +110,8 @@ def crossing_and_pushed(state) -> tuple:
     if near is None:
         return set(), set()
     eps, _, meshes = near
-    g, pc = state.geom, crossings.piercings_of(state)
-    crossing = {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[pc.face[pc.rel]], g.owner[pc.hit[pc.rel]])}
+    g, seg = state.geom, crossings.segments_of(state, camera_only=False)
+    crossing = {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[seg.fa], g.owner[seg.fb])}
     return crossing, _touching_and_pushing(state, meshes, eps) - crossing
 
 
@@ -228,7 +228,7 @@ def boundary_coverage(state, settings) -> dict:
         out.append(f"the shadow cast by the curve where two surfaces pass through each other, where it is a"
                    f" light's silhouette ({pairs})")
         if settings.max_bounces > 0:
-            out.append(f"the curve where two surfaces pass through each other seen from the first bounce ({pairs})")
+            covered.append(f"the curve where two surfaces pass through each other seen from the first bounce ({pairs})")
     if pushed:
         out.append(f"surfaces touching at p0 and pushed into each other, the curve where they pass through each"
                    f" other starting at p0 ({_pairs(pushed)}): one-sided there")

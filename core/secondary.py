@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import paths, streams, vec
+from . import crossings, paths, streams, vec
 from .dual import Dual
 from .edges import Edges
 from .tracer import Hits
@@ -106,6 +106,41 @@ class BounceEdges:
         return len(self.edges)
 
 
+def _seen_behind(state, o, d, hits, rows, n, settings, first, stream):
+    """``(L, z, zi)``: the radiance ``L`` (M,3) reaching camera hits along the bounce rays
+    ``o + t d`` with first hits ``hits``, by one path estimate with ``max_bounces − 1`` more
+    bounces (the paths of image samples ``rows`` of the work item, random numbers of
+    ``stream``), without the emission of ``z`` that next-event estimation samples (direct
+    light: the penumbra term's), the world's where a ray misses; ``z`` the vertices hit (None
+    without a bounce) and ``zi`` their rows in ``L``."""
+    M = len(rows)
+    L = np.zeros((M, 3))
+    zi = np.zeros(0, np.int64)
+    z = None
+    if settings.max_bounces >= 1:
+        of = np.zeros((n, 3))
+        df = np.tile([0.0, 0.0, 1.0], (n, 1))
+        of[rows], df[rows] = o, d
+        hf = Hits(np.full(n, -1, np.int64), np.full(n, np.inf))
+        hf.prim[rows], hf.t[rows] = hits.prim, hits.t
+        rand = streams.PathStreams(settings.seed, first, n, stream_base=stream)
+        _, verts = paths.trace_paths(state, of, df, settings.max_bounces - 1, rand, hits=hf)
+        if verts and len(verts[0].sample):
+            L = paths.path_radiance(state, verts, n)[rows]
+            z = verts[0]
+            pos = np.full(n, -1, np.int64)
+            pos[rows] = np.arange(M)
+            zi = pos[z.sample]
+            emitted = state.shading.emitted(z.sp.prim, None).v
+            mesh = state.lights.mesh
+            if mesh is not None and len(mesh):
+                nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
+                L[zi] -= emitted * nee[:, None]
+    miss = ~hits.hit
+    L[miss] = state.lights.background(d[miss])
+    return L, z, zi
+
+
 def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int) -> np.ndarray:
     """``B(x)`` (n,3) per image sample of a work item whose camera hits are ``v0`` (a
     :class:`core.paths.Vertex`); zero where the path has no camera hit.  ``first`` is the work
@@ -160,31 +195,7 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     front = hits.hit & (hits.t < r_e[i] * (1 - 1e-6) - tracer.face_offset[np.maximum(hits.prim, 0)])
     # the paths behind: path g of the work item is its image sample g (its random numbers do not
     # depend on which samples found an edge, nor on the work split)
-    rows = v0.sample[i]
-    L = np.zeros((len(i), 3))
-    zi = np.zeros(0, np.int64)
-    z = None
-    if settings.max_bounces >= 1:
-        of = np.zeros((n, 3))
-        df = np.tile([0.0, 0.0, 1.0], (n, 1))
-        of[rows], df[rows] = o, d
-        hf = Hits(np.full(n, -1, np.int64), np.full(n, np.inf))
-        hf.prim[rows], hf.t[rows] = hits.prim, hits.t
-        rand = streams.PathStreams(settings.seed, first, n, stream_base=streams.BOUNCE_EDGE_PATHS)
-        _, verts = paths.trace_paths(state, of, df, settings.max_bounces - 1, rand, hits=hf)
-        if verts and len(verts[0].sample):
-            L = paths.path_radiance(state, verts, n)[rows]
-            z = verts[0]
-            pos = np.full(n, -1, np.int64)
-            pos[rows] = np.arange(len(i))
-            zi = pos[z.sample]
-            emitted = state.shading.emitted(z.sp.prim, None).v
-            mesh = state.lights.mesh
-            if mesh is not None and len(mesh):
-                nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
-                L[zi] -= emitted * nee[:, None]
-    miss = ~hits.hit
-    L[miss] = state.lights.background(d[miss])
+    L, z, zi = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, streams.BOUNCE_EDGE_PATHS)
     L[front] = 0.0
     # velocities: the edge point, x (material), what is behind (material; a direction: fixed)
     Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
@@ -203,3 +214,71 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     val = F * (rate * jac * inv_pdf)[:, None]
     out[v0.sample[i]] = np.where(np.isfinite(val), val, 0.0)
     return out
+
+
+def crossing_boundary(state, segs, v0, n: int, settings, first: int) -> np.ndarray:
+    """The first bounce's visibility across the curves where moving surfaces cross
+    (:mod:`core.crossings`; ``segs`` their :class:`~core.crossings.Segments` as any ray sees
+    them), per image sample (n,3) of a work item with camera hits ``v0``.  At a camera hit ``x``,
+    over the curve points ``c`` seen from it,
+
+        B(x) = ∫_C [F_1 ⟨n_ω, ω̇_c − ω̇_1⟩ − F_2 ⟨n_ω, ω̇_c − ω̇_2⟩] dl_ω,
+        ⟨n_ω, ω̇_c − ω̇_k⟩ = ⟨n_ω, ẋ_c − V_x⟩ / r_c − ⟨n_ω, V_k − V_x⟩ / r_k,
+
+    ``n_ω`` the normal of the plane through ``x`` and the curve's tangent at ``c``, from side 1 to
+    side 2; ``F_k = f_r cos⁺ L_o`` along the ray just on side ``k`` and ``V_k``, ``r_k`` the
+    material velocity and distance of what it meets (the two surfaces, at the curve);
+    ``ẋ_c`` the curve point's velocity (:func:`core.crossings.curve_velocity`).  It is the
+    two-sided form of :func:`bounce_boundary` (a silhouette is its case ``ẋ_c = V_2``, ``r_2 =
+    r_c``), as :func:`core.boundary.add_crossings` is of the primary silhouettes.  One curve
+    point per camera hit, uniform on the curves' world length, ``dl_ω = |P_⊥ t̂| / r_c dl``."""
+    out = np.zeros((n, 3))
+    M = len(v0.sample)
+    if not M or segs is None or not len(segs) or settings.max_bounces < 1:
+        return out
+    geom, tracer = state.geom, state.tracer
+    length = np.linalg.norm(segs.b - segs.a, axis=1)
+    cdf = np.cumsum(length)
+    u = streams.uniforms(settings.seed, streams.CROSSING_BOUNCE, first, n, 2)[v0.sample]
+    k = np.minimum(np.searchsorted(cdf, u[:, 0] * cdf[-1], side="right"), len(segs) - 1)
+    c = segs.a[k] + u[:, 1:2] * (segs.b[k] - segs.a[k])
+    sp = v0.sp
+    x, ng = sp.x, sp.ng
+    to_c = c - x
+    r_c = vec.norm(to_c)
+    w = to_c / np.maximum(r_c, 1e-300)[:, None]
+    ok = (vec.dot(ng, w) > 0) & (r_c > tracer.face_offset[sp.prim])
+    i = np.flatnonzero(ok)
+    if not len(i):
+        return out
+    from .boundary import _seen_from
+    o = tracer.spawn(x[i], ng[i], sp.prim[i])
+    seen = _seen_from(tracer, o, c[i], segs.fa[k[i]], segs.fb[k[i]], which="all")
+    i, o = i[seen], o[seen]
+    if not len(i):
+        return out
+    ki, ci, ri, wi = k[i], c[i], r_c[i], w[i]
+    te = (segs.b[ki] - segs.a[ki]) / length[ki][:, None]
+    m = np.cross(wi, te)
+    m /= np.maximum(vec.norm(m), 1e-300)[:, None]
+    Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
+    xdot = crossings.curve_velocity(geom, segs.fa[ki], segs.fb[ki], ci)
+    rate_c = vec.dot(m, xdot - Vx) / ri
+    clo = state.shading.closures(sp.prim[i], Dual(sp.ns[i]), Dual(ng[i]), Dual(-v0.d_in[i]), labels=Dual(sp.bary[i]))
+    val = np.zeros((len(i), 3))
+    for side, stream in ((-1.0, streams.CROSSING_BOUNCE_PATHS), (1.0, streams.CROSSING_BOUNCE_PATHS + 1)):
+        d = ci + (side * OUTSIDE_REL * ri)[:, None] * m - o
+        d /= vec.norm(d)[:, None]
+        hits = tracer.intersect(o, d)
+        L, z, zi = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, stream)
+        rate = rate_c.copy()
+        if z is not None:
+            Vz = np.einsum("mk,mkd->md", z.sp.bary, geom.velocity[geom.triangles[z.sp.prim]])
+            rate[zi] -= vec.dot(m[zi], Vz - Vx[zi]) / vec.norm(z.sp.x - x[i][zi])
+        # side 1 (−n_ω) adds its flux, side 2 takes its own away
+        val -= side * clo.eval_cos(Dual(d)).v * L * rate[:, None]
+    jac = vec.norm(te - wi * vec.dot(te, wi)[:, None]) / ri
+    val *= (jac * cdf[-1])[:, None]
+    out[v0.sample[i]] = np.where(np.isfinite(val), val, 0.0)
+    return out
+

@@ -44,6 +44,10 @@ SHADOW_LIGHT = 22
 #: (:mod:`core.secondary`)
 BOUNCE_EDGE = 23
 BOUNCE_EDGE_PATHS = 24
+#: the curve point of the first bounce's visibility across crossing surfaces at each camera
+#: hit, and the paths traced either side of it (:func:`core.secondary.crossing_boundary`)
+CROSSING_BOUNCE = 25
+CROSSING_BOUNCE_PATHS = 26           # and 27
 #: seed offset of the fd reference of the error report (independent of the estimators' noise)
 REFERENCE_SEED_OFFSET = 1_000_003
 

@@ -3,7 +3,7 @@ import numpy as np
 
 from core import crossings
 from core.analytic import crossing_quad
-from core.scene import Camera, Material, Mesh, Scene
+from core.scene import Camera, Material, Mesh, PointLight, Scene
 from core.state import SceneState
 
 
@@ -25,7 +25,7 @@ def _cube_on_floor(z, velocity, turn=0.0):
 
 def _segments(st):
     near = crossings.near_moving(st.geom)
-    return crossings.segments(st, crossings.piercings(st, near[1])) if near is not None else None
+    return crossings.segments(st, crossings.piercings(st, near[1]), near[1]) if near is not None else None
 
 
 def test_the_crossing_curve_of_a_cube_sunk_into_a_floor_is_its_outline_at_the_floor():
@@ -75,3 +75,61 @@ def test_the_curve_moves_as_the_two_planes_make_it():
     seg = _segments(st)
     xdot = crossings.curve_velocity(st.geom, seg.fa, seg.fb, 0.5 * (seg.a + seg.b))
     np.testing.assert_allclose(xdot, 0.0, atol=1e-12)
+
+
+def _square_through_a_wall(p, width=20, height=15):
+    """A diffuse square turned 35° about z, sinking (+y) into a diffuse wall at y = 1, both hidden
+    from the camera and casting no shadow, over a diffuse floor the camera sees, a point light
+    in front: the crossing is seen only through the floor's bounce."""
+    a = np.radians(35.0)
+    sq = np.array([[-0.6, 0.0, -0.6], [0.6, 0.0, -0.6], [0.6, 0.0, 0.6], [-0.6, 0.0, 0.6]])
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    V = np.tile([0.0, 0.5, 0.0], (4, 1))
+    X = sq @ R.T + [0.0, 1.0, 0.9] + p * V
+    m = np.eye(4)
+    m[:3, 3] = [0.0, -0.3, 3.5]
+    hidden = dict(visible_camera=False, visible_shadow=False)
+    floor = Mesh("Floor", [[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0]], [[0, 1, 2], [0, 2, 3]], velocity=np.zeros((4, 3)))
+    wall = Mesh("Wall", [[-3, 1, 0], [3, 1, 0], [3, 1, 3], [-3, 1, 3]], [[0, 1, 2], [0, 2, 3]], material=[1, 1],
+                velocity=np.zeros((4, 3)), **hidden)
+    square = Mesh("Square", X, [[0, 1, 2], [0, 2, 3]], material=[2, 2], velocity=V, **hidden)
+    return Scene(Camera(lens=30.0, resolution_x=width, resolution_y=height, matrix_world=m), [floor, wall, square],
+                 [Material("floor", albedo=np.full(3, 0.8)), Material("wall", albedo=np.array([0.2, 0.4, 0.7])),
+                  Material("square", albedo=np.array([0.9, 0.5, 0.1]))],
+                 point_lights=[PointLight("Light", np.array([0.3, -1.5, 2.5]), 300.0)], p0=p)
+
+
+def test_the_crossing_seen_through_a_bounce_is_in_the_bounce_boundary(monkeypatch):
+    """The square sinking into the wall, seen only through the floor's bounce
+    (:func:`core.secondary.crossing_boundary`): grad_total at 512 spp against the mean of two
+    finite differences of 4096 spp (5×5-block relative L2; the two are 0.22 apart, so their mean
+    is good to about 0.11) is 0.09, and 0.68 without the crossing term; the report lists the
+    curve as covered.  (The square's top corner lies on the wall's diagonal: segments found from
+    the piercing points alone missed the piece through the corner's other triangle.)"""
+    from core import secondary
+    from core.pipeline import compute
+    from core.scene import FDStates
+
+    def blocks(g, b=5):
+        H, W = g.shape[:2]
+        return g[:H // b * b, :W // b * b].reshape(H // b, b, W // b, b, 3).sum((1, 3))
+
+    def rel(g, r):
+        return float(np.sqrt(np.sum((blocks(g) - blocks(r)) ** 2) / np.sum(blocks(r) ** 2)))
+
+    h = 0.01
+    fd = []
+    for seed in (11, 12):
+        sc = _square_through_a_wall(0.0)
+        sc.fd_states = FDStates(h, _square_through_a_wall(-h), _square_through_a_wall(h))
+        fd.append(compute(sc, estimators=("FD",), spp=4096, seed=seed, max_bounces=1).passes["grad_fd"])
+    ref = 0.5 * (fd[0] + fd[1])
+    r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3, max_bounces=1, sample_split="SPP")
+    with_term = rel(r.passes["grad_total"], ref)
+    assert any("'Square' and 'Wall'" in c and "first bounce" in c for c in r.report["boundary"]["coverage"]["covered"])
+    monkeypatch.setattr(secondary, "crossing_boundary", lambda state, segs, v0, n, *a: np.zeros((n, 3)))
+    without = rel(compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3, max_bounces=1,
+                          sample_split="SPP").passes["grad_total"], ref)
+    print(f"\ncrossing through a bounce: grad_total vs fd {with_term:.3f}, without the term {without:.3f}, "
+          f"fd seed-to-seed {rel(fd[0], fd[1]):.3f}")
+    assert with_term < 0.2 and without > 2.5 * with_term, (with_term, without)
