@@ -139,12 +139,14 @@ def add_sun(rotation=(0.5, 0.3, 0.0), strength=3.0, name="Sun"):
     return ob
 
 
-def render_cycles(path, spp=256, seed=0, bounces=0, glossy_bounces=0, transparent_bounces=0):
+def render_cycles(path, spp=256, seed=0, bounces=0, glossy_bounces=0, transparent_bounces=0,
+                  film_transparent=False):
     """Raw float Cycles render (``bounces`` diffuse bounces, 0 = direct light only, and
     ``glossy_bounces`` glossy ones — Filter Glossy off, so a glossy lobe is never blurred; BOX
     filter 1 px) → (H, W, 3), top row first.  ``transparent_bounces``: Cycles counts every light
     a ray passes as a transparent bounce and stops the path at the limit (lights are transparent
-    to rays there and in the core)."""
+    to rays there and in the core).  ``film_transparent``: Film > Transparent (the colour of
+    camera rays that miss is 0, premultiplied by alpha 0)."""
     import bpy
     import OpenImageIO as oiio
     sc = bpy.context.scene
@@ -166,7 +168,7 @@ def render_cycles(path, spp=256, seed=0, bounces=0, glossy_bounces=0, transparen
     c.sample_clamp_indirect = 0.0
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0
-    sc.render.film_transparent = False
+    sc.render.film_transparent = film_transparent
     sc.view_settings.view_transform = "Standard"
     sc.view_settings.exposure = 0.0
     sc.render.image_settings.file_format = "OPEN_EXR"
@@ -315,7 +317,8 @@ def mesh_names(scene):
     return sorted(m.name for m in scene.meshes)
 
 
-def render_cycles_tent(path, spp=256, seed=0, bounces=0, glossy_bounces=0, k=4, transparent_bounces=0):
+def render_cycles_tent(path, spp=256, seed=0, bounces=0, glossy_bounces=0, k=4, transparent_bounces=0,
+                       film_transparent=False):
     """Cycles' image as the core filters it (tent of radius 1 px, DESIGN §2) → (H, W, 3): Cycles
     renders the frame extended by 1 px on every side (the sensor grown with it, so the pixel
     grid is unchanged) at ``k``× resolution with ``spp / k²`` samples (the same sample count),
@@ -341,7 +344,8 @@ def render_cycles_tent(path, spp=256, seed=0, bounces=0, glossy_bounces=0, k=4, 
         r.resolution_percentage = 100
         r.resolution_x, r.resolution_y = k * (W + 2), k * (H + 2)
         big = render_cycles(path, spp=max(1, round(spp / (k * k))), seed=seed, bounces=bounces,
-                            glossy_bounces=glossy_bounces, transparent_bounces=transparent_bounces)
+                            glossy_bounces=glossy_bounces, transparent_bounces=transparent_bounces,
+                            film_transparent=film_transparent)
     finally:
         (r.resolution_x, r.resolution_y, r.resolution_percentage, cam.sensor_width, cam.sensor_height,
          cam.shift_x, cam.shift_y) = saved

@@ -1,0 +1,96 @@
+"""More scenes set up the way users set them up (the third exploratory round), through the real
+bpy module and the real operator: a render size percentage whose float product rounds down,
+Film > Transparent, and custom split normals on faces marked flat.
+
+Each test fails on the code before its fix (the figure it showed is in its docstring); the
+radiance is compared with a tent-filtered 4× Cycles reference
+(``blender_util.render_cycles_tent``) on the mean and on 8×8-block sums.
+"""
+import json
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy", reason="add-on tests need Blender's bpy module")
+import blender_util as bu  # noqa: E402
+
+RES = (32, 24)
+OUR_SPP = 32
+CYCLES_SPP = 256
+MEAN_TOL = 0.01
+BLOCK_TOL = 0.05
+
+
+def base_scene(world=(0.0, 0.0, 0.0)):
+    sc = bu.reset_scene(RES)
+    sc.world.node_tree.nodes["Background"].inputs["Color"].default_value = (*world, 1.0)
+    bu.add_plane("Floor", 8.0, bu.diffuse_material("FloorMat", (0.7, 0.7, 0.7)))
+    bu.add_cube("Cube", 1.0, bu.diffuse_material("CubeMat", (0.3, 0.5, 0.8)), (0, 0, 0.5))
+    bu.add_camera((0.0, -6.0, 3.5), (0, 0, 0.4), lens=35)
+    bu.add_point_light((1.5, -1.5, 3.0), 800.0)
+    return sc
+
+
+def run(tmp_path, estimators=("INTERIOR",), spp=OUR_SPP, **settings):
+    settings.setdefault("parameter", "FRAME")
+    settings.setdefault("p0", 1.0)
+    res, err = bu.run_operator(spp=spp, estimators=set(estimators), output_dir=str(tmp_path / "out"),
+                               **settings)
+    report, imgs = {}, {}
+    if res == {"FINISHED"}:
+        from path_warp_gradient.blender import images
+        report = json.loads(bpy.context.scene.path_warp.report_json)
+        for name in ["radiance"] + ["grad_" + e.lower() for e in estimators]:
+            imgs[name] = np.asarray(images.get_image(name), float)
+    return res, err, report, imgs
+
+
+def test_the_render_size_percentage_gives_blenders_integer_size(tmp_path):
+    """100 × 100 px at 29 %: Blender renders 29 × 29 px (integer ``x * pct // 100``).  Before,
+    the exporter took ``int(100 * 0.29)`` = ``int(28.999…)`` = 28: a 28 × 28 image whose pixels
+    are not Cycles' (every pixel 3.5 % larger, the grid shifted)."""
+    sc = base_scene()
+    sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = 100, 100, 29
+    res, err, report, imgs = run(tmp_path, spp=1)
+    assert res == {"FINISHED"}, err
+    assert imgs["radiance"].shape[:2] == (29, 29), imgs["radiance"].shape
+    assert sc.render.resolution_percentage == 29
+
+
+def test_film_transparent_leaves_the_background_black_as_cycles(tmp_path):
+    """Film > Transparent with a blue world (0.3, 0.4, 0.6): Cycles' colour is 0 where camera
+    rays miss (alpha 0, premultiplied) and the world still lights the scene.  Before, the core
+    showed the world there, without a word: radiance 22 % over Cycles on the mean (0.824
+    against 0.677 here).  Now the sky is black and the radiance is Cycles'."""
+    sc = base_scene(world=(0.3, 0.4, 0.6))
+    sc.render.film_transparent = True
+    res, err, report, imgs = run(tmp_path)
+    assert res == {"FINISHED"}, err
+    assert sc.render.film_transparent
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP, film_transparent=True)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[film transparent] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert imgs["radiance"][0].sum() == 0, imgs["radiance"][0]
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+
+
+def test_custom_normals_on_faces_marked_flat_shade_as_in_cycles(tmp_path):
+    """A low-poly UV sphere left shaded flat, given custom split normals (all tilted towards
+    the camera): Blender puts them on the flat faces' corners and Cycles shades by them.
+    Before, the exporter took the faces' flat flag and the core shaded by the face normal:
+    radiance 4.0 % off Cycles on the mean, 21 % in the worst 8×8 block.  Now such faces are
+    smooth for the core (0.08 % / 0.6 %); a flat face without custom normals stays flat."""
+    import mathutils
+    base_scene()
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.6, location=(1.2, -0.5, 0.6), segments=12, ring_count=6)
+    s = bpy.context.active_object
+    s.data.materials.append(bu.diffuse_material("S", (0.8, 0.8, 0.8)))
+    assert not any(p.use_smooth for p in s.data.polygons)
+    n = tuple(mathutils.Vector((0.3, -1.0, 0.5)).normalized())
+    s.data.normals_split_custom_set([n] * len(s.data.loops))
+    res, err, report, imgs = run(tmp_path)
+    assert res == {"FINISHED"}, err
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[custom normals, flat faces] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
