@@ -163,7 +163,10 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     world = bscene.world
     state.background = np.zeros(3)
     state.environment = None
-    state.background_camera = True
+    # Film > Transparent: Cycles' camera rays that miss leave the pixel's colour 0 (alpha 0, the
+    # colour premultiplied), while the world still lights the scene — the same as the world's
+    # Ray Visibility > Camera off
+    state.background_camera = not bool(getattr(bscene.render, "film_transparent", False))
     if world is None:
         return
     vis = getattr(world, "cycles_visibility", None)
@@ -171,7 +174,7 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
         # Camera off: camera rays that miss see black, the world still lights the scene (the
         # core's Scene.background_camera).  Cycles hides the world from the bounce rays of the
         # other kinds switched off too; the core does not
-        state.background_camera = bool(getattr(vis, "camera", True))
+        state.background_camera = state.background_camera and bool(getattr(vis, "camera", True))
         off = [label for attr, label in (("diffuse", "Diffuse"), ("glossy", "Glossy"),
                                           ("transmission", "Transmission"))
                if not getattr(vis, attr, True)]
