@@ -244,7 +244,17 @@ def _mesh_arrays(me):
     cn = np.empty(len(me.loops) * 3, dtype=np.float32)
     me.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3)[loops].reshape(nt, 3, 3)
-    return (co.reshape(nv, 3).astype(np.float64), tri.reshape(nt, 3), mat, smooth,
+    tri = tri.reshape(nt, 3)
+    if me.has_custom_normals and not smooth.all():
+        # Cycles shades a face marked flat by its corner normals too when custom split normals
+        # give it some (Blender puts them on its corners): such a face is smooth for the core.
+        # A flat face without custom normals keeps its face normal (Blender's corners equal it)
+        v = co.reshape(nv, 3).astype(np.float64)[tri]
+        fn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+        off = np.abs(cn.astype(np.float64) - fn[:, None, :]).max(axis=(1, 2)) > 1e-5
+        smooth |= off
+    return (co.reshape(nv, 3).astype(np.float64), tri, mat, smooth,
             cn.astype(np.float64))
 
 
