@@ -341,7 +341,6 @@ def camera_values(bscene, log: ExportLog, depsgraph=None) -> dict:
     if cam.dof.use_dof:
         log.warn(f"camera '{cam_obj.name}': depth of field ignored (pinhole)", key=("dof",))
     r = bscene.render
-    pct = r.resolution_percentage / 100.0
     if r.use_motion_blur:
         log.warn("motion blur ignored: the images are of the instant p0 (Cycles would blur over the "
                  "shutter)", key=("motion_blur",))
@@ -350,8 +349,10 @@ def camera_values(bscene, log: ExportLog, depsgraph=None) -> dict:
     return {"name": cam_obj.name, "lens": float(cam.lens), "sensor_width": float(cam.sensor_width),
             "sensor_height": float(cam.sensor_height), "sensor_fit": cam.sensor_fit,
             "shift_x": float(cam.shift_x), "shift_y": float(cam.shift_y),
-            "resolution_x": max(1, int(r.resolution_x * pct)),
-            "resolution_y": max(1, int(r.resolution_y * pct)),
+            # Blender's integer rule (BKE_render_resolution): 100 px at 29 % is 29 px, where
+            # the float product 100 * 0.29 = 28.999… truncated to 28
+            "resolution_x": max(1, r.resolution_x * r.resolution_percentage // 100),
+            "resolution_y": max(1, r.resolution_y * r.resolution_percentage // 100),
             "pixel_aspect_x": float(r.pixel_aspect_x), "pixel_aspect_y": float(r.pixel_aspect_y),
             "clip_start": float(cam.clip_start), "clip_end": float(cam.clip_end),
             "matrix": _normalized_rotation(_matrix(cam_obj.matrix_world))}
