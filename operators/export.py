@@ -128,7 +128,14 @@ class RawState:
     # -------- the quantities that may depend on p, flattened (for velocities / checks)
     def quantities(self, with_vertices=True) -> dict:
         """``{name: float64 array}`` of everything that can move with ``p``."""
-        q = {"camera/matrix": self.camera["matrix"], "camera/lens": np.array([self.camera["lens"]])}
+        c = self.camera
+        q = {"camera/matrix": c["matrix"], "camera/lens": np.array([c["lens"]])}
+        if "sensor_width" in c:
+            # the sensor the fit uses (the core's pixel size is sensor / (lens · viewfac), so its
+            # rate enters as a rate of the lens), and what the core holds constant (warned)
+            q["camera/sensor"] = np.array([_fit_sensor(c)])
+            q["camera/fixed"] = np.array([c["shift_x"], c["shift_y"], c["pixel_aspect_x"],
+                                          c["pixel_aspect_y"]])
         for k, m in self.meshes.items():
             q[f"mesh/{k}/matrix"] = m.matrix
             if with_vertices and not m.rigid:
@@ -142,6 +149,16 @@ class RawState:
 
 
 # ---------------------------------------------------------------------------------- helpers
+def _fit_sensor(c: dict) -> float:
+    """The sensor size Blender's view plane uses (``core.camera``): the height for an explicit
+    VERTICAL fit, else the width."""
+    return float(c["sensor_height"] if c["sensor_fit"] == "VERTICAL" else c["sensor_width"])
+
+
+#: the camera quantities the core holds constant, in ``camera/fixed`` order
+CAMERA_FIXED = ("shift_x", "shift_y", "pixel_aspect_x", "pixel_aspect_y")
+
+
 def _rgb(v) -> np.ndarray:
     return np.array(tuple(v)[:3], dtype=np.float64)
 
@@ -455,13 +472,21 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
         return np.zeros_like(np.asarray(like, dtype=np.float64)) if v is None else v
 
     c = raw.camera
+    # pixsize = sensor / (lens · viewfac): a sensor's rate is the lens rate −lens·sensor'/sensor
+    d_lens = float(d("camera/lens", [0.0])[0]) - \
+        c["lens"] * float(d("camera/sensor", [0.0])[0]) / _fit_sensor(c)
+    fixed = np.asarray(d("camera/fixed", np.zeros(len(CAMERA_FIXED))), dtype=np.float64)
+    if log is not None and np.any(fixed != 0):
+        which = ", ".join(f"{n} ({v:.3g} per unit p)" for n, v in zip(CAMERA_FIXED, fixed) if v != 0)
+        log.warn(f"camera '{c['name']}': {which} changes with p, and every estimator but fd holds it "
+                 f"constant: their gradients leave out its part (fd has it)", key=("camfixed",))
     cam = cs.Camera(lens=c["lens"], sensor_width=c["sensor_width"], sensor_height=c["sensor_height"],
                     sensor_fit=c["sensor_fit"], shift_x=c["shift_x"], shift_y=c["shift_y"],
                     resolution_x=c["resolution_x"], resolution_y=c["resolution_y"],
                     pixel_aspect_x=c["pixel_aspect_x"], pixel_aspect_y=c["pixel_aspect_y"],
                     clip_start=c.get("clip_start", 0.0), clip_end=c.get("clip_end", np.inf),
                     matrix_world=c["matrix"], d_matrix_world=d("camera/matrix", c["matrix"]),
-                    d_lens=float(d("camera/lens", [0.0])[0]), name=c["name"])
+                    d_lens=d_lens, name=c["name"])
     mat_names = list(raw.materials)
     mat_index = {n: i for i, n in enumerate(mat_names)}
     textures, texture_index = mx.core_textures(raw.images)
