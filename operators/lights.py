@@ -211,7 +211,10 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
         try:
             img = image_pixels(tex.image, log, f"world '{world.name}'")
         except ValueError as e:
-            log.warn(str(e) + "; the world is black", key=("envimg",))
+            # Cycles renders an image it cannot load as magenta (1, 0, 1): a constant world
+            log.warn(str(e) + "; the world is Cycles' missing-texture magenta (1, 0, 1) × strength",
+                     key=("envimg",))
+            state.background = np.array([1.0, 0.0, 1.0]) * strength
             return
         state.environment = {"name": tex.image.name, "image": img, "strength": strength}
         return

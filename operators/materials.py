@@ -322,6 +322,10 @@ def _mapping_affine(node, warn):
     return np.eye(3), np.zeros(3)
 
 
+#: Cycles' colour of an image texture whose image cannot be loaded (IMAGE_TEXTURE_MISSING_RGBA)
+MISSING_RGB = (1.0, 0.0, 1.0)
+
+
 def image_entry(img, images: dict, warn):
     """Read ``img`` into the registry ``images`` (once); its key, or None if it has no pixels."""
     key = img.name
@@ -330,8 +334,11 @@ def image_entry(img, images: dict, warn):
     w, h = int(img.size[0]), int(img.size[1])
     ch = int(img.channels)
     if w == 0 or h == 0 or ch == 0:
-        warn(f"image '{img.name}' has no pixels (missing file?); the input's unlinked value is used", "nopixels")
-        return None
+        # Cycles renders an image it cannot load as its missing-texture colour, magenta (1, 0, 1)
+        warn(f"image '{img.name}' has no pixels (missing file '{img.filepath}'?); rendered as Cycles "
+             f"renders it, magenta (1, 0, 1)", "nopixels")
+        images[key] = {"pixels": np.array([[MISSING_RGB]], dtype=np.float32), "srgb": False}
+        return key
     px = np.empty(w * h * ch, dtype=np.float32)
     img.pixels.foreach_get(px)
     px = px.reshape(h, w, ch)

@@ -117,3 +117,61 @@ def test_the_camera_sensor_as_p_has_its_gradient_and_a_moving_shift_is_warned_ab
     assert res == {"FINISHED"}, err
     assert any("camera 'Camera': shift_x" in w and "holds it constant" in w for w in report["warnings"]), \
         report["warnings"]
+
+
+def _saved_image(path, float_buffer=False):
+    """An 8×8 image saved at ``path`` and loaded back (so it has a file to lose)."""
+    img = bpy.data.images.new("tmp", 8, 8, float_buffer=float_buffer)
+    img.filepath_raw = str(path)
+    img.file_format = "OPEN_EXR" if float_buffer else "PNG"
+    img.save()
+    bpy.data.images.remove(img)
+    return bpy.data.images.load(str(path))
+
+
+def test_an_image_texture_whose_file_is_missing_is_cycles_magenta(tmp_path):
+    """A Principled floor whose Base Color image's file has gone (moved on disk, not packed):
+    Cycles renders it in its missing-texture magenta (1, 0, 1).  Before, the base colour's
+    unlinked value was used (radiance 18 % off Cycles on the mean), with a second warning
+    calling the Image Texture node not modelled.  Now it is magenta, as in Cycles, and one
+    warning names the image and the file."""
+    base_scene()
+    img = _saved_image(tmp_path / "t.png")
+    m = bpy.data.materials.new("TexMat")
+    t = m.node_tree.nodes.new("ShaderNodeTexImage")
+    t.image = img
+    m.node_tree.links.new(t.outputs["Color"], m.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+    floor = bpy.data.objects["Floor"]
+    floor.data.uv_layers.new()
+    floor.data.materials[0] = m
+    img.filepath = str(tmp_path / "gone.png")
+    img.reload()
+    res, err, report, imgs = run(tmp_path)
+    assert res == {"FINISHED"}, err
+    warned = [w for w in report["warnings"] if "'t.png'" in w or "Image Texture" in w]
+    assert len(warned) == 1 and "gone.png" in warned[0] and "magenta" in warned[0], report["warnings"]
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[missing texture] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+
+
+def test_a_world_environment_whose_file_is_missing_is_cycles_magenta(tmp_path):
+    """The world an Environment Texture (strength 0.5) whose EXR has gone: Cycles' world is
+    magenta × 0.5, seen and lighting the scene.  Before, the world was black (radiance 35 % off
+    Cycles on the mean, 99 % in the worst 8×8 block), warned as black."""
+    sc = base_scene()
+    wn = sc.world.node_tree
+    env = wn.nodes.new("ShaderNodeTexEnvironment")
+    env.image = _saved_image(tmp_path / "env.exr", float_buffer=True)
+    wn.links.new(env.outputs["Color"], wn.nodes["Background"].inputs["Color"])
+    wn.nodes["Background"].inputs["Strength"].default_value = 0.5
+    env.image.filepath = str(tmp_path / "gone.exr")
+    env.image.reload()
+    res, err, report, imgs = run(tmp_path)
+    assert res == {"FINISHED"}, err
+    assert any("magenta" in w for w in report["warnings"]), report["warnings"]
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[missing environment] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
