@@ -75,6 +75,9 @@ class MaterialReader:
         self._maps = []
         self.name = mat.original.name if getattr(mat, "original", None) is not None else mat.name
         self.bsdfs, self.emission = [], np.zeros(3)
+        #: the group nodes entered to reach the node being read (Cycles expands node groups):
+        #: inside one, a Group Input reads the group node's inputs
+        self._groups = ()
 
     def warn(self, node, what: str, key):
         where = f"material '{self.name}'" + (f", node '{node.name}'" if node is not None else "")
@@ -94,9 +97,9 @@ class MaterialReader:
             s = out.inputs.get(sock)
             if s is not None and s.is_linked:
                 self.warn(out, f"{what} ignored", sock)
-        node, _ = _source(out.inputs["Surface"])
+        node, sock = _source(out.inputs["Surface"])
         if node is not None:
-            self._shader(node, 1.0)
+            self._shader(node, 1.0, sock)
         # the reported diffuse colour; no BSDF at all (e.g. an Emission shader) reflects nothing
         albedo = next((b["color"] for b in self.bsdfs if b["kind"] in ("principled", "diffuse")),
                       self.bsdfs[0]["color"] if self.bsdfs else np.zeros(3))
@@ -105,26 +108,41 @@ class MaterialReader:
     def _result(self, bsdfs, albedo):
         return {"albedo": np.asarray(albedo, dtype=np.float64), "emission": self.emission.copy(), "bsdfs": bsdfs}
 
-    def _shader(self, node, w: float):
+    def _shader(self, node, w: float, out=None):
         kind = node.bl_idname
+        if kind == "ShaderNodeGroup" and not node.mute:
+            self._group_shader(node, w, out)
+            return
+        if kind == "NodeGroupInput" and self._groups:
+            # a shader passed into the group: the group node's input of that identifier
+            outer = self._groups[-1]
+            sock = next((x for x in outer.inputs if out is not None and x.identifier == out.identifier), None)
+            nxt, o2 = _source(sock) if sock is not None else (None, None)
+            if nxt is not None:
+                inner, self._groups = self._groups, self._groups[:-1]
+                try:
+                    self._shader(nxt, w, o2)
+                finally:
+                    self._groups = inner
+            return
         if node.mute:
             links = list(getattr(node, "internal_links", []))
             if links:
-                nxt, _ = _source(links[0].from_socket)
+                nxt, o2 = _source(links[0].from_socket)
                 if nxt is not None:
-                    self._shader(nxt, w)
+                    self._shader(nxt, w, o2)
             return
         if kind == "ShaderNodeMixShader":
             fac = min(max(float(self._value(node, "Fac", "Factor")), 0.0), 1.0)
             for sock, ww in ((node.inputs[1], 1.0 - fac), (node.inputs[2], fac)):
-                nxt, _ = _source(sock)
+                nxt, o2 = _source(sock)
                 if nxt is not None:
-                    self._shader(nxt, w * ww)
+                    self._shader(nxt, w * ww, o2)
         elif kind == "ShaderNodeAddShader":
             for sock in (node.inputs[0], node.inputs[1]):
-                nxt, _ = _source(sock)
+                nxt, o2 = _source(sock)
                 if nxt is not None:
-                    self._shader(nxt, w)
+                    self._shader(nxt, w, o2)
         elif kind == "ShaderNodeBsdfPrincipled":
             self._principled(node, w)
         elif kind == "ShaderNodeBsdfDiffuse":
@@ -164,6 +182,34 @@ class MaterialReader:
                 self.warn(node, f"{kind} is not modelled; rendered as diffuse grey 0.8", "unsupported")
             self.bsdfs.append({"kind": "diffuse", "weight": w, "color": c, "roughness": 0.0, "maps": []})
 
+    def _group_shader(self, node, w, out):
+        """A node group whose output is a shader: read as Cycles expands it, the shader feeding
+        the group's (active) Group Output socket of ``out``'s identifier, its nodes' inputs
+        reading the group node's inputs through the Group Input."""
+        tree = node.node_tree
+        outs = [n for n in getattr(tree, "nodes", ()) if n.bl_idname == "NodeGroupOutput"]
+        gout = next((n for n in outs if getattr(n, "is_active_output", False)), outs[0] if outs else None)
+        sock = None
+        if gout is not None:
+            sock = next((x for x in gout.inputs if out is not None and x.identifier == out.identifier), None) or \
+                next((x for x in gout.inputs if x.type == "SHADER"), None)
+        nxt, o2 = _source(sock) if sock is not None else (None, None)
+        if nxt is None:
+            self.warn(node, "node group with no shader connected to its output; rendered black", "emptygroup")
+            return
+        if node in self._groups or len(self._groups) > 16:
+            self.warn(node, "node groups nested too deep; rendered black", "deepgroup")
+            return
+        outer, self._groups = self._groups, self._groups + (node,)
+        try:
+            self._shader(nxt, w, o2)
+        finally:
+            self._groups = outer
+
+    def _fold(self, s):
+        """:func:`fold_input` of ``s`` in the group context being read."""
+        return fold_input(s, (0, self._groups))
+
     def _principled(self, node, w):
         self._begin(node)
         b = {"kind": "principled", "weight": w, "distribution": node.distribution,
@@ -181,7 +227,7 @@ class MaterialReader:
             if s is None:
                 continue
             try:
-                v = float(fold_input(s))      # a constant sub-tree at the neutral value is not a warning
+                v = float(self._fold(s))      # a constant sub-tree at the neutral value is not a warning
             except NotConstant:
                 v = math.inf
             if abs(v - neutral) > 1e-6:
@@ -234,7 +280,7 @@ class MaterialReader:
         """The constant sub-tree on input ``s`` folded as Cycles folds it (:func:`fold_input`),
         or None with the warning that its unlinked value is used instead."""
         try:
-            return fold_input(s)
+            return self._fold(s)
         except NotConstant as e:
             by = "" if e.node is src else f", fed by '{e.node.name}' ({e.node.bl_idname})"
             why = f": {e.why}" if e.why else ""

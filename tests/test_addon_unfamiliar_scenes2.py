@@ -175,3 +175,71 @@ def test_a_world_environment_whose_file_is_missing_is_cycles_magenta(tmp_path):
     mean_rel, worst = bu.compare(imgs["radiance"], ref)
     print(f"\n[missing environment] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+
+
+def _shader_group(name, build):
+    """A shader node group with one Shader output, its inside made by ``build(ng, group_in)``
+    (returns the shader output socket)."""
+    ng = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    ng.interface.new_socket("Shader", in_out="OUTPUT", socket_type="NodeSocketShader")
+    gi, go = ng.nodes.new("NodeGroupInput"), ng.nodes.new("NodeGroupOutput")
+    ng.links.new(build(ng, gi), go.inputs[0])
+    return ng
+
+
+def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
+    """Materials built of shader node groups (as asset libraries make them): the cube's surface
+    a group holding a Principled BSDF whose Base Color is the group's input (set on the group
+    node) mixed with an Emission whose Strength is keyed, and a floor whose group holds a
+    Diffuse BSDF.  Before, a group was "not modelled; rendered as diffuse grey 0.8": radiance
+    17 % off Cycles on the mean here, 23 % in the worst 8×8 block, and the keyed strength
+    inside had no gradient in any estimator (grad_fd 0 too).  Now the group is expanded as
+    Cycles does: 0.02 % / 0.6 %, and grad_interior is grad_fd to 0.4 % (8×8-block L2)."""
+    sc = base_scene()
+
+    def cube_inside(ng, gi):
+        ng.interface.new_socket("Base", in_out="INPUT", socket_type="NodeSocketColor")
+        pr = ng.nodes.new("ShaderNodeBsdfPrincipled")
+        pr.inputs["Roughness"].default_value = 0.35
+        ng.links.new(gi.outputs["Base"], pr.inputs["Base Color"])
+        em = ng.nodes.new("ShaderNodeEmission")
+        em.inputs["Color"].default_value = (1.0, 0.5, 0.2, 1.0)
+        s = em.inputs["Strength"]
+        s.default_value = 0.5
+        s.keyframe_insert("default_value", frame=1)
+        s.default_value = 2.5
+        s.keyframe_insert("default_value", frame=11)
+        add = ng.nodes.new("ShaderNodeAddShader")
+        ng.links.new(pr.outputs[0], add.inputs[0])
+        ng.links.new(em.outputs[0], add.inputs[1])
+        return add.outputs[0]
+
+    def floor_inside(ng, gi):
+        d = ng.nodes.new("ShaderNodeBsdfDiffuse")
+        d.inputs["Color"].default_value = (0.6, 0.65, 0.7, 1.0)
+        return d.outputs[0]
+
+    for ob_name, inside in (("Cube", cube_inside), ("Floor", floor_inside)):
+        ng = _shader_group(f"{ob_name}Group", inside)
+        m = bpy.data.materials.new(f"{ob_name}GroupMat")
+        nt = m.node_tree
+        for n in list(nt.nodes):
+            nt.nodes.remove(n)
+        out, g = nt.nodes.new("ShaderNodeOutputMaterial"), nt.nodes.new("ShaderNodeGroup")
+        g.node_tree = ng
+        if ob_name == "Cube":
+            g.inputs["Base"].default_value = (0.2, 0.6, 0.3, 1.0)
+        nt.links.new(g.outputs[0], out.inputs["Surface"])
+        bpy.data.objects[ob_name].data.materials[0] = m
+    sc.frame_set(5)
+    res, err, report, imgs = run(tmp_path, ("FD", "INTERIOR"), p0=5.0, fd_step=0.5)
+    assert res == {"FINISHED"}, err
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    rel = bu.block_rel(imgs["grad_interior"], imgs["grad_fd"])
+    print(f"\n[shader groups] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}; "
+          f"grad_interior vs grad_fd 8x8-block L2 {rel:.4f}, max |grad_fd| {np.abs(imgs['grad_fd']).max():.3g}")
+    assert not [w for w in report["warnings"] if "not modelled" in w], report["warnings"]
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+    assert np.abs(imgs["grad_fd"]).max() > 0
+    assert rel < 0.05, rel
