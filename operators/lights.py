@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from ..core import scene as cs
+from .constant_nodes import NotConstant, fold_input
 from .materials import output_node
 
 EMISSION_SAMPLING = ("AUTO", "NONE", "FRONT", "BACK", "FRONT_BACK")
@@ -61,10 +62,37 @@ def _flags(light) -> dict:
             "shadow": bool(getattr(light, "use_shadow", True))}
 
 
+def _node_factor(light, name: str, log) -> np.ndarray:
+    """The colour factor of a light's node tree (Use Nodes): Cycles multiplies the light's colour
+    × power by the Emission shader at its Light Output, Color × Strength, folded as constants
+    (:func:`constant_nodes.fold_input`); an unconnected output emits nothing.  Anything else
+    is warned about and left out (factor 1)."""
+    if not getattr(light, "use_nodes", False) or light.node_tree is None:
+        return np.ones(3)
+    out = output_node(light.node_tree)
+    if out is None:
+        log.warn(f"light '{name}': its node tree has no Light Output; light nodes ignored (the light's "
+                 f"colour × power is used)", key=("lnodes", name))
+        return np.ones(3)
+    sock = out.inputs.get("Surface")
+    if sock is None or not sock.is_linked:
+        return np.zeros(3)
+    node = sock.links[0].from_node
+    if node.bl_idname == "ShaderNodeEmission" and not node.mute:
+        try:
+            c = np.asarray(fold_input(node.inputs["Color"]), dtype=np.float64)
+            return c * float(fold_input(node.inputs["Strength"]))
+        except NotConstant as e:
+            why = f"'{e.node.name}' ({e.node.bl_idname}) is not a constant"
+    else:
+        why = f"its Light Output is fed by '{node.name}' ({node.bl_idname}), not an Emission shader"
+    log.warn(f"light '{name}': light nodes ignored ({why}; the light's colour × power is used)",
+             key=("lnodes", name))
+    return np.ones(3)
+
+
 def _warn_unmodelled(obj, orig, light, name: str, log) -> None:
     """Warnings for what Cycles does with a light and the core does not."""
-    if getattr(light, "use_nodes", False) and light.node_tree is not None:
-        log.warn(f"light '{name}': light nodes ignored (the light's colour × power is used)", key=("lnodes", name))
     for attr, label in (("diffuse_factor", "Diffuse"), ("specular_factor", "Glossy")):
         v = getattr(light, attr, 1.0)
         if abs(float(v) - 1.0) > 1e-6:
@@ -96,7 +124,7 @@ def gather_light(state, obj, orig, name: str, M: np.ndarray, log) -> None:
                                       "guides the world's sampling)")
         return
     _warn_unmodelled(obj, orig, light, name, log)
-    common = {"power": _power(light), "color": _color(light), **_flags(light)}
+    common = {"power": _power(light), "color": _color(light) * _node_factor(light, name, log), **_flags(light)}
     if light.type in ("POINT", "SPOT"):
         d = {"position": M[:3, 3].copy(), "radius": float(light.shadow_soft_size),
              "soft_falloff": bool(getattr(light, "use_soft_falloff", True)), **common}

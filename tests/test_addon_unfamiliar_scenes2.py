@@ -243,3 +243,32 @@ def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
     assert np.abs(imgs["grad_fd"]).max() > 0
     assert rel < 0.05, rel
+
+
+def test_a_lights_node_tree_emission_scales_it_as_in_cycles(tmp_path):
+    """A point light with Use Nodes, its Emission shader of Color (1, 0.6, 0.3) and Strength
+    keyed 0.3 → 0.9: Cycles multiplies the light by Color × Strength.  Before, light nodes were
+    warned about and ignored: radiance 211 % over Cycles on the mean (3.1×), and the keyed
+    strength had no gradient (grad_fd 0 too).  Now the factor is folded in: the radiance is
+    Cycles' and grad_interior follows grad_fd."""
+    sc = base_scene()
+    li = bpy.data.objects["Point"].data
+    li.use_nodes = True
+    em = next(n for n in li.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
+    em.inputs["Color"].default_value = (1.0, 0.6, 0.3, 1.0)
+    s = em.inputs["Strength"]
+    s.default_value = 0.3
+    s.keyframe_insert("default_value", frame=1)
+    s.default_value = 0.9
+    s.keyframe_insert("default_value", frame=11)
+    sc.frame_set(5)
+    res, err, report, imgs = run(tmp_path, ("FD", "INTERIOR"), p0=5.0, fd_step=0.5)
+    assert res == {"FINISHED"}, err
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    rel = bu.block_rel(imgs["grad_interior"], imgs["grad_fd"])
+    print(f"\n[light nodes] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}; "
+          f"grad_interior vs grad_fd 8x8-block L2 {rel:.4f}")
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
+    assert np.abs(imgs["grad_fd"]).max() > 0 and rel < 0.05, rel
+    assert not [w for w in report["warnings"] if "light nodes" in w], report["warnings"]
