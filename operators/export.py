@@ -262,6 +262,13 @@ def _mesh_arrays(me):
     me.corner_normals.foreach_get("vector", cn)
     cn = cn.reshape(-1, 3)[loops].reshape(nt, 3, 3)
     tri = tri.reshape(nt, 3)
+    if me.normals_domain == "FACE" and smooth.any():
+        # Blender's corner normals of a face-domain mesh are its face normals, also on faces
+        # marked smooth whose every edge is sharp; Cycles shades such faces by the vertex
+        # normals (measured: a smooth cube with every edge sharp renders as the smooth cube)
+        vn = np.empty(nv * 3, dtype=np.float32)
+        me.vertex_normals.foreach_get("vector", vn)
+        cn[smooth] = vn.reshape(nv, 3)[tri[smooth]]
     if me.has_custom_normals and not smooth.all():
         # Cycles shades a face marked flat by its corner normals too when custom split normals
         # give it some (Blender puts them on its corners): such a face is smooth for the core.

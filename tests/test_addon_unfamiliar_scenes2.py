@@ -272,3 +272,26 @@ def test_a_lights_node_tree_emission_scales_it_as_in_cycles(tmp_path):
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
     assert np.abs(imgs["grad_fd"]).max() > 0 and rel < 0.05, rel
     assert not [w for w in report["warnings"] if "light nodes" in w], report["warnings"]
+
+
+def test_smooth_faces_with_every_edge_sharp_shade_as_cycles_does(tmp_path):
+    """The cube shaded smooth with every edge marked sharp (Blender's normals domain is then
+    FACE: its corner normals are the face normals, the viewport shows it flat).  Cycles 5.0
+    shades such faces by the vertex normals: its image equals the smooth cube's without sharp
+    edges, bit for bit (measured).  Before, the exporter took Blender's corner normals, so the
+    cube was flat: radiance 15 % off Cycles in the worst 8×8 block (0.1 % on the mean).  Now
+    0.00 % / 0.06 %."""
+    base_scene()
+    cube = bpy.data.objects["Cube"]
+    for p in cube.data.polygons:
+        p.use_smooth = True
+    for e in cube.data.edges:
+        e.use_edge_sharp = True
+    cube.data.update()
+    assert cube.data.normals_domain == "FACE"
+    res, err, report, imgs = run(tmp_path, spp=64)
+    assert res == {"FINISHED"}, err
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=1024)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[smooth, every edge sharp] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert mean_rel < MEAN_TOL and worst < 0.02, (mean_rel, worst)
