@@ -282,7 +282,7 @@ class MaterialReader:
         try:
             return self._fold(s)
         except NotConstant as e:
-            by = "" if e.node is src else f", fed by '{e.node.name}' ({e.node.bl_idname})"
+            by = "" if e.node == src else f", fed by '{e.node.name}' ({e.node.bl_idname})"
             why = f": {e.why}" if e.why else ""
             self.warn(node, f"input '{s.name}' is linked to '{src.name}' ({src.bl_idname}){by}, which is not "
                             f"modelled{why}; its unlinked value {unlinked + ' ' if unlinked else ''}is used",

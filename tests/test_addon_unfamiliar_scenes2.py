@@ -295,3 +295,20 @@ def test_smooth_faces_with_every_edge_sharp_shade_as_cycles_does(tmp_path):
     mean_rel, worst = bu.compare(imgs["radiance"], ref)
     print(f"\n[smooth, every edge sharp] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
     assert mean_rel < MEAN_TOL and worst < 0.02, (mean_rel, worst)
+
+
+def test_a_node_not_modelled_is_named_once(tmp_path):
+    """Base Color linked straight to an Object Info node (not modelled): before, the warning
+    read "linked to 'Object Info' (ShaderNodeObjectInfo), fed by 'Object Info'
+    (ShaderNodeObjectInfo)" — the same node twice (two Python wrappers of one node compared by
+    identity).  Now it is named once."""
+    base_scene()
+    m = bpy.data.materials.new("OI")
+    nt = m.node_tree
+    oi = nt.nodes.new("ShaderNodeObjectInfo")
+    nt.links.new(oi.outputs["Color"], nt.nodes["Principled BSDF"].inputs["Base Color"])
+    bpy.data.objects["Cube"].data.materials[0] = m
+    res, err, report, imgs = run(tmp_path, spp=1)
+    assert res == {"FINISHED"}, err
+    w = [x for x in report["warnings"] if "Object Info" in x]
+    assert len(w) == 1 and w[0].count("Object Info") == 1, w
