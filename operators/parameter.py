@@ -491,9 +491,9 @@ def _same_topology(a: RawState, b: RawState):
             what = f"object '{who}'" if k == who else f"'{who}' (instance {k})"
             where, gone = (a.p, b.p) if k in a.meshes else (b.p, a.p)
             raise ExportError(f"{what} appears at p = {where:g} but not at p = {gone:g}: the set of "
-                              f"objects and instances (e.g. geometry-nodes or particle instances whose "
-                              f"count depends on p) changes with p; choose a p0 where it stays the same "
-                              f"within the steps")
+                              f"objects and instances (e.g. a keyed Disable in Renders, or geometry-nodes "
+                              f"or particle instances whose count depends on p) changes with p; choose a p0 "
+                              f"where it stays the same within the steps")
         ma, mb = a.meshes[k], b.meshes[k]
         if ma.local.shape != mb.local.shape or not np.array_equal(ma.triangles, mb.triangles):
             raise ExportError(f"object '{ma.name}': topology changes with p (vertices {len(ma.local)} "

@@ -312,3 +312,21 @@ def test_a_node_not_modelled_is_named_once(tmp_path):
     assert res == {"FINISHED"}, err
     w = [x for x in report["warnings"] if "Object Info" in x]
     assert len(w) == 1 and w[0].count("Object Info") == 1, w
+
+
+def test_an_object_whose_render_visibility_is_keyed_at_p0_is_refused_with_that_cause(tmp_path):
+    """The cube's Disable in Renders keyed on at frame 5, p0 = 5: refused (it vanishes within the
+    steps).  Before, the message's only suggested cause was geometry-nodes or particle
+    instances; now it names a keyed Disable in Renders too."""
+    sc = base_scene()
+    cube = bpy.data.objects["Cube"]
+    cube.hide_render = False
+    cube.keyframe_insert("hide_render", frame=1)
+    cube.hide_render = True
+    cube.keyframe_insert("hide_render", frame=5)
+    sc.frame_set(3)
+    res, err, report, imgs = run(tmp_path, spp=1, p0=5.0, fd_step=0.5)
+    assert res == {"CANCELLED"}
+    assert "object 'Cube' appears at p = 4.96875 but not at p = 5" in err, err
+    assert "a keyed Disable in Renders" in err and "choose a p0" in err, err
+    assert sc.frame_current == 3 and cube.hide_render is False
