@@ -63,6 +63,12 @@ class Snapshot:
                     if v[index] != val:
                         v[index] = val
                 elif v != val:
+                    if path.endswith('"]'):
+                        # a custom property ('["k"]', 'pose.bones["B"]["k"]'): an item of its owner
+                        i = path.rfind('["')
+                        owner = idb.path_resolve(path[:i]) if i > 0 else idb
+                        owner[path[i + 2:-2]] = val
+                        continue
                     if path.endswith("]"):
                         continue
                     owner = idb.path_resolve(owner_path) if owner_path else idb

@@ -330,3 +330,24 @@ def test_an_object_whose_render_visibility_is_keyed_at_p0_is_refused_with_that_c
     assert "object 'Cube' appears at p = 4.96875 but not at p = 5" in err, err
     assert "a keyed Disable in Renders" in err and "choose a p0" in err, err
     assert sc.frame_current == 3 and cube.hide_render is False
+
+
+def test_hand_edits_of_keyed_custom_properties_are_restored(tmp_path):
+    """Keyed custom properties (the cube's ``["k"]``, the scene's ``["s"]``, as drivers and
+    rigs use them) edited by hand at frame 3 without keying: the run's frame changes overwrite
+    them, and before the restore skipped every data path ending in ``]``: the cube's −5 came
+    back 1.208 and the scene's −1 came back 1.04.  Now both are as the user left them."""
+    sc = base_scene()
+    cube = bpy.data.objects["Cube"]
+    for idb, key, a, b in ((cube, "k", 1.0, 3.0), (sc, "s", 0.0, 10.0)):
+        idb[key] = a
+        idb.keyframe_insert(f'["{key}"]', frame=1)
+        idb[key] = b
+        idb.keyframe_insert(f'["{key}"]', frame=11)
+    sc.frame_set(3)
+    cube["k"], sc["s"] = -5.0, -1.0
+    res, err, report, imgs = run(tmp_path, spp=1, p0=6.0, fd_step=0.5)
+    assert res == {"FINISHED"}, err
+    got = (cube["k"], sc["s"], sc.frame_current)
+    print(f"\n[keyed custom properties] after the run: {got}")
+    assert got == (pytest.approx(-5.0), pytest.approx(-1.0), 3), got
