@@ -577,12 +577,13 @@ def velocities(context, param: Parameter, raw0: RawState, h: float, log: ExportL
         err[k] = e
         if jump.any():
             log.warn(f"{k} jumps near p0 = {p0:g} (a discontinuity within ±{h / 2:g}: constant "
-                     f"keyframes, a switch or a driver step?): its velocity is meaningless there",
-                     key=("jump", k))
+                     f"keyframes, a switch or a driver step?): its velocity is meaningless there"
+                     f"{_simulation_hint(context, raw0, k, p0)}", key=("jump", k))
         elif kink.any():
             i = int(np.argmax(np.where(kink, np.abs(right - left), -1.0)))
             found.append({"quantity": k, "object": _quantity_label(raw0, k), "elements": int(kink.sum()),
-                          "left": float(left.flat[i]), "right": float(right.flat[i])})
+                          "left": float(left.flat[i]), "right": float(right.flat[i]),
+                          "simulated": _simulation_hint(context, raw0, k, p0)})
         big = e_centred > np.maximum(0.1 * np.abs(centred), tol / h)
         if big.any() and not jump.any() and not kink.any():
             log.warn(f"{k}: velocity error estimate {float(e_centred.max()):.3g} is large (a kink or "
@@ -593,6 +594,33 @@ def velocities(context, param: Parameter, raw0: RawState, h: float, log: ExportL
         out["kinks"] = found
         out["unchanged"] = all(_first_change(q0, q[s]) is None for s in q)
     return deriv, err
+
+
+#: modifiers whose result Blender simulates frame by frame (and caches)
+_SIMULATIONS = {"CLOTH": "Cloth", "SOFT_BODY": "Soft Body", "FLUID": "Fluid", "DYNAMIC_PAINT": "Dynamic Paint"}
+
+
+def _simulation_hint(context, raw0: RawState, k: str, p0: float) -> str:
+    """The cause and remedy when quantity ``k`` is a mesh Blender simulates (cloth, soft body,
+    fluid, dynamic paint, rigid body): a simulation is stepped on whole frames and read in
+    between from its cache, so its motion is kinked or jumps at every frame ('' otherwise)."""
+    kind, _, rest = k.partition("/")
+    if kind != "mesh" or context is None:
+        return ""
+    m = raw0.meshes.get(rest.rpartition("/")[0] or rest)
+    obj = context.scene.objects.get(m.name) if m is not None else None
+    if obj is None:
+        return ""
+    sims = [_SIMULATIONS[md.type] for md in obj.modifiers if md.type in _SIMULATIONS]
+    if getattr(obj, "rigid_body", None) is not None:
+        sims.append("Rigid Body")
+    if not sims:
+        return ""
+    mid = math.floor(p0) + 0.5
+    return (f" — object '{obj.name}' is simulated ({', '.join(sims)}): Blender steps a simulation on "
+            f"whole frames and reads it in between from its cache, so it has a kink or a jump at every "
+            f"frame; choose a p0 between two simulated frames (e.g. {mid:g}) with steps that stay "
+            f"within that frame")
 
 
 def _quantity_label(raw0: RawState, k: str) -> str:
@@ -650,7 +678,7 @@ def _warn_kinks(context, param, p0, h, side, found, log):
     for f in found:
         log.warn(f"velocity kink at p0 = {p0:g}: {f['object']} ({f['quantity']}) has left derivative "
                  f"{f['left']:.4g} and right derivative {f['right']:.4g} per unit p, so the derivative "
-                 f"does not exist there; using {use}", key=("kink", f["quantity"]))
+                 f"does not exist there; using {use}{f.get('simulated', '')}", key=("kink", f["quantity"]))
 
 
 def _first_change(a: dict, b: dict):

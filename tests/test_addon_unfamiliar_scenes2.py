@@ -351,3 +351,24 @@ def test_hand_edits_of_keyed_custom_properties_are_restored(tmp_path):
     got = (cube["k"], sc["s"], sc.frame_current)
     print(f"\n[keyed custom properties] after the run: {got}")
     assert got == (pytest.approx(-5.0), pytest.approx(-1.0), 3), got
+
+
+def test_a_simulated_mesh_at_a_whole_frame_is_named_as_simulated_with_the_remedy(tmp_path):
+    """A cloth plane simulated over frames 1–5, p0 = 5: Blender steps a simulation on whole
+    frames and reads it in between from its cache (nothing after the last simulated frame), so
+    the cloth's motion jumps at p0.  Before, the warning asked about "constant keyframes, a
+    switch or a driver step?" — none of which the scene has — and its gradients (grad_total
+    44× grad_fd in 8×8-block L2) came with no cause.  Now the warning names the simulation and
+    a p0 between simulated frames."""
+    sc = base_scene()
+    bpy.ops.mesh.primitive_plane_add(size=1.5, location=(1.2, -0.5, 1.5))
+    pl = bpy.context.active_object
+    s = pl.modifiers.new("Sub", "SUBSURF")
+    s.levels = s.render_levels = 2
+    pl.modifiers.new("Cloth", "CLOTH")
+    for f in range(1, 6):
+        sc.frame_set(f)
+    res, err, report, imgs = run(tmp_path, spp=4, p0=5.0, fd_step=0.5)
+    assert res == {"FINISHED"}, err
+    w = [x for x in report["warnings"] if "Plane" in x and ("jumps" in x or "kink" in x)]
+    assert w and "object 'Plane' is simulated (Cloth)" in w[0] and "e.g. 5.5" in w[0], report["warnings"]
