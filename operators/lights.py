@@ -226,6 +226,11 @@ def gather_world(state, bscene, depsgraph, log, input_value) -> None:
     who = f"world {world.name}"
     strength = float(input_value(node, ("Strength",), log, who, "Strength", 1.0))
     tex = _linked_from(node, "Color")
+    if tex is not None and tex.bl_idname == "ShaderNodeTexEnvironment" and tex.image is None and not tex.mute:
+        log.warn(f"world '{world.name}': Environment Texture without an image; the world is Cycles' "
+                 f"missing-texture magenta (1, 0, 1) × strength", key=("envimg",))
+        state.background = np.array([1.0, 0.0, 1.0]) * strength
+        return
     if tex is not None and tex.bl_idname == "ShaderNodeTexEnvironment" and tex.image is not None:
         if tex.projection != "EQUIRECTANGULAR":
             log.warn(f"world '{world.name}': environment projection {tex.projection} read as equirectangular",

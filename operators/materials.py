@@ -295,15 +295,19 @@ class MaterialReader:
         (then the caller uses the unlinked value)."""
         img = tex.image
         if img is None:
-            self.warn(tex, "Image Texture without an image; the input's unlinked value is used", "noimage")
-            return False
-        if tex.projection != "FLAT":
-            self.warn(tex, f"projection {tex.projection} rendered as FLAT (UV)", "projection")
-        if getattr(img, "source", "FILE") in ("SEQUENCE", "MOVIE", "TILED"):
-            self.warn(tex, f"image source {img.source} read as a single still image", "source")
-        key = image_entry(img, self.images, lambda msg, k: self.warn(tex, msg, k))
-        if key is None:
-            return False
+            # Cycles renders an Image Texture without an image as its missing-texture magenta
+            self.warn(tex, "Image Texture without an image; rendered as Cycles renders it, magenta (1, 0, 1)",
+                      "noimage")
+            key = MISSING_KEY
+            self.images.setdefault(key, {"pixels": np.array([[MISSING_RGB]], dtype=np.float32), "srgb": False})
+        else:
+            if tex.projection != "FLAT":
+                self.warn(tex, f"projection {tex.projection} rendered as FLAT (UV)", "projection")
+            if getattr(img, "source", "FILE") in ("SEQUENCE", "MOVIE", "TILED"):
+                self.warn(tex, f"image source {img.source} read as a single still image", "source")
+            key = image_entry(img, self.images, lambda msg, k: self.warn(tex, msg, k))
+            if key is None:
+                return False
         interp = {"Smart": "Cubic"}.get(tex.interpolation, tex.interpolation)
         matrix = self._uv_matrix(tex)
         self._maps.append({"image": key, "input": inp, "interpolation": interp, "extension": tex.extension,
@@ -370,6 +374,9 @@ def _mapping_affine(node, warn):
 
 #: Cycles' colour of an image texture whose image cannot be loaded (IMAGE_TEXTURE_MISSING_RGBA)
 MISSING_RGB = (1.0, 0.0, 1.0)
+#: the image registry's key of that colour for an Image Texture without an image (no image
+#: datablock can be named so: Blender names are at most 63 bytes, this is longer)
+MISSING_KEY = "(an Image Texture without an image: Cycles' missing-texture magenta, 1, 0, 1)"
 
 
 def image_entry(img, images: dict, warn):

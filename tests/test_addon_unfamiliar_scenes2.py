@@ -372,3 +372,32 @@ def test_a_simulated_mesh_at_a_whole_frame_is_named_as_simulated_with_the_remedy
     assert res == {"FINISHED"}, err
     w = [x for x in report["warnings"] if "Plane" in x and ("jumps" in x or "kink" in x)]
     assert w and "object 'Plane' is simulated (Cloth)" in w[0] and "e.g. 5.5" in w[0], report["warnings"]
+
+
+@pytest.mark.parametrize("where", ["material", "world"])
+def test_an_image_texture_node_without_an_image_is_cycles_magenta(tmp_path, where):
+    """An Image Texture node on the floor's Base Color, or an Environment Texture on the world's
+    Color (strength 0.5), left without an image: Cycles renders its missing-texture magenta.
+    Before, the unlinked value was used (the floor: 18 % off Cycles on the mean, with a second
+    warning calling the node not modelled; the world: its unlinked colour).  Now magenta."""
+    sc = base_scene()
+    if where == "material":
+        m = bpy.data.materials.new("TexMat")
+        t = m.node_tree.nodes.new("ShaderNodeTexImage")
+        m.node_tree.links.new(t.outputs["Color"], m.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+        floor = bpy.data.objects["Floor"]
+        floor.data.uv_layers.new()
+        floor.data.materials[0] = m
+    else:
+        wn = sc.world.node_tree
+        env = wn.nodes.new("ShaderNodeTexEnvironment")
+        wn.links.new(env.outputs["Color"], wn.nodes["Background"].inputs["Color"])
+        wn.nodes["Background"].inputs["Strength"].default_value = 0.5
+    res, err, report, imgs = run(tmp_path)
+    assert res == {"FINISHED"}, err
+    warned = [w for w in report["warnings"] if "without an image" in w or "not modelled" in w]
+    assert len(warned) == 1 and "magenta" in warned[0], report["warnings"]
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    print(f"\n[no image, {where}] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}")
+    assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
