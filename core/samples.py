@@ -228,6 +228,9 @@ def _auto_total(state, settings, image_passes, moves, counts, free, section):
                         "image_rows": [int(len(rows)), state.camera.height + 2],   # sampled, of the grid's
                         "sigma2": sigma2, "seconds_per_count": cost, "fixed_seconds": fixed,
                         **(predicted(spp, chosen, sigma2, cost, fixed) if parts else {})}
+    section["reproduce"] = ("the pilot timed this machine, so two runs can choose different counts; set "
+                            f"image_spp={counts['image']}, primary_spp={counts['primary']}, "
+                            f"shadow_spp={counts['shadow']} (or sample_split='SPP') to repeat this run exactly")
     skipped = [k for k in free if k not in parts]
     section["why"] = ("pilot: counts ∝ σ/√c at the variance of every count at spp (minimum error × time)"
                       + (f"; {', '.join(skipped)} not run by this scene (spp)" if skipped else ""))

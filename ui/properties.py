@@ -116,7 +116,8 @@ class PathWarpSettings(bpy.types.PropertyGroup):
         description="How the sample counts left at 0 are chosen",
         items=(("AUTO", "Auto", "With Total asked, a short pilot splits the samples between the image passes "
                                 "and the boundary terms where the error is (the same error as all at Samples, "
-                                "sooner); the report says what it chose"),
+                                "sooner); the report says what it chose. The pilot is timed, so two runs can choose "
+                                "differently: set the counts to repeat one exactly"),
                ("SPP", "Samples", "Every count left at 0 is Samples")))
     image_spp: IntProperty(name="Image Samples", default=0, min=0,
                            description="Samples per pixel of the radiance and the image passes (Interior, "
