@@ -98,8 +98,16 @@ class Tracer:
             return None
         from embreex import mesh_construction, rtcore_scene
         scene = rtcore_scene.EmbreeScene()
-        mesh_construction.TriangleMesh(scene, self.geom.vertices.astype(np.float32),
-                                       self.geom.triangles[prims].astype(np.int32))
+        tri = self.geom.triangles[prims]
+        if len(prims) < len(self.geom) // 2:
+            # a subset gets its own vertices: embreex's build takes time with every vertex it
+            # is given (0.4 s for 11 k triangles among 1 M, 3 ms with their own 17 k vertices)
+            used, tri = np.unique(tri, return_inverse=True)
+            scene_vertices = self.geom.vertices[used]
+        else:
+            scene_vertices = self.geom.vertices
+        mesh_construction.TriangleMesh(scene, scene_vertices.astype(np.float32),
+                                       tri.reshape(-1, 3).astype(np.int32))
         return scene
 
     @staticmethod

@@ -133,3 +133,22 @@ def test_the_crossing_seen_through_a_bounce_is_in_the_bounce_boundary(monkeypatc
     print(f"\ncrossing through a bounce: grad_total vs fd {with_term:.3f}, without the term {without:.3f}, "
           f"fd seed-to-seed {rel(fd[0], fd[1]):.3f}")
     assert with_term < 0.2 and without > 2.5 * with_term, (with_term, without)
+
+
+def test_a_subset_bvh_finds_what_the_whole_one_finds_on_its_triangles():
+    """:meth:`core.tracer.Tracer.with_subset` (the crossings' BVH of the other meshes) builds a
+    small subset on its own vertices: its hits are the subset's triangles, at the distances the
+    whole scene's BVH gives where it hits them first."""
+    rng = np.random.default_rng(4)
+    st = _cube_on_floor(0.3, [0.0, 0.0, 0.5])
+    g, tr = st.geom, st.tracer
+    sub = np.flatnonzero(g.owner == 1)[:5]                 # 5 of the cube's 12 triangles
+    which = tr.with_subset("test:cube5", sub)
+    o = rng.uniform(-3, 3, (4000, 3)) + [0.0, 0.0, 3.0]
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    hs, ha = tr.intersect(o, d, which=which), tr.intersect(o, d)
+    assert hs.hit.any() and set(hs.prim[hs.hit]) <= set(sub)
+    both = ha.hit & np.isin(ha.prim, sub)
+    np.testing.assert_array_equal(hs.prim[both], ha.prim[both])
+    np.testing.assert_allclose(hs.t[both], ha.t[both], rtol=0, atol=1e-12)
