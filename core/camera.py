@@ -57,13 +57,14 @@ class PinholeCamera:
         # pixsize = sensor / (lens · viewfac); d log pixsize / dp = −lens'/lens
         self.pixsize = sensor / (cam.lens * self.viewfac)
         self.dlog_pixsize = -cam.d_lens / cam.lens
-        # principal point (pixel coordinates of the optical axis)
+        # principal point (pixel coordinates of the optical axis) and its rate (a shift moving)
         self.cx = 0.5 * W - cam.shift_x * self.viewfac
         self.cy = 0.5 * H + cam.shift_y * self.viewfac / self.ycor
+        self.dc = np.array([-cam.d_shift_x * self.viewfac, cam.d_shift_y * self.viewfac / self.ycor])
         self.fx = 1.0 / self.pixsize                     # px per unit tangent, along x
         self.fy = 1.0 / (self.pixsize * self.ycor)       # px per unit tangent, along y
         #: the camera rotates or zooms: directions (the background) move in the image
-        self.turns = bool(np.any(self.dR != 0) or cam.d_lens != 0)
+        self.turns = bool(np.any(self.dR != 0) or cam.d_lens != 0 or np.any(self.dc != 0))
 
     # ----------------------------------------------------------------- rays
     def ray_directions(self, s: np.ndarray) -> np.ndarray:
@@ -108,8 +109,9 @@ class PinholeCamera:
         """``ṡ = d/dp π_p(X(p))`` (N,2) in px per unit p for points moving with velocity ``V``.
 
         ``q = Rᵀ(X − C)`` gives ``q̇ = Ṙᵀ(X − C) + Rᵀ(V − Ċ)``; with ``f = 1/pixsize``,
-        ``s_x = c_x + f_x q_x/z``, so ``ṡ_x = f_x (q̇_x/z + q_x ż/z²) + ḟ_x q_x/z`` (``ż = −q̇_z``)
-        and likewise for ``s_y`` (sign flipped, rows go down).  Shift is taken as constant.
+        ``s_x = c_x + f_x q_x/z``, so ``ṡ_x = f_x (q̇_x/z + q_x ż/z²) + ḟ_x q_x/z + ċ_x`` (``ż = −q̇_z``)
+        and likewise for ``s_y`` (sign flipped, rows go down), ``ċ`` the principal point's rate
+        when the shift moves (``c_x = W/2 − shift_x·viewfac``, ``c_y = H/2 + shift_y·viewfac/ycor``).
         """
         Xc = X - self.C
         q = vec.apply(Xc, self.R)
@@ -120,7 +122,7 @@ class PinholeCamera:
         txd = qd[:, 0] / z - tx * zd / z
         tyd = qd[:, 1] / z - ty * zd / z
         k = -self.dlog_pixsize          # d log f / dp
-        return np.stack([self.fx * (txd + k * tx), -self.fy * (tyd + k * ty)], axis=1)
+        return np.stack([self.fx * (txd + k * tx) + self.dc[0], -self.fy * (tyd + k * ty) + self.dc[1]], axis=1)
 
     def dpi_dA(self, X: np.ndarray, n: np.ndarray) -> np.ndarray:
         """``|dπ/dA|`` in px²/m²: image area per surface area at ``X`` with unit normal ``n``.
@@ -161,7 +163,8 @@ class PinholeCamera:
         """:meth:`project` on duals: ``s`` (N,2) following ``X`` and the camera's own motion.
 
         With ``t = q_xy / z`` (``z = −q_z``): ``ṫ = (q̇_xy + t q̇_z)/z`` and ``s_x = c_x + f_x κ t_x``,
-        ``s_y = c_y − f_y κ t_y`` with the focal scale ``κ = 1`` at ``p0``, ``κ̇ = −d log pixsize``."""
+        ``s_y = c_y − f_y κ t_y`` with the focal scale ``κ = 1`` at ``p0``, ``κ̇ = −d log pixsize``,
+        and the principal point's rate ``ċ`` where the shift moves."""
         _, _, q, dq = self._camera_dual(X, pk) if _cd is None else _cd
         inv_z = -1.0 / q[:, 2]
         tx, ty = q[:, 0] * inv_z, q[:, 1] * inv_z
@@ -173,6 +176,9 @@ class PinholeCamera:
             dty += np.multiply.outer(pk * kd, ty)
         dtx *= self.fx
         dty *= -self.fy
+        if pk is not None and np.any(self.dc):
+            dtx += (pk * self.dc[0])[:, None]
+            dty += (pk * self.dc[1])[:, None]
         return Dual(self.cx + self.fx * tx, dtx), Dual(self.cy - self.fy * ty, dty)
 
     def view_duals(self, X, n, pk):

@@ -95,8 +95,8 @@ class Camera:
 
     ``matrix_world`` is the camera object's world matrix (its scale is ignored, as in Cycles);
     the camera looks along its local −Z with +Y up.  ``resolution_x/y`` are the rendered pixel
-    counts (resolution percentage already applied).  ``d_matrix_world`` and ``d_lens`` are
-    derivatives w.r.t. ``p``.
+    counts (resolution percentage already applied).  ``d_matrix_world``, ``d_lens`` and
+    ``d_shift_x/y`` are derivatives w.r.t. ``p``.
     """
 
     lens: float = 50.0
@@ -112,6 +112,8 @@ class Camera:
     matrix_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     d_matrix_world: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
     d_lens: float = 0.0
+    d_shift_x: float = 0.0
+    d_shift_y: float = 0.0
     name: str = "Camera"
     clip_start: float = 0.0       # depth (along the view axis) of the near clipping plane
     clip_end: float = np.inf      # depth of the far clipping plane
@@ -127,7 +129,8 @@ class Camera:
 
     @property
     def moves(self) -> bool:
-        return bool(np.any(self.d_matrix_world != 0) or self.d_lens != 0)
+        return bool(np.any(self.d_matrix_world != 0) or self.d_lens != 0 or self.d_shift_x != 0
+                    or self.d_shift_y != 0)
 
 
 @dataclass
@@ -541,7 +544,7 @@ class Scene:
             v = getattr(cam, k)
             if not (np.isfinite(v) and v > 0):
                 raise SceneError(f"camera '{cam.name}': {k} must be a positive finite number, got {v}")
-        for k in ("shift_x", "shift_y", "d_lens"):
+        for k in ("shift_x", "shift_y", "d_lens", "d_shift_x", "d_shift_y"):
             if not np.isfinite(getattr(cam, k)):
                 raise SceneError(f"camera '{cam.name}': {k} is not finite")
         for k in ("resolution_x", "resolution_y"):

@@ -25,6 +25,9 @@ written only when a scene uses them (:func:`file_version`), missing fields takin
 
 Version 5 adds ``Scene.background_camera`` (a header scalar, written only when False: the world
 hidden from camera rays), so an older core refuses such a file rather than show the world.
+
+Version 6 adds ``Camera.d_shift_x/d_shift_y`` (header scalars, written only when non-zero: the
+shift moving with ``p``).
 """
 from __future__ import annotations
 
@@ -41,8 +44,8 @@ from .scene import (AreaLight, Bsdf, Camera, Environment, FDStates, Material, Me
                     SpotLight, SunLight, Texture, TextureMap)
 
 FORMAT = "path-warp-gradient scene"
-VERSION = 5
-READS = (1, 2, 3, 4, 5)
+VERSION = 6
+READS = (1, 2, 3, 4, 5, 6)
 
 _LISTS = (("mesh", "meshes", Mesh), ("material", "materials", Material),
           ("point", "point_lights", PointLight), ("sun", "sun_lights", SunLight),
@@ -105,6 +108,9 @@ def _pack(scene: Scene, prefix: str, out: dict) -> dict:
         header["environment"] = _dump(scene.environment, f"{prefix}environment/", out)
     if scene.camera is not None:
         s, a = _split(scene.camera)
+        for k in _CAMERA_V6:
+            if s.get(k) == 0:
+                del s[k]                  # (an older core reads the file)
         header["camera"] = s
         for k, v in a.items():
             out[f"{prefix}camera/{k}"] = v
@@ -155,10 +161,16 @@ def _uses_v4(scene: Scene) -> bool:
     return any(getattr(l, k, v) != v for l in scene.point_lights + scene.sun_lights for k, v in _LIGHT_DEFAULTS.items())
 
 
+#: the camera's fields version 6 added
+_CAMERA_V6 = ("d_shift_x", "d_shift_y")
+
+
 def file_version(scene: Scene) -> int:
     """The lowest version that holds everything ``scene`` (with its fd states) uses."""
     states = [scene] + ([scene.fd_states.minus, scene.fd_states.plus] if scene.fd_states else [])
     states += [s for fd in scene.fd_extra for s in (fd.minus, fd.plus)]
+    if any(s.camera is not None and any(getattr(s.camera, k) != 0 for k in _CAMERA_V6) for s in states):
+        return 6
     if any(not s.background_camera for s in states):
         return 5
     if any(_uses_v4(s) for s in states):

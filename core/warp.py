@@ -550,7 +550,7 @@ def image_velocity_dual(cam, X: Dual, V: Dual):
     txd = qd[:, 0] / z - tx * zd / z
     tyd = qd[:, 1] / z - ty * zd / z
     k = -cam.dlog_pixsize
-    return (txd + tx * k) * cam.fx, (tyd + ty * k) * (-cam.fy)
+    return (txd + tx * k) * cam.fx + cam.dc[0], (tyd + ty * k) * (-cam.fy) + cam.dc[1]
 
 
 class _Rows:

@@ -132,7 +132,8 @@ class RawState:
         q = {"camera/matrix": c["matrix"], "camera/lens": np.array([c["lens"]])}
         if "sensor_width" in c:
             # the sensor the fit uses (the core's pixel size is sensor / (lens · viewfac), so its
-            # rate enters as a rate of the lens), and what the core holds constant (warned)
+            # rate enters as a rate of the lens), the shift and the pixel aspect (warned: held
+            # constant)
             q["camera/sensor"] = np.array([_fit_sensor(c)])
             q["camera/fixed"] = np.array([c["shift_x"], c["shift_y"], c["pixel_aspect_x"],
                                           c["pixel_aspect_y"]])
@@ -155,7 +156,8 @@ def _fit_sensor(c: dict) -> float:
     return float(c["sensor_height"] if c["sensor_fit"] == "VERTICAL" else c["sensor_width"])
 
 
-#: the camera quantities the core holds constant, in ``camera/fixed`` order
+#: the camera's shift (whose rate moves the principal point) and pixel aspect (which the core
+#: holds constant), in ``camera/fixed`` order
 CAMERA_FIXED = ("shift_x", "shift_y", "pixel_aspect_x", "pixel_aspect_y")
 
 
@@ -482,9 +484,10 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
     # pixsize = sensor / (lens · viewfac): a sensor's rate is the lens rate −lens·sensor'/sensor
     d_lens = float(d("camera/lens", [0.0])[0]) - \
         c["lens"] * float(d("camera/sensor", [0.0])[0]) / _fit_sensor(c)
-    fixed = np.asarray(d("camera/fixed", np.zeros(len(CAMERA_FIXED))), dtype=np.float64)
-    if log is not None and np.any(fixed != 0):
-        which = ", ".join(f"{n} ({v:.3g} per unit p)" for n, v in zip(CAMERA_FIXED, fixed) if v != 0)
+    rates = np.asarray(d("camera/fixed", np.zeros(len(CAMERA_FIXED))), dtype=np.float64)
+    d_shift = rates[:2]                   # the principal point's rate (core.camera)
+    if log is not None and np.any(rates[2:] != 0):
+        which = ", ".join(f"{n} ({v:.3g} per unit p)" for n, v in zip(CAMERA_FIXED[2:], rates[2:]) if v != 0)
         log.warn(f"camera '{c['name']}': {which} changes with p, and every estimator but fd holds it "
                  f"constant: their gradients leave out its part (fd has it)", key=("camfixed",))
     cam = cs.Camera(lens=c["lens"], sensor_width=c["sensor_width"], sensor_height=c["sensor_height"],
@@ -493,7 +496,7 @@ def build_scene(raw: RawState, deriv: dict | None = None, info: dict | None = No
                     pixel_aspect_x=c["pixel_aspect_x"], pixel_aspect_y=c["pixel_aspect_y"],
                     clip_start=c.get("clip_start", 0.0), clip_end=c.get("clip_end", np.inf),
                     matrix_world=c["matrix"], d_matrix_world=d("camera/matrix", c["matrix"]),
-                    d_lens=d_lens, name=c["name"])
+                    d_lens=d_lens, d_shift_x=float(d_shift[0]), d_shift_y=float(d_shift[1]), name=c["name"])
     mat_names = list(raw.materials)
     mat_index = {n: i for i, n in enumerate(mat_names)}
     textures, texture_index = mx.core_textures(raw.images)

@@ -96,26 +96,31 @@ def test_custom_normals_on_faces_marked_flat_shade_as_in_cycles(tmp_path):
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
 
 
-def test_the_camera_sensor_as_p_has_its_gradient_and_a_moving_shift_is_warned_about(tmp_path):
+def test_the_camera_sensor_and_shift_as_p_have_their_gradients(tmp_path):
     """The camera's Sensor Width as the parameter (a zoom, like the lens): before, only the
     lens's rate reached the core, so every estimator but fd was exactly 0 (grad_total 100 % off
     grad_fd in 8×8-block L2), in silence.  Now the sensor's rate enters as the lens rate it is
     equivalent to (pixel size = sensor / (lens · viewfac)): 4.5 % of fd at 32 spp, as for the
-    lens itself.  Shift X as p, which the core holds constant, is warned about by name."""
+    lens itself.  Shift X as p was the same silent 0 (then warned about); now its rate moves the
+    principal point (``core.camera``), and grad_total is as close to fd as the sensor's; a pixel
+    aspect that changes with p, which the core holds constant, is warned about by name."""
     base_scene()
     cam = bpy.data.objects["Camera"]
-    res, err, report, imgs = run(tmp_path / "sensor", ("FD", "TOTAL"), parameter="PROPERTY", target=cam,
-                                 data_path="data.sensor_width", p0=36.0, fd_step=1.0)
+    rel = {}
+    for name, path, p0, h in (("sensor", "data.sensor_width", 36.0, 1.0), ("shift", "data.shift_x", 0.0, 0.02)):
+        res, err, report, imgs = run(tmp_path / name, ("FD", "TOTAL"), parameter="PROPERTY", target=cam,
+                                     data_path=path, p0=p0, fd_step=h)
+        assert res == {"FINISHED"}, err
+        rel[name] = bu.block_rel(imgs["grad_total"], imgs["grad_fd"])
+        print(f"\n[{name}] grad_total vs grad_fd, 8x8-block L2 {rel[name]:.3f}")
+        assert np.abs(imgs["grad_fd"]).max() > 0
+        assert not any("holds it constant" in w for w in report["warnings"]), report["warnings"]
+    assert rel["sensor"] < 0.15 and rel["shift"] < 0.15, rel
+    assert cam.data.sensor_width == 36.0 and cam.data.shift_x == 0.0
+    res, err, report, imgs = run(tmp_path / "aspect", ("FD", "TOTAL"), spp=4, parameter="PROPERTY", target=None,
+                                 data_path="render.pixel_aspect_y", p0=1.5, fd_step=0.02)
     assert res == {"FINISHED"}, err
-    rel = bu.block_rel(imgs["grad_total"], imgs["grad_fd"])
-    print(f"\n[sensor width] grad_total vs grad_fd, 8x8-block L2 {rel:.3f}")
-    assert np.abs(imgs["grad_fd"]).max() > 0
-    assert rel < 0.15, rel
-    assert cam.data.sensor_width == 36.0
-    res, err, report, imgs = run(tmp_path / "shift", ("FD", "TOTAL"), spp=4, parameter="PROPERTY", target=cam,
-                                 data_path="data.shift_x", p0=0.0, fd_step=0.02)
-    assert res == {"FINISHED"}, err
-    assert any("camera 'Camera': shift_x" in w and "holds it constant" in w for w in report["warnings"]), \
+    assert any("camera 'Camera': pixel_aspect_y" in w and "holds it constant" in w for w in report["warnings"]), \
         report["warnings"]
 
 

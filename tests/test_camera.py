@@ -114,3 +114,74 @@ def test_dpi_dA_matches_projected_area(rng):
     img_area = 0.5 * abs(e1[0] * e2[1] - e1[1] * e2[0])
     surf_area = 0.5 * eps * eps
     assert c.dpi_dA(x0[None], n[None])[0] == pytest.approx(img_area / surf_area, rel=1e-4)
+
+
+@pytest.mark.parametrize("fit, aspect", [("AUTO", (1.0, 1.0)), ("VERTICAL", (1.0, 2.0))])
+def test_a_moving_shift_moves_the_image_as_finite_differences_say(rng, fit, aspect):
+    """The shift as ``p`` moves the principal point: ``image_velocity`` and ``project_dual``
+    (every image-space derivative) equal finite differences of the projection (both fits,
+    non-square pixels); the camera then "turns": what is seen past the geometry moves too."""
+    m = np.eye(4)
+    m[:3, 3] = [0.2, 0.1, 5]
+    kw = dict(matrix_world=m, resolution_x=40, resolution_y=30, sensor_fit=fit,
+              pixel_aspect_x=aspect[0], pixel_aspect_y=aspect[1], shift_x=0.1, shift_y=-0.05)
+    c0 = PinholeCamera(Camera(d_shift_x=0.3, d_shift_y=-0.7, **kw))
+    X = rng.uniform(-1, 1, size=(50, 3))
+    V = rng.normal(size=(50, 3))
+    h = 1e-6
+
+    def proj(p):
+        k = dict(kw, shift_x=kw["shift_x"] + 0.3 * p, shift_y=kw["shift_y"] - 0.7 * p)
+        return PinholeCamera(Camera(**k)).project(X + p * V)[0]
+
+    fd = (proj(h) - proj(-h)) / (2 * h)
+    np.testing.assert_allclose(c0.image_velocity(X, V), fd, rtol=1e-6, atol=1e-6)
+    from core.dual import Dual
+    sx, sy = c0.project_dual(Dual(X, V[None]), np.array([1.0]))
+    np.testing.assert_allclose(np.column_stack([sx.d[0], sy.d[0]]), fd, rtol=1e-6, atol=1e-6)
+    assert c0.turns and not PinholeCamera(Camera(**kw)).turns
+
+
+def test_a_moving_shift_in_every_estimator():
+    """A black square over an emitter, only the camera's shift moving: grad_total (interior,
+    the background moving with the shift, and the silhouettes) and grad_warp against the core's
+    own finite difference at 1024 spp (relative RMSE; fd is good to ~3 % there), against
+    ``grad_total`` 100 % off with the shift held constant."""
+    from core.analytic import moving_square
+    from core.pipeline import compute
+    from core.scene import FDStates
+    import copy
+    import dataclasses
+    a = moving_square("occluder", 32, 24)
+    base = a.at(a.p0)
+    base.meshes[0].velocity = np.zeros_like(base.meshes[0].velocity)
+
+    def at(p):
+        s = copy.copy(base)
+        s.camera = dataclasses.replace(base.camera, shift_x=0.02 + 0.3 * p, d_shift_x=0.3,
+                                       shift_y=0.01 - 0.2 * p, d_shift_y=-0.2)
+        return s
+    h = 0.01
+    sc = at(0.0)
+    sc.fd_states = FDStates(h, at(-h), at(h))
+    r = compute(sc, estimators=("TOTAL", "WARP"), spp=256, seed=2)
+    fd = compute(sc, estimators=("FD",), spp=1024, seed=4).passes["grad_fd"]
+    rel = lambda g: float(np.sqrt(np.mean((g - fd) ** 2) / np.mean(fd ** 2)))
+    assert np.abs(fd).max() > 0
+    print(f"\nshift moving: grad_total {rel(r.passes['grad_total']):.3f}, grad_warp {rel(r.passes['grad_warp']):.3f} off fd")
+    assert rel(r.passes["grad_total"]) < 0.1 and rel(r.passes["grad_warp"]) < 0.1
+
+
+def test_a_moving_shift_survives_the_scene_file(tmp_path):
+    """``Camera.d_shift_x/y`` are stored (scene file version 6, only when non-zero: a scene without
+    them keeps its older version)."""
+    from core.analytic import moving_square
+    from core.scenefile import file_version, load_scene, save_scene
+    import dataclasses
+    sc = moving_square("occluder", 8, 6).scene()
+    v0 = file_version(sc)
+    sc.camera = dataclasses.replace(sc.camera, d_shift_x=0.25, d_shift_y=-0.5)
+    assert v0 < 6 and file_version(sc) == 6
+    save_scene(tmp_path / "s.npz", sc)
+    cam = load_scene(tmp_path / "s.npz").camera
+    assert (cam.d_shift_x, cam.d_shift_y) == (0.25, -0.5)
