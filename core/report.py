@@ -227,6 +227,10 @@ def boundary_coverage(state, settings) -> dict:
         covered.append(f"the moving curve where two surfaces pass through each other, as the camera sees it ({pairs})")
         out.append(f"the shadow cast by the curve where two surfaces pass through each other, where it is a"
                    f" light's silhouette ({pairs})")
+        seg, emits = crossings.segments_of(state, camera_only=False), lights.emits
+        if emits is not None and (np.any(emits[seg.fa]) or np.any(emits[seg.fb])):
+            out.append(f"the change in direct light from an emitting surface as the curve where it passes"
+                       f" through another surface moves over it ({pairs})")
         if settings.max_bounces > 0:
             covered.append(f"the curve where two surfaces pass through each other seen from the first bounce ({pairs})")
     if pushed:

@@ -152,3 +152,17 @@ def test_a_subset_bvh_finds_what_the_whole_one_finds_on_its_triangles():
     both = ha.hit & np.isin(ha.prim, sub)
     np.testing.assert_array_equal(hs.prim[both], ha.prim[both])
     np.testing.assert_allclose(hs.t[both], ha.t[both], rtol=0, atol=1e-12)
+
+
+def test_an_emitter_passing_through_a_surface_is_named_for_its_direct_light():
+    """The square of the bounce test made an emitter: the direct light it sends changes as the
+    crossing moves over it, which no boundary term samples (measured: grad_total 0.9 off the
+    finite difference at 256 spp): the coverage says so and a warning names the pair."""
+    from core.pipeline import compute
+    sc = _square_through_a_wall(0.0)
+    sc.materials[2] = Material("square", albedo=np.zeros(3), emission=np.array([2.0, 1.0, 0.5]))
+    r = compute(sc, estimators=("TOTAL",), spp=2, seed=1, max_bounces=1, sample_split="SPP")
+    assert any("emitting surface" in c and "'Square' and 'Wall'" in c for c in r.report["boundary"]["coverage"]["not_covered"])
+    assert any("emitting surface" in w for w in r.report["warnings"])
+    r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=2, seed=1, max_bounces=1, sample_split="SPP")
+    assert not any("emitting surface" in c for c in r.report["boundary"]["coverage"]["not_covered"])
