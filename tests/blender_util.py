@@ -203,6 +203,25 @@ def compare(ours, ref, b=8):
     return float(mean_rel), worst
 
 
+def run_and_read(tmp_path, estimators, spp, **settings):
+    """:func:`run_operator` with ``estimators`` at ``spp`` (FRAME p0 = 1 unless told), its output
+    under ``tmp_path/out``; returns ``(result, error, report, images)``, the images of the radiance
+    and of each estimator's ``grad_*`` pass by name (empty when it did not finish)."""
+    import json
+
+    import bpy
+    settings.setdefault("parameter", "FRAME")
+    settings.setdefault("p0", 1.0)
+    res, err = run_operator(spp=spp, estimators=set(estimators), output_dir=str(tmp_path / "out"), **settings)
+    report, imgs = {}, {}
+    if res == {"FINISHED"}:
+        from path_warp_gradient.blender import images
+        report = json.loads(bpy.context.scene.path_warp.report_json)
+        for name in ["radiance"] + ["grad_" + e.lower() for e in estimators]:
+            imgs[name] = np.asarray(images.get_image(name), float)
+    return res, err, report, imgs
+
+
 def run_operator(**settings):
     """Set ``scene.path_warp`` and run the operator; returns ``(result set, error message)``.
 

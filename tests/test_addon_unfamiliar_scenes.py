@@ -10,7 +10,6 @@ reference, ``blender_util.render_cycles_tent``, compared on the mean and on 8×8
 the core cannot honour is a warning, the user's scene is as it was after the run, and a refused
 run says what changed and what to do.
 """
-import json
 import math
 
 import numpy as np
@@ -38,19 +37,8 @@ def base_scene(light=True):
 
 
 def run(tmp_path, estimators=("INTERIOR",), spp=OUR_SPP, **settings):
-    """The operator on the scene as it is (FRAME p0 = 1 unless told); returns (result, error,
-    report, images by pass name)."""
-    settings.setdefault("parameter", "FRAME")
-    settings.setdefault("p0", 1.0)
-    res, err = bu.run_operator(spp=spp, estimators=set(estimators), output_dir=str(tmp_path / "out"),
-                               **settings)
-    report, imgs = {}, {}
-    if res == {"FINISHED"}:
-        from path_warp_gradient.blender import images
-        report = json.loads(bpy.context.scene.path_warp.report_json)
-        for name in ["radiance"] + ["grad_" + e.lower() for e in estimators]:
-            imgs[name] = np.asarray(images.get_image(name), float)
-    return res, err, report, imgs
+    """The operator on the scene as it is (:func:`blender_util.run_and_read`)."""
+    return bu.run_and_read(tmp_path, estimators, spp, **settings)
 
 
 def cycles(tmp_path, name="cycles"):

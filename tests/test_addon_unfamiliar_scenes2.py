@@ -6,7 +6,6 @@ Each test fails on the code before its fix (the figure it showed is in its docst
 radiance is compared with a tent-filtered 4× Cycles reference
 (``blender_util.render_cycles_tent``) on the mean and on 8×8-block sums.
 """
-import json
 
 import numpy as np
 import pytest
@@ -32,17 +31,8 @@ def base_scene(world=(0.0, 0.0, 0.0)):
 
 
 def run(tmp_path, estimators=("INTERIOR",), spp=OUR_SPP, **settings):
-    settings.setdefault("parameter", "FRAME")
-    settings.setdefault("p0", 1.0)
-    res, err = bu.run_operator(spp=spp, estimators=set(estimators), output_dir=str(tmp_path / "out"),
-                               **settings)
-    report, imgs = {}, {}
-    if res == {"FINISHED"}:
-        from path_warp_gradient.blender import images
-        report = json.loads(bpy.context.scene.path_warp.report_json)
-        for name in ["radiance"] + ["grad_" + e.lower() for e in estimators]:
-            imgs[name] = np.asarray(images.get_image(name), float)
-    return res, err, report, imgs
+    """The operator on the scene as it is (:func:`blender_util.run_and_read`)."""
+    return bu.run_and_read(tmp_path, estimators, spp, **settings)
 
 
 def test_the_render_size_percentage_gives_blenders_integer_size(tmp_path):
@@ -192,6 +182,17 @@ def _shader_group(name, build):
     return ng
 
 
+def _keyed_at_frame_5(tmp_path):
+    """FD and INTERIOR at frame 5 (a keyframed value as p): ``(report, images, mean and worst-block
+    radiance difference against Cycles, grad_interior against grad_fd in 8×8-block L2)``."""
+    bpy.context.scene.frame_set(5)
+    res, err, report, imgs = run(tmp_path, ("FD", "INTERIOR"), p0=5.0, fd_step=0.5)
+    assert res == {"FINISHED"}, err
+    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
+    mean_rel, worst = bu.compare(imgs["radiance"], ref)
+    return report, imgs, mean_rel, worst, bu.block_rel(imgs["grad_interior"], imgs["grad_fd"])
+
+
 def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
     """Materials built of shader node groups (as asset libraries make them): the cube's surface
     a group holding a Principled BSDF whose Base Color is the group's input (set on the group
@@ -200,7 +201,7 @@ def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
     17 % off Cycles on the mean here, 23 % in the worst 8×8 block, and the keyed strength
     inside had no gradient in any estimator (grad_fd 0 too).  Now the group is expanded as
     Cycles does: 0.02 % / 0.6 %, and grad_interior is grad_fd to 0.4 % (8×8-block L2)."""
-    sc = base_scene()
+    base_scene()
 
     def cube_inside(ng, gi):
         ng.interface.new_socket("Base", in_out="INPUT", socket_type="NodeSocketColor")
@@ -236,12 +237,7 @@ def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
             g.inputs["Base"].default_value = (0.2, 0.6, 0.3, 1.0)
         nt.links.new(g.outputs[0], out.inputs["Surface"])
         bpy.data.objects[ob_name].data.materials[0] = m
-    sc.frame_set(5)
-    res, err, report, imgs = run(tmp_path, ("FD", "INTERIOR"), p0=5.0, fd_step=0.5)
-    assert res == {"FINISHED"}, err
-    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
-    mean_rel, worst = bu.compare(imgs["radiance"], ref)
-    rel = bu.block_rel(imgs["grad_interior"], imgs["grad_fd"])
+    report, imgs, mean_rel, worst, rel = _keyed_at_frame_5(tmp_path)
     print(f"\n[shader groups] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}; "
           f"grad_interior vs grad_fd 8x8-block L2 {rel:.4f}, max |grad_fd| {np.abs(imgs['grad_fd']).max():.3g}")
     assert not [w for w in report["warnings"] if "not modelled" in w], report["warnings"]
@@ -256,7 +252,7 @@ def test_a_lights_node_tree_emission_scales_it_as_in_cycles(tmp_path):
     warned about and ignored: radiance 211 % over Cycles on the mean (3.1×), and the keyed
     strength had no gradient (grad_fd 0 too).  Now the factor is folded in: the radiance is
     Cycles' and grad_interior follows grad_fd."""
-    sc = base_scene()
+    base_scene()
     li = bpy.data.objects["Point"].data
     li.use_nodes = True
     em = next(n for n in li.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
@@ -266,12 +262,7 @@ def test_a_lights_node_tree_emission_scales_it_as_in_cycles(tmp_path):
     s.keyframe_insert("default_value", frame=1)
     s.default_value = 0.9
     s.keyframe_insert("default_value", frame=11)
-    sc.frame_set(5)
-    res, err, report, imgs = run(tmp_path, ("FD", "INTERIOR"), p0=5.0, fd_step=0.5)
-    assert res == {"FINISHED"}, err
-    ref = bu.render_cycles_tent(str(tmp_path / "cycles.exr"), spp=CYCLES_SPP)
-    mean_rel, worst = bu.compare(imgs["radiance"], ref)
-    rel = bu.block_rel(imgs["grad_interior"], imgs["grad_fd"])
+    report, imgs, mean_rel, worst, rel = _keyed_at_frame_5(tmp_path)
     print(f"\n[light nodes] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}; "
           f"grad_interior vs grad_fd 8x8-block L2 {rel:.4f}")
     assert mean_rel < MEAN_TOL and worst < BLOCK_TOL, (mean_rel, worst)
