@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimators as est
-from . import heap, samples, secondary, workers
+from . import crossings, heap, samples, secondary, workers
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
 from .report import pass_stats, scene_summary, sliding_contacts, what_moves
@@ -241,6 +241,14 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
                             + ", ".join(f"'{a}' and '{b}'" for a, b in sliding)
                             + " (faces lying on each other, one sliding along the other): its noise there does"
                             " not fall as 1/√N; fd, or a small gap between the surfaces, avoids it")
+    if "WARP" in names and moves["meshes"]:
+        seg = crossings.segments_of(state)
+        if seg is not None and len(seg):
+            g = state.geom
+            pairs = sorted({tuple(sorted((g.names[a], g.names[b]))) for a, b in zip(g.owner[seg.fa], g.owner[seg.fb])})
+            warnings.append("the curve where " + ", ".join(f"'{a}' and '{b}'" for a, b in pairs[:5])
+                            + " pass through each other moves: it is in grad_boundary (and grad_total), not in"
+                            " grad_warp, whose area form covers mesh edges only (fd shows the gap)")
     if "WARP" in names and state.lights.sized_lights():
         warnings.append(f"lights with a size ({', '.join(state.lights.sized_lights())}): their penumbrae are not in"
                         " grad_warp (its area form covers primary silhouettes and the hard shadows of point, spot"

@@ -166,3 +166,17 @@ def test_an_emitter_passing_through_a_surface_is_named_for_its_direct_light():
     assert any("emitting surface" in w for w in r.report["warnings"])
     r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=2, seed=1, max_bounces=1, sample_split="SPP")
     assert not any("emitting surface" in c for c in r.report["boundary"]["coverage"]["not_covered"])
+
+
+def test_warp_says_it_leaves_the_crossing_curve_out():
+    """grad_warp's area form is built on mesh edges: on the square sinking into the floor it
+    leaves the crossing out (0.64 off the exact gradient at 64 spp, grad_total 0.02), and a
+    warning says so."""
+    from core.pipeline import compute
+    a = crossing_quad()
+    r = compute(a.scene(), estimators=("TOTAL", "WARP"), spp=64, seed=3)
+    exact = a.exact()
+    rel = {k: float(np.sqrt(np.mean((r.passes[k] - exact) ** 2) / np.mean(exact ** 2))) for k in ("grad_total", "grad_warp")}
+    print(f"\ncrossing_quad: {rel}")
+    assert any("not in grad_warp" in w and "'Floor' and 'Square'" in w for w in r.report["warnings"])
+    assert rel["grad_total"] < 0.05 and rel["grad_warp"] > 0.1, rel
