@@ -7,9 +7,11 @@ relative to ``B`` it moves relative to both materials: a visibility boundary of 
 (DESIGN §3; :func:`core.boundary.add_crossings` is its primary boundary term).
 
 **Where it is.**  On two triangles ``t`` (of ``A``) and ``h`` (of ``B``) that cross, the curve
-is a straight segment whose ends are where an edge of one pierces the other.  Every edge of
-the triangles near a moving mesh is traced as a segment against the scene, hit after hit, and
-the piercing points of each triangle pair are its segment's two ends.
+is a straight segment whose ends are where an edge of one pierces the other.  The edges of the
+triangles near a moving mesh are traced as segments against the other meshes' triangles, hit
+after hit; each piercing names a crossing pair, and its neighbours too where it lies on a
+corner or an edge; each such pair's segment is the overlap of the two triangles' cuts through
+each other's planes (:func:`segments`).
 
 **How it moves.**  A point ``x(p)`` of the curve stays on both planes.  Differentiating
 ``⟨n(p), x(p) − a(p)⟩ = 0`` for the plane of a triangle with a corner ``a``, and using that the
@@ -55,7 +57,7 @@ class Segments:
     b: np.ndarray        # (S,3)
     fa: np.ndarray       # (S,)
     fb: np.ndarray       # (S,)
-    dropped: int = 0     # triangle pairs whose piercings did not make one segment (touching, degenerate)
+    dropped: int = 0     # segments found twice (a curve along an edge shared by two triangles), kept once
 
     def __len__(self):
         return len(self.a)
@@ -64,16 +66,17 @@ class Segments:
 def piercings(state, tris: np.ndarray) -> Piercings:
     """Where the edges of the triangles ``tris`` pierce the triangles ``tris`` of other meshes
     at ``p0``, at a slant of at least :data:`MIN_SLANT` (an edge lying in the other surface, as
-    an object's bottom edge on a floor, is a touching, not a crossing).  Each mesh's edges are traced against the others'
-    triangles only (an edge lies in its own triangles, which would stop a closest-hit query at
-    ``t = 0``), hit after hit, up to :data:`MAX_LAYERS` times."""
+    an object's bottom edge on a floor, is a touching, not a crossing).  Each mesh's edges are
+    traced against the others' triangles only (an edge lies in its own triangles, which would
+    stop a closest-hit query at ``t = 0``), hit after hit, up to :data:`MAX_LAYERS` times."""
     g, tracer = state.geom, state.tracer
     tris = np.asarray(tris, np.int64)
     owners = np.unique(g.owner[tris])
     out = []
+    key = hash(tris.tobytes())
     for i in owners if len(owners) > 1 else []:
         mine = tris[g.owner[tris] == i]
-        which = tracer.with_subset(f"crossings:{len(tris)}:{int(i)}", tris[g.owner[tris] != i])
+        which = tracer.with_subset(f"crossings:{key}:{int(i)}", tris[g.owner[tris] != i])
         out.append(_pierce(state, mine, which))
     if not out:
         z = np.zeros(0, np.int64)
