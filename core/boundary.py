@@ -242,7 +242,13 @@ def _add_silhouettes(state, settings, acc, stats) -> None:
             settings.check_cancel()
             _add(acc, part)
     if stats is not None:
-        stats["primary_sampling_seconds"] = stats.get("primary_sampling_seconds", 0.0) + time.perf_counter() - t_sampling
+        _add_sampling_seconds(stats, "primary_sampling_seconds", t_sampling)
+
+
+def _add_sampling_seconds(stats, key, t0) -> None:
+    """``stats[key] +=`` the seconds since ``t0``: the samples' share of a term's time
+    (:func:`sampling_seconds`)."""
+    stats[key] = stats.get(key, 0.0) + time.perf_counter() - t0
 
 
 def add_crossings(state, settings, acc, stats=None) -> None:
@@ -283,7 +289,7 @@ def add_crossings(state, settings, acc, stats=None) -> None:
         settings.check_cancel()
         _add(acc, part)
     if stats is not None:
-        stats["primary_sampling_seconds"] = stats.get("primary_sampling_seconds", 0.0) + time.perf_counter() - t_sampling
+        _add_sampling_seconds(stats, "primary_sampling_seconds", t_sampling)
         stats.update(crossing_segments=int(len(cr)), crossing_samples=int(n), crossing_visible=int(len(s)),
                      crossing_length_px=total)
 
@@ -302,7 +308,8 @@ def _crossing_paths(state, s, nrm, u_c, scale, max_bounces, seed):
         pts = np.empty((2 * m, 2))
         pts[0::2] = s[sl] - OUTSIDE_PX * nrm[sl]
         pts[1::2] = s[sl] + OUTSIDE_PX * nrm[sl]
-        L, u = _seen_through(state, pts, max_bounces, streams.PathStreams(seed, 2 * c, 2 * m, streams.CROSSING_EDGE_PATHS))
+        rand = streams.PathStreams(seed, 2 * c, 2 * m, streams.CROSSING_EDGE_PATHS)
+        L, u = _seen_through(state, pts, max_bounces, rand)
         un = np.sum((u_c[sl] - u[0::2]) * nrm[sl], axis=1)
         un2 = np.sum((u_c[sl] - u[1::2]) * nrm[sl], axis=1)
         return _splat(film, s[sl], scale * (L[0::2] * un[:, None] - L[1::2] * un2[:, None]))
