@@ -106,6 +106,11 @@ class BounceEdges:
         return len(self.edges)
 
 
+def _velocity(geom, prim, bary):
+    """The material velocity (M,3) of triangles ``prim`` at barycentrics ``bary``."""
+    return np.einsum("mk,mkd->md", bary, geom.velocity[geom.triangles[prim]])
+
+
 def _seen_behind(state, o, d, hits, rows, n, settings, first, stream):
     """``(L, z, zi)``: the radiance ``L`` (M,3) reaching camera hits along the bounce rays
     ``o + t d`` with first hits ``hits``, by one path estimate with ``max_bounces − 1`` more
@@ -198,10 +203,10 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     L, z, zi = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, streams.BOUNCE_EDGE_PATHS)
     L[front] = 0.0
     # velocities: the edge point, x (material), what is behind (material; a direction: fixed)
-    Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
+    Vx = _velocity(geom, sp.prim[i], sp.bary[i])
     rate = vec.dot(m, Ve[i] - Vx) / r_e[i]
     if z is not None:
-        Vz = np.einsum("mk,mkd->md", z.sp.bary, geom.velocity[geom.triangles[z.sp.prim]])
+        Vz = _velocity(geom, z.sp.prim, z.sp.bary)
         r_z = vec.norm(z.sp.x - x[i][zi])
         rate[zi] -= vec.dot(m[zi], Vz - Vx[zi]) / r_z
     # F = f_r cos⁺ L along the ray; dl_ω/dl_e; 1/pdf per unit edge length
@@ -261,7 +266,7 @@ def crossing_boundary(state, segs, v0, n: int, settings, first: int) -> np.ndarr
     te = (segs.b[ki] - segs.a[ki]) / length[ki][:, None]
     m = np.cross(wi, te)
     m /= np.maximum(vec.norm(m), 1e-300)[:, None]
-    Vx = np.einsum("mk,mkd->md", sp.bary[i], geom.velocity[geom.triangles[sp.prim[i]]])
+    Vx = _velocity(geom, sp.prim[i], sp.bary[i])
     xdot = crossings.curve_velocity(geom, segs.fa[ki], segs.fb[ki], ci)
     rate_c = vec.dot(m, xdot - Vx) / ri
     clo = state.shading.closures(sp.prim[i], Dual(sp.ns[i]), Dual(ng[i]), Dual(-v0.d_in[i]), labels=Dual(sp.bary[i]))
@@ -273,7 +278,7 @@ def crossing_boundary(state, segs, v0, n: int, settings, first: int) -> np.ndarr
         L, z, zi = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, stream)
         rate = rate_c.copy()
         if z is not None:
-            Vz = np.einsum("mk,mkd->md", z.sp.bary, geom.velocity[geom.triangles[z.sp.prim]])
+            Vz = _velocity(geom, z.sp.prim, z.sp.bary)
             rate[zi] -= vec.dot(m[zi], Vz - Vx[zi]) / vec.norm(z.sp.x - x[i][zi])
         # side 1 (−n_ω) adds its flux, side 2 takes its own away
         val -= side * clo.eval_cos(Dual(d)).v * L * rate[:, None]
