@@ -62,6 +62,9 @@ class Segments:
     def __len__(self):
         return len(self.a)
 
+    def take(self, idx) -> "Segments":
+        return Segments(self.a[idx], self.b[idx], self.fa[idx], self.fb[idx])
+
 
 def piercings(state, tris: np.ndarray) -> Piercings:
     """Where the edges of the triangles ``tris`` pierce the triangles ``tris`` of other meshes

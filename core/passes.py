@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import crossings, interior, paths, pathwarp, secondary, streams, warp
+from . import interior, paths, pathwarp, secondary, streams, warp
 from .film import Film
 from .parallel import map_job
 from .settings import settings_of
@@ -205,10 +205,10 @@ def tile_function(state: SceneState, settings, wanted: tuple, rows=None):
         band = warp.edges_of(state)
         timer.add("grad_warp", t)
     bounce_edges = bounce_crossings = None
-    if "grad_boundary_bounce" in wanted and secondary.needed(state, settings):
-        bounce_edges = secondary.BounceEdges(state)
-        if settings.max_bounces >= 1:
-            bounce_crossings = crossings.segments_of(state, camera_only=False)
+    if "grad_boundary_bounce" in wanted:
+        if secondary.needed(state, settings):
+            bounce_edges = secondary.BounceEdges(state)
+        bounce_crossings = secondary.crossing_segments(state, settings)
     dual = any(p not in ("radiance", "grad_boundary_bounce") for p in wanted)
 
     def tile_fn(tile):
@@ -239,7 +239,7 @@ def tile_function(state: SceneState, settings, wanted: tuple, rows=None):
         if "grad_boundary_bounce" in wanted:
             b = (secondary.bounce_boundary(state, bounce_edges, verts[0], w.n, settings, film.first_sample(tile))
                  if bounce_edges is not None and w.has_hits else np.zeros((w.n, 3)))
-            if bounce_crossings is not None and len(bounce_crossings) and w.has_hits:
+            if bounce_crossings is not None and w.has_hits:
                 b += secondary.crossing_boundary(state, bounce_crossings, verts[0], w.n, settings,
                                                  film.first_sample(tile))
             terms["grad_boundary_bounce"] = (None, None, b)

@@ -229,8 +229,8 @@ def boundary_coverage(state, settings) -> dict:
                    f" light's silhouette ({pairs})")
         seg, emits = crossings.segments_of(state, camera_only=False), lights.emits
         if emits is not None and (np.any(emits[seg.fa]) or np.any(emits[seg.fb])):
-            out.append(f"the change in direct light from an emitting surface as the curve where it passes"
-                       f" through another surface moves over it ({pairs})")
+            covered.append(f"the direct light of an emitting surface across the curve where it passes through"
+                           f" another surface ({pairs})")
         if settings.max_bounces > 0:
             covered.append(f"the curve where two surfaces pass through each other seen from the first bounce ({pairs})")
     if pushed:

@@ -65,12 +65,15 @@ def needed(state, settings) -> bool:
 
 
 def needed_for(scene, settings) -> bool:
-    """:func:`needed` from the scene itself (before its state is built: the pass planner; DESIGN
-    §8: black surfaces cast no visible shadow of the world and send no bounce)."""
+    """:func:`needed` (or :func:`crossing_segments`) from the scene itself (before its state is
+    built: the pass planner; DESIGN §8: black surfaces cast no visible shadow of the world and
+    send no bounce)."""
     from .lights import WorldLight
     if not any(_reflects(m) for m in scene.materials):
         return False
-    return settings.max_bounces > 0 or len(WorldLight(scene)) > 0
+    # (an emitting surface may cross another as something moves: crossing_segments)
+    emitter_moves = any(np.any(m.emission != 0) for m in scene.materials) and any(m.moves for m in scene.meshes)
+    return settings.max_bounces > 0 or len(WorldLight(scene)) > 0 or emitter_moves
 
 
 def _reflects(m) -> bool:
@@ -111,17 +114,21 @@ def _velocity(geom, prim, bary):
     return np.einsum("mk,mkd->md", bary, geom.velocity[geom.triangles[prim]])
 
 
-def _seen_behind(state, o, d, hits, rows, n, settings, first, stream):
+def _seen_behind(state, o, d, hits, rows, n, settings, first, stream, direct=False):
     """``(L, z, zi)``: the radiance ``L`` (M,3) reaching camera hits along the bounce rays
     ``o + t d`` with first hits ``hits``, by one path estimate with ``max_bounces − 1`` more
     bounces (the paths of image samples ``rows`` of the work item, random numbers of
     ``stream``), without the emission of ``z`` that next-event estimation samples (direct
-    light: the penumbra term's), the world's where a ray misses; ``z`` the vertices hit (None
-    without a bounce) and ``zi`` their rows in ``L``."""
+    light: the penumbra term's) unless ``direct``, the world's where a ray misses; ``z`` the
+    vertices hit (None without a bounce) and ``zi`` their rows in ``L``.  With ``direct`` and no
+    bounce, ``L`` is the emission of what the rays hit."""
     M = len(rows)
     L = np.zeros((M, 3))
     zi = np.zeros(0, np.int64)
     z = None
+    if direct and settings.max_bounces < 1 and hits.hit.any():
+        h = np.flatnonzero(hits.hit)
+        L[h] = state.shading.emitted(hits.prim[h], None).v
     if settings.max_bounces >= 1:
         of = np.zeros((n, 3))
         df = np.tile([0.0, 0.0, 1.0], (n, 1))
@@ -138,7 +145,7 @@ def _seen_behind(state, o, d, hits, rows, n, settings, first, stream):
             zi = pos[z.sample]
             emitted = state.shading.emitted(z.sp.prim, None).v
             mesh = state.lights.mesh
-            if mesh is not None and len(mesh):
+            if mesh is not None and len(mesh) and not direct:
                 nee = mesh.sides[z.sp.prim] > 0          # next-event estimation samples it: direct light
                 L[zi] -= emitted * nee[:, None]
     miss = ~hits.hit
@@ -221,25 +228,49 @@ def bounce_boundary(state, edges: BounceEdges, v0, n: int, settings, first: int)
     return out
 
 
+def crossing_segments(state, settings):
+    """The crossing segments (:mod:`core.crossings`, as any ray sees them) whose visibility from
+    the camera hits :func:`crossing_boundary` samples, or None: with a bounce traced, every one;
+    without, those on an emitting surface (their direct light, which no penumbra term holds)."""
+    if not any(_reflects(m) for m in state.scene.materials):
+        return None
+    segs = crossings.segments_of(state, camera_only=False)
+    if segs is None or not len(segs) or settings.max_bounces >= 1:
+        return segs if segs is not None and len(segs) else None
+    keep = _lit_across(state, segs.fa, segs.fb) | _lit_across(state, segs.fb, segs.fa)
+    return segs.take(np.flatnonzero(keep)) if keep.any() else None
+
+
+def _lit_across(state, emitter, other) -> np.ndarray:
+    """Where triangle ``emitter`` emits and the ``other`` one casts shadows: the direct light of
+    the first ends at their crossing (a surface that casts no shadow lets next-event estimation
+    see the emitter through it, Cycles' Ray Visibility > Shadow)."""
+    emits = state.lights.emits
+    if emits is None:
+        return np.zeros(len(emitter), bool)
+    return emits[emitter] & state.geom.casts_shadow[other]
+
+
 def crossing_boundary(state, segs, v0, n: int, settings, first: int) -> np.ndarray:
-    """The first bounce's visibility across the curves where moving surfaces cross
-    (:mod:`core.crossings`; ``segs`` their :class:`~core.crossings.Segments` as any ray sees
-    them), per image sample (n,3) of a work item with camera hits ``v0``.  At a camera hit ``x``,
+    """The visibility from the camera hits ``v0`` across the curves where moving surfaces cross
+    (``segs``: :func:`crossing_segments`), per image sample (n,3) of a work item: the first
+    bounce's, and the direct light of an emitting surface on one side.  At a camera hit ``x``,
     over the curve points ``c`` seen from it,
 
         B(x) = ∫_C [F_1 ⟨n_ω, ω̇_c − ω̇_1⟩ − F_2 ⟨n_ω, ω̇_c − ω̇_2⟩] dl_ω,
         ⟨n_ω, ω̇_c − ω̇_k⟩ = ⟨n_ω, ẋ_c − V_x⟩ / r_c − ⟨n_ω, V_k − V_x⟩ / r_k,
 
     ``n_ω`` the normal of the plane through ``x`` and the curve's tangent at ``c``, from side 1 to
-    side 2; ``F_k = f_r cos⁺ L_o`` along the ray just on side ``k`` and ``V_k``, ``r_k`` the
-    material velocity and distance of what it meets (the two surfaces, at the curve);
-    ``ẋ_c`` the curve point's velocity (:func:`core.crossings.curve_velocity`).  It is the
-    two-sided form of :func:`bounce_boundary` (a silhouette is its case ``ẋ_c = V_2``, ``r_2 =
-    r_c``), as :func:`core.boundary.add_crossings` is of the primary silhouettes.  One curve
-    point per camera hit, uniform on the curves' world length, ``dl_ω = |P_⊥ t̂| / r_c dl``."""
+    side 2; ``F_k = f_r cos⁺ L_o`` along the ray just on side ``k`` (``L_o`` all of it: the
+    emission of what the ray meets too, whose visibility boundary here no penumbra term samples)
+    and ``V_k``, ``r_k`` the material velocity and distance of what it meets (the two surfaces,
+    at the curve); ``ẋ_c`` the curve point's velocity (:func:`core.crossings.curve_velocity`).
+    It is the two-sided form of :func:`bounce_boundary` (a silhouette is its case ``ẋ_c = V_2``,
+    ``r_2 = r_c``), as :func:`core.boundary.add_crossings` is of the primary silhouettes.  One
+    curve point per camera hit, uniform on the curves' world length, ``dl_ω = |P_⊥ t̂| / r_c dl``."""
     out = np.zeros((n, 3))
     M = len(v0.sample)
-    if not M or segs is None or not len(segs) or settings.max_bounces < 1:
+    if not M or segs is None or not len(segs):
         return out
     geom, tracer = state.geom, state.tracer
     length = np.linalg.norm(segs.b - segs.a, axis=1)
@@ -275,15 +306,20 @@ def crossing_boundary(state, segs, v0, n: int, settings, first: int) -> np.ndarr
         d = ci + (side * OUTSIDE_REL * ri)[:, None] * m - o
         d /= vec.norm(d)[:, None]
         hits = tracer.intersect(o, d)
-        L, z, zi = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, stream)
+        z = paths.surface_points(geom, o, d, hits)          # what the ray meets just on this side
+        L, _, _ = _seen_behind(state, o, d, hits, v0.sample[i], n, settings, first, stream, direct=True)
+        # the emission met is direct light across the crossing where the other surface casts
+        # shadows; else next-event estimation sees through it (left out: only its BSDF-sampled,
+        # MIS-weighted part would change there)
+        other = np.where(z.prim == segs.fa[ki][z.idx], segs.fb[ki][z.idx], segs.fa[ki][z.idx])
+        dark = ~_lit_across(state, z.prim, other)
+        if dark.any():
+            L[z.idx[dark]] -= state.shading.emitted(z.prim[dark], None).v
         rate = rate_c.copy()
-        if z is not None:
-            Vz = _velocity(geom, z.sp.prim, z.sp.bary)
-            rate[zi] -= vec.dot(m[zi], Vz - Vx[zi]) / vec.norm(z.sp.x - x[i][zi])
+        rate[z.idx] -= vec.dot(m[z.idx], _velocity(geom, z.prim, z.bary) - Vx[z.idx]) / vec.norm(z.x - x[i][z.idx])
         # side 1 (−n_ω) adds its flux, side 2 takes its own away
         val -= side * clo.eval_cos(Dual(d)).v * L * rate[:, None]
     jac = vec.norm(te - wi * vec.dot(te, wi)[:, None]) / ri
     val *= (jac * cdf[-1])[:, None]
     out[v0.sample[i]] = np.where(np.isfinite(val), val, 0.0)
     return out
-

@@ -103,7 +103,7 @@ def test_the_crossing_seen_through_a_bounce_is_in_the_bounce_boundary(monkeypatc
     """The square sinking into the wall, seen only through the floor's bounce
     (:func:`core.secondary.crossing_boundary`): grad_total at 512 spp against the mean of two
     finite differences of 4096 spp (5×5-block relative L2; the two are 0.22 apart, so their mean
-    is good to about 0.11) is 0.09, and 0.68 without the crossing term; the report lists the
+    is good to about 0.11) is 0.09, and 0.83 without the crossing term; the report lists the
     curve as covered.  (The square's top corner lies on the wall's diagonal: segments found from
     the piercing points alone missed the piece through the corner's other triangle.)"""
     from core import secondary
@@ -124,12 +124,14 @@ def test_the_crossing_seen_through_a_bounce_is_in_the_bounce_boundary(monkeypatc
         sc.fd_states = FDStates(h, _square_through_a_wall(-h), _square_through_a_wall(h))
         fd.append(compute(sc, estimators=("FD",), spp=4096, seed=seed, max_bounces=1).passes["grad_fd"])
     ref = 0.5 * (fd[0] + fd[1])
-    r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3, max_bounces=1, sample_split="SPP")
+    # one thread: the term monkeypatched away below must be away in every process
+    r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3, max_bounces=1, sample_split="SPP",
+                threads=1)
     with_term = rel(r.passes["grad_total"], ref)
     assert any("'Square' and 'Wall'" in c and "first bounce" in c for c in r.report["boundary"]["coverage"]["covered"])
     monkeypatch.setattr(secondary, "crossing_boundary", lambda state, segs, v0, n, *a: np.zeros((n, 3)))
     without = rel(compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3, max_bounces=1,
-                          sample_split="SPP").passes["grad_total"], ref)
+                          sample_split="SPP", threads=1).passes["grad_total"], ref)
     print(f"\ncrossing through a bounce: grad_total vs fd {with_term:.3f}, without the term {without:.3f}, "
           f"fd seed-to-seed {rel(fd[0], fd[1]):.3f}")
     assert with_term < 0.2 and without > 2.5 * with_term, (with_term, without)
@@ -154,18 +156,63 @@ def test_a_subset_bvh_finds_what_the_whole_one_finds_on_its_triangles():
     np.testing.assert_allclose(hs.t[both], ha.t[both], rtol=0, atol=1e-12)
 
 
-def test_an_emitter_passing_through_a_surface_is_named_for_its_direct_light():
-    """The square of the bounce test made an emitter: the direct light it sends changes as the
-    crossing moves over it, which no boundary term samples (measured: grad_total 0.9 off the
-    finite difference at 256 spp): the coverage says so and a warning names the pair."""
-    from core.pipeline import compute
-    sc = _square_through_a_wall(0.0)
+def _glowing_square_through_a_wall(p, wall_shadow=True):
+    """The square of :func:`_square_through_a_wall` an emitter, the point light gone; the wall
+    casting shadows (or not: then next-event estimation sees the square through it)."""
+    sc = _square_through_a_wall(p)
     sc.materials[2] = Material("square", albedo=np.zeros(3), emission=np.array([2.0, 1.0, 0.5]))
-    r = compute(sc, estimators=("TOTAL",), spp=2, seed=1, max_bounces=1, sample_split="SPP")
-    assert any("emitting surface" in c and "'Square' and 'Wall'" in c for c in r.report["boundary"]["coverage"]["not_covered"])
-    assert any("emitting surface" in w for w in r.report["warnings"])
-    r = compute(_square_through_a_wall(0.0), estimators=("TOTAL",), spp=2, seed=1, max_bounces=1, sample_split="SPP")
-    assert not any("emitting surface" in c for c in r.report["boundary"]["coverage"]["not_covered"])
+    sc.meshes[1].visible_shadow = wall_shadow
+    sc.point_lights = []
+    return sc
+
+
+def test_the_direct_light_of_an_emitter_passing_through_a_surface_is_in_the_boundary(monkeypatch):
+    """A glowing square sinking into a wall that casts shadows, no bounce: the floor's direct
+    light from it ends at the crossing (:func:`core.secondary.crossing_boundary` with the
+    emission met, which no penumbra term samples).  grad_total at 512 spp against the mean of two
+    2048-spp finite differences (5×5 blocks): 0.04, and 0.91 without the term (0.026 against two
+    of 4096 spp, which are 0.025 apart).  With the wall casting no shadow the square lights the
+    floor through it: no crossing is sampled, and grad_total is as close (0.016).  (With a point light beside, whose shadows
+    both cast, 0.30 remains near the wall's base: the shadows at a crossing are not covered.)"""
+    from core import secondary
+    from core.pipeline import compute
+    from core.scene import FDStates
+    from core.settings import Settings
+
+    def blocks(g, b=5):
+        H, W = g.shape[:2]
+        return g[:H // b * b, :W // b * b].reshape(H // b, b, W // b, b, 3).sum((1, 3))
+
+    def rel(g, r):
+        return float(np.sqrt(np.sum((blocks(g) - blocks(r)) ** 2) / np.sum(blocks(r) ** 2)))
+
+    h, out = 0.01, {}
+    for shadow in (True, False):
+        def at(p):
+            return _glowing_square_through_a_wall(p, shadow)
+        fd = []
+        for seed in (11, 12):
+            sc = at(0.0)
+            sc.fd_states = FDStates(h, at(-h), at(h))
+            fd.append(compute(sc, estimators=("FD",), spp=2048, seed=seed).passes["grad_fd"])
+        ref = 0.5 * (fd[0] + fd[1])
+        r = compute(at(0.0), estimators=("TOTAL",), spp=512, seed=3, sample_split="SPP", threads=1)
+        out[shadow] = rel(r.passes["grad_total"], ref)
+        segs = secondary.crossing_segments(SceneState(at(0.0)), Settings())
+        assert (segs is not None) == shadow
+        if shadow:
+            assert any("emitting surface" in c for c in r.report["boundary"]["coverage"]["covered"])
+    monkeypatch.setattr(secondary, "crossing_boundary", lambda state, segs, v0, n, *a: np.zeros((n, 3)))
+    sc = _glowing_square_through_a_wall(0.0)
+    fd = []
+    for seed in (11, 12):
+        sc.fd_states = FDStates(h, _glowing_square_through_a_wall(-h), _glowing_square_through_a_wall(h))
+        fd.append(compute(sc, estimators=("FD",), spp=2048, seed=seed).passes["grad_fd"])
+    without = rel(compute(_glowing_square_through_a_wall(0.0), estimators=("TOTAL",), spp=512, seed=3,
+                          sample_split="SPP", threads=1).passes["grad_total"], 0.5 * (fd[0] + fd[1]))
+    print(f"\nglowing square through a wall: grad_total vs fd {out[True]:.3f} (without the term {without:.3f});"
+          f" the wall casting no shadow {out[False]:.3f}")
+    assert out[True] < 0.1 and out[False] < 0.1 and without > 0.5, (out, without)
 
 
 def test_warp_says_it_leaves_the_crossing_curve_out():
