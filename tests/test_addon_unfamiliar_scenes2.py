@@ -182,6 +182,13 @@ def _shader_group(name, build):
     return ng
 
 
+def _keyed(socket, at_1, at_11):
+    """Key a socket's value ``at_1`` at frame 1 and ``at_11`` at frame 11."""
+    for frame, v in ((1, at_1), (11, at_11)):
+        socket.default_value = v
+        socket.keyframe_insert("default_value", frame=frame)
+
+
 def _keyed_at_frame_5(tmp_path):
     """FD and INTERIOR at frame 5 (a keyframed value as p): ``(report, images, mean and worst-block
     radiance difference against Cycles, grad_interior against grad_fd in 8×8-block L2)``."""
@@ -210,11 +217,7 @@ def test_a_shader_node_group_is_read_as_cycles_expands_it(tmp_path):
         ng.links.new(gi.outputs["Base"], pr.inputs["Base Color"])
         em = ng.nodes.new("ShaderNodeEmission")
         em.inputs["Color"].default_value = (1.0, 0.5, 0.2, 1.0)
-        s = em.inputs["Strength"]
-        s.default_value = 0.5
-        s.keyframe_insert("default_value", frame=1)
-        s.default_value = 2.5
-        s.keyframe_insert("default_value", frame=11)
+        _keyed(em.inputs["Strength"], 0.5, 2.5)
         add = ng.nodes.new("ShaderNodeAddShader")
         ng.links.new(pr.outputs[0], add.inputs[0])
         ng.links.new(em.outputs[0], add.inputs[1])
@@ -257,11 +260,7 @@ def test_a_lights_node_tree_emission_scales_it_as_in_cycles(tmp_path):
     li.use_nodes = True
     em = next(n for n in li.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
     em.inputs["Color"].default_value = (1.0, 0.6, 0.3, 1.0)
-    s = em.inputs["Strength"]
-    s.default_value = 0.3
-    s.keyframe_insert("default_value", frame=1)
-    s.default_value = 0.9
-    s.keyframe_insert("default_value", frame=11)
+    _keyed(em.inputs["Strength"], 0.3, 0.9)
     report, imgs, mean_rel, worst, rel = _keyed_at_frame_5(tmp_path)
     print(f"\n[light nodes] radiance vs Cycles: mean {mean_rel:.4f}, worst 8x8 block {worst:.4f}; "
           f"grad_interior vs grad_fd 8x8-block L2 {rel:.4f}")
