@@ -175,7 +175,8 @@ def segments(state, pc: Piercings, tris: np.ndarray, camera_only: bool = True) -
     if camera_only:
         pairs = pairs[g.visible_camera[pairs[:, 0]] & g.visible_camera[pairs[:, 1]]]
     pairs = np.unique(np.sort(pairs, axis=1), axis=0)
-    a, b, ok = _pair_segments(g, pairs[:, 0], pairs[:, 1])
+    tol = np.maximum(state.tracer.face_offset[pairs[:, 0]], state.tracer.face_offset[pairs[:, 1]])
+    a, b, ok = _pair_segments(g, pairs[:, 0], pairs[:, 1], tol)
     fa, fb, a, b = pairs[ok, 0], pairs[ok, 1], a[ok], b[ok]
     mid = 0.5 * (a + b)
     rel = np.linalg.norm(velocity_at(g, fa, mid) - velocity_at(g, fb, mid), axis=1) > 1e-12
@@ -231,10 +232,15 @@ def _plane_cut(P, s):
     return pts[:, 0], pts[:, 1], count == 2
 
 
-def _pair_segments(g, t1, t2):
+def _pair_segments(g, t1, t2, tol=None):
     """``(a, b, ok)``: the segments where triangles ``t1`` and ``t2`` cross (``ok`` where they
     do, their planes not near parallel, :data:`MIN_SIN2`).  Each triangle meets the other's
-    plane in a segment of the planes' common line; the crossing is the overlap of the two."""
+    plane in a segment of the planes' common line; the crossing is the overlap of the two.
+
+    ``tol`` (K,): a triangle that reaches less than this far through the other's plane on
+    one of its sides only touches it (float32 noise of a box resting on a floor, a rotation of
+    90° whose cosine is −4e-8): its piece lies within ``tol`` of its own border, a mesh edge the
+    silhouette sampler already has (it counts an edge as seen within the face offset)."""
     n1, n2 = g.face_normal[t1], g.face_normal[t2]
     P1, P2 = g.vertices[g.triangles[t1]], g.vertices[g.triangles[t2]]
     u = np.cross(n1, n2)
@@ -244,6 +250,9 @@ def _pair_segments(g, t1, t2):
     a1, b1, ok1 = _plane_cut(P1, s1)
     a2, b2, ok2 = _plane_cut(P2, s2)
     ok &= ok1 & ok2
+    if tol is not None:
+        for s in (s1, s2):
+            ok &= np.minimum(np.maximum(s, 0).max(axis=1), np.maximum(-s, 0).max(axis=1)) >= tol
     # the four points on the common line, by their parameter along u
     pa1, pb1, pa2, pb2 = (vec.dot(x, u) for x in (a1, b1, a2, b2))
     lo1, hi1 = np.where((pa1 <= pb1)[:, None], a1, b1), np.where((pa1 <= pb1)[:, None], b1, a1)

@@ -227,3 +227,22 @@ def test_warp_says_it_leaves_the_crossing_curve_out():
     print(f"\ncrossing_quad: {rel}")
     assert any("not in grad_warp" in w and "'Floor' and 'Square'" in w for w in r.report["warnings"])
     assert rel["grad_total"] < 0.05 and rel["grad_warp"] > 0.1, rel
+
+
+def test_a_box_resting_on_the_floor_within_float32_noise_only_touches_it():
+    """A box rotated 90° about x resting on the floor (an imported Y-up model): float32's
+    cos 90° = −4.4e-8 puts two bottom corners 2.2e-8 under the floor.  Before, that made 5
+    crossing segments along the bottom outline, which the silhouette sampler already covers:
+    grad_total was 0.79 off grad_fd in 8×8-block L2 on the add-on (0.12 unrotated, the noise).
+    Now a triangle reaching less than its face offset through the other's plane only touches it;
+    a box really sunk by 1e-5 still crosses."""
+    for noise, crossing in ((2.2e-8, False), (-2.2e-8, False), (1e-5, True)):
+        st = _cube_on_floor(0.5, [0.5, 0.0, 0.0], turn=0.4)
+        v = st.scene.meshes[1].vertices.copy()
+        v[:4, 2] = [noise, noise, -noise, -noise]
+        st = SceneState(Scene(camera=st.scene.camera, meshes=[st.scene.meshes[0],
+                              Mesh("Cube", v, st.scene.meshes[1].triangles, velocity=st.scene.meshes[1].velocity)],
+                              materials=[Material()]))
+        seg = _segments(st)
+        found = seg is not None and len(seg) > 0
+        assert found == crossing, (noise, None if seg is None else len(seg))
