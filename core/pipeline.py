@@ -19,7 +19,7 @@ from . import estimators as est
 from . import crossings, heap, samples, secondary, workers
 from .errors import SceneError
 from .passes import MOTION_PASSES, bounce_passes, render_passes
-from .report import pass_stats, scene_summary, sliding_contacts, what_moves
+from .report import crossing_and_pushed, pass_stats, scene_summary, sliding_contacts, what_moves
 from .scene import Scene
 from .parallel import worker_processes
 from .settings import Settings, settings_of
@@ -241,6 +241,12 @@ def compute(scene: Scene, settings: Settings | None = None, *, estimators=("FD",
                             + ", ".join(f"'{a}' and '{b}'" for a, b in sliding)
                             + " (faces lying on each other, one sliding along the other): its noise there does"
                             " not fall as 1/√N; fd, or a small gap between the surfaces, avoids it")
+        crossing = sorted(crossing_and_pushed(state)[0])
+        if crossing:
+            warnings.append("with a bounce traced, the interior term is heavy-tailed near the curve where "
+                            + ", ".join(f"'{a}' and '{b}'" for a, b in crossing[:5])
+                            + " pass through each other (a bounce between the two moving surfaces near it): its"
+                            " noise there does not fall as 1/√N; fd, or surfaces that do not cross, avoid it")
     if "WARP" in names and moves["meshes"]:
         seg = crossings.segments_of(state)
         if seg is not None and len(seg):

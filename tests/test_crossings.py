@@ -246,3 +246,43 @@ def test_a_box_resting_on_the_floor_within_float32_noise_only_touches_it():
         seg = _segments(st)
         found = seg is not None and len(seg) > 0
         assert found == crossing, (noise, None if seg is None else len(seg))
+
+
+def test_with_a_bounce_the_report_warns_that_the_interior_term_is_heavy_tailed_at_a_crossing():
+    """Two spheres passing through each other, both moving, one bounce: a bounce between the two
+    surfaces near their crossing curve makes the interior term's derivative of the geometry
+    factor grow as 1/r (r to the curve), as at a sliding contact.  Measured: grad_interior's
+    seed-to-seed spread 0.87 of the gradient at 64 spp and 0.50 at 256 (0.021 and 0.015 with the
+    spheres 2 m apart), grad_total 0.20–0.60 off fd.  Before, no warning said so; now the pair is
+    named.  No bounce, or the spheres apart: no such warning."""
+    from core.pipeline import compute
+
+    def scene(gap):
+        v, t = _sphere()
+        ms = [Mesh("A", 0.7 * v + [-0.45 - gap, 0, 0.8], t, velocity=np.tile([-0.4, 0.0, 0.2], (len(v), 1))),
+              Mesh("B", 0.6 * v + [0.45 + gap, 0, 0.8], t, velocity=np.tile([0.4, 0.1, 0.0], (len(v), 1)))]
+        cam = Camera(resolution_x=16, resolution_y=12,
+                     matrix_world=np.array([[1, 0, 0, 0], [0, 0, -1, -6], [0, 1, 0, 0.8], [0, 0, 0, 1.0]]))
+        return Scene(camera=cam, meshes=ms, materials=[Material()],
+                     point_lights=[PointLight("L", np.array([1.5, -1.5, 3.0]), 800.0)])
+
+    def warned(gap, bounces):
+        r = compute(scene(gap), estimators=("TOTAL",), spp=2, seed=1, max_bounces=bounces, sample_split="SPP", threads=1)
+        return [w for w in r.report["warnings"] if "heavy-tailed" in w and "pass through each other" in w]
+    w = warned(0.0, 1)
+    assert len(w) == 1 and "'A' and 'B'" in w[0], w
+    assert not warned(0.0, 0) and not warned(1.0, 1)
+
+
+def _sphere(n_u=16, n_v=8):
+    """A closed UV sphere of radius 1: vertices, triangles."""
+    v = [(0, 0, 1)] + [(np.sin(np.pi * i / n_v) * np.cos(2 * np.pi * j / n_u), np.sin(np.pi * i / n_v) * np.sin(2 * np.pi * j / n_u),
+                        np.cos(np.pi * i / n_v)) for i in range(1, n_v) for j in range(n_u)] + [(0, 0, -1)]
+    t = [(0, 1 + j, 1 + (j + 1) % n_u) for j in range(n_u)]
+    for i in range(n_v - 2):
+        for j in range(n_u):
+            a, b = 1 + i * n_u + j, 1 + i * n_u + (j + 1) % n_u
+            t += [(a, a + n_u, b + n_u), (a, b + n_u, b)]
+    last, base = len(v) - 1, 1 + (n_v - 2) * n_u
+    t += [(base + j, last, base + (j + 1) % n_u) for j in range(n_u)]
+    return np.array(v, float), np.array(t)
