@@ -37,6 +37,11 @@ MAX_LAYERS = 8
 MIN_SLANT = 1e-3
 #: 1 − ⟨n_A, n_B⟩² below this: planes too close to parallel for a crossing curve to be placed
 MIN_SIN2 = 1e-6
+#: a piercing point's barycentrics in the triangle hit may be this far below 0: Embree hits in
+#: float32, so an edge through another mesh's edge or corner (a wall over a floor's grid line,
+#: the floor's corners 2e-8 off it) is reported on either triangle there at −2e-8 (dropped at
+#: −1e-9, the whole curve along that line was lost); the pairs around it are tried anyway
+BARY_TOL = 1e-6
 
 
 @dataclass
@@ -86,7 +91,7 @@ def piercings(state, tris: np.ndarray) -> Piercings:
         return Piercings(z, z, np.zeros((0, 3)), np.zeros(0, bool))
     f, hp, x = (np.concatenate([o[k] for o in out]) for k in range(3))
     bary = g.barycentric(hp, x)
-    keep = bary.min(axis=1) > -1e-9
+    keep = bary.min(axis=1) > -BARY_TOL
     f, hp, x = f[keep], hp[keep], x[keep]
     rel = np.linalg.norm(velocity_at(g, f, x) - velocity_at(g, hp, x), axis=1) > 1e-12
     return Piercings(f, hp, x, rel)
@@ -237,22 +242,25 @@ def _pair_segments(g, t1, t2, tol=None):
     do, their planes not near parallel, :data:`MIN_SIN2`).  Each triangle meets the other's
     plane in a segment of the planes' common line; the crossing is the overlap of the two.
 
-    ``tol`` (K,): a triangle that reaches less than this far through the other's plane on
-    one of its sides only touches it (float32 noise of a box resting on a floor, a rotation of
-    90° whose cosine is −4e-8): its piece lies within ``tol`` of its own border, a mesh edge the
-    silhouette sampler already has (it counts an edge as seen within the face offset)."""
+    ``tol`` (K,): corners nearer the other's plane than this are on it (float32 noise: a box
+    resting on a floor, rotated 90° about x, has its bottom corners ±2e-8 off it, cos 90° being
+    −4e-8 in float32), and on its positive side like the corners exactly on it: a triangle that
+    only touches the plane along an edge then crosses nothing (a box's contact outline is its
+    own mesh edge, which the silhouette sampler has, counting an edge as seen within the face
+    offset), while of two triangles of a surface whose common edge lies in the plane, one on
+    either side, exactly one has the crossing along that edge."""
     n1, n2 = g.face_normal[t1], g.face_normal[t2]
     P1, P2 = g.vertices[g.triangles[t1]], g.vertices[g.triangles[t2]]
     u = np.cross(n1, n2)
     ok = vec.dot(u, u) > MIN_SIN2
     s1 = np.einsum("kij,kj->ki", P1 - P2[:, :1], n2)       # t1's corners against t2's plane
     s2 = np.einsum("kij,kj->ki", P2 - P1[:, :1], n1)
+    if tol is not None:
+        s1 = np.where(np.abs(s1) < tol[:, None], 0.0, s1)
+        s2 = np.where(np.abs(s2) < tol[:, None], 0.0, s2)
     a1, b1, ok1 = _plane_cut(P1, s1)
     a2, b2, ok2 = _plane_cut(P2, s2)
     ok &= ok1 & ok2
-    if tol is not None:
-        for s in (s1, s2):
-            ok &= np.minimum(np.maximum(s, 0).max(axis=1), np.maximum(-s, 0).max(axis=1)) >= tol
     # the four points on the common line, by their parameter along u
     pa1, pb1, pa2, pb2 = (vec.dot(x, u) for x in (a1, b1, a2, b2))
     lo1, hi1 = np.where((pa1 <= pb1)[:, None], a1, b1), np.where((pa1 <= pb1)[:, None], b1, a1)

@@ -286,3 +286,33 @@ def _sphere(n_u=16, n_v=8):
     last, base = len(v) - 1, 1 + (n_v - 2) * n_u
     t += [(base + j, last, base + (j + 1) % n_u) for j in range(n_u)]
     return np.array(v, float), np.array(t)
+
+
+def test_a_crossing_along_the_floors_mesh_edges_is_found_once_even_with_float32_noise():
+    """A 2 m cube sunk 0.7 into a floor whose grid lines lie exactly under its walls: the curve
+    runs along floor edges (of the floor triangles either side of each, the one inside has it).
+    Its length is the outline, 8 m, exactly once, also with the floor's corners on those lines
+    moved ±2e-8 across them.  Before, Embree's float32 hits there were −2e-8 outside the triangle
+    reported and dropped (barycentrics ≥ −1e-9 were kept): 1.7–7.0 m of the 8 over 20 draws, and
+    grad_total 0.72 off fd with the cube sliding (0.03 without the noise; 0.03 now).  (A first
+    version of the touching tolerance, dropping triangles that reach less than it through the
+    other's plane, lost the whole curve even without the noise.)"""
+    xs = np.linspace(-2, 2, 5)
+    X, Y = np.meshgrid(xs, xs)
+    fv = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    ft = [t for i in range(4) for j in range(4)
+          for t in ((i * 5 + j, i * 5 + j + 1, i * 5 + j + 6), (i * 5 + j, i * 5 + j + 6, i * 5 + j + 5))]
+    s = 1.0
+    v = np.array([(-s, -s, -s), (s, -s, -s), (s, s, -s), (-s, s, -s), (-s, -s, s), (s, -s, s), (s, s, s), (-s, s, s)]) + [0, 0, 0.3]
+    quads = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    ct = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 0, -1, -6], [0, 1, 0, 1], [0, 0, 0, 1.0]]))
+    for noise, draw in [(0.0, 0)] + [(2e-8, k) for k in range(5)]:
+        f = fv.copy()
+        f[:, :2] += noise * np.random.default_rng(draw).choice([-1.0, 1.0], size=(len(f), 2)) * (np.abs(np.abs(f[:, :2]) - 1) < 1e-12)
+        for vel in ([0.0, 0.0, 0.5], [0.3, 0.4, 0.0]):
+            st = SceneState(Scene(camera=cam, meshes=[Mesh("Floor", f, ft, velocity=np.zeros_like(f)),
+                                                      Mesh("Cube", v, ct, velocity=np.tile(vel, (8, 1)))],
+                                  materials=[Material()]))
+            seg = _segments(st)
+            assert abs(np.linalg.norm(seg.b - seg.a, axis=1).sum() - 8.0) < 1e-6, (noise, vel)
