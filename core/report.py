@@ -224,7 +224,12 @@ def boundary_coverage(state, settings) -> dict:
     crossing, pushed = crossing_and_pushed(state)
     if crossing:
         pairs = _pairs(crossing)
-        covered.append(f"the moving curve where two surfaces pass through each other, as the camera sees it ({pairs})")
+        # the camera's term has only the pairs it sees both of (a mesh hidden from the camera: none)
+        g, seen = state.geom, crossings.segments_of(state, camera_only=True)
+        seen = {tuple(sorted((g.names[i], g.names[j]))) for i, j in zip(g.owner[seen.fa], g.owner[seen.fb])}
+        if seen:
+            covered.append(f"the moving curve where two surfaces pass through each other, as the camera sees it"
+                           f" ({_pairs(seen)})")
         out.append(f"the shadow cast by the curve where two surfaces pass through each other, where it is a"
                    f" light's silhouette ({pairs})")
         seg, emits = crossings.segments_of(state, camera_only=False), lights.emits

@@ -316,3 +316,23 @@ def test_a_crossing_along_the_floors_mesh_edges_is_found_once_even_with_float32_
                                   materials=[Material()]))
             seg = _segments(st)
             assert abs(np.linalg.norm(seg.b - seg.a, axis=1).sum() - 8.0) < 1e-6, (noise, vel)
+
+
+def test_the_report_does_not_say_the_camera_sees_a_crossing_of_a_mesh_hidden_from_it():
+    """A cube sunk into a floor and moving, hidden from the camera (Ray Visibility > Camera off)
+    but casting shadows: the camera's crossing term has nothing (both sides must be seen).
+    Before, the report listed "the moving curve … as the camera sees it ('Cube' and 'Floor')"
+    as covered all the same (a sphere so hidden, sunk above its equator under a point light:
+    grad_total 0.90 off fd, the shadow the curve casts on the floor); now it is not listed, and
+    the shadow the curve casts is still among what is not covered."""
+    from core.pipeline import compute
+    for hidden in (False, True):
+        st = _cube_on_floor(0.3, [0.2, 0.1, 0.5])
+        sc = st.scene
+        sc.meshes[1].visible_camera = not hidden
+        sc.point_lights = [PointLight("L", np.array([0.5, -0.5, 3.0]), 800.0)]
+        sc.camera.resolution_x, sc.camera.resolution_y = 16, 12
+        cov = compute(sc, estimators=("TOTAL",), spp=2, seed=1, sample_split="SPP", threads=1).report["boundary"]["coverage"]
+        said = any("as the camera sees it ('Cube' and 'Floor')" in c for c in cov["covered"])
+        assert said == (not hidden), (hidden, cov["covered"])
+        assert any("the shadow cast by the curve" in c for c in cov["not_covered"])
