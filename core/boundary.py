@@ -461,6 +461,12 @@ def add_shadow(state, settings, acc, stats=None) -> None:
 
 #: pilot points per edge (evenly spaced: no random numbers for delta lights) …
 PILOT = 8
+#: shadow-edge samples per spp over the edges whose shadow the pilot did not see (by length, on
+#: top of one each).  With one each only, a stretch of shadow in view between two pilot points
+#: was a spike that no sample count shrank: a blade spinning through a plate, its 2.4 m top
+#: edge's shadow in view over its last 5.6 % only, grad_total 0.77–3.1 off fd by seed, the same
+#: at 128 and 512 spp
+UNSEEN_SPP = 8
 #: … for up to ``PILOT_POINTS // PILOT`` candidate edges; above, ``PILOT_POINTS // edges`` (at
 #: least one): a subdivided scene's hundreds of thousands of short edges, each a pixel or two of
 #: shadow, need no eight (800 k triangles under three lights: 6.6 M pilot samples, 94 % of the
@@ -509,7 +515,9 @@ def _add_shadow_of_light(state, side: LightSide, settings, li, acc, stats) -> No
     fixed = len(unseen)              # samples at any spp (what the sample-count pilot must not scale)
     if len(unseen):
         prob = lw[unseen] / lw[unseen].sum()
-        n_unseen = len(unseen)
+        # one each at any count, and UNSEEN_SPP per spp more (by length): a stretch of shadow in
+        # view that fell between two pilot points is then an estimate that converges
+        n_unseen = len(unseen) + UNSEEN_SPP * max(1, spp)
         if mass is not None and mass[unseen].sum() > 0:
             m_unseen = mass[unseen]
             prob = 0.1 * prob + 0.9 * m_unseen / m_unseen.sum()

@@ -128,3 +128,56 @@ def test_bounce_boundary_does_not_depend_on_threads_or_work_items():
                     tile_samples=ts).passes["grad_boundary"] for t, ts in ((1, 1 << 16), (2, 300))]
     assert np.abs(imgs[0]).max() > 0
     np.testing.assert_allclose(imgs[1], imgs[0], rtol=0, atol=1e-5 * np.abs(imgs[0]).max())
+
+
+
+def _blade_through_a_plate():
+    """A blade (a 2.4 × 0.3 × 0.06 box, pitched) spinning about z through a plate, a point light."""
+    from core.scene import Camera, Material, Mesh, PointLight, Scene
+
+    def rot(axis, a):
+        c, s = np.cos(a), np.sin(a)
+        m = {"x": [[1, 0, 0], [0, c, -s], [0, s, c]], "y": [[c, 0, s], [0, 1, 0], [-s, 0, c]], "z": [[c, -s, 0], [s, c, 0], [0, 0, 1]]}
+        return np.array(m[axis])
+    b = np.array([(x, y, z) for z in (-0.03, 0.03) for x, y in ((-1.2, -0.15), (1.2, -0.15), (1.2, 0.15), (-1.2, 0.15))])
+    quads = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    bt = [t for a, q, c, d in quads for t in ((a, q, c), (a, c, d))]
+    R = rot("z", 0.3) @ rot("y", np.radians(25)) @ rot("x", np.radians(20))
+    Vb = (b @ R.T) @ np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 0.0]])       # spinning about z
+    xs = np.linspace(-1.5, 1.5, 7)
+    X, Y = np.meshgrid(xs, xs)
+    pv = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    pt = [t for i in range(6) for j in range(6) for t in ((i * 7 + j, i * 7 + j + 1, i * 7 + j + 8), (i * 7 + j, i * 7 + j + 8, i * 7 + j + 7))]
+    eye = np.array([0.3, -3.2, 2.4])
+    f = -eye / np.linalg.norm(eye)
+    r = np.cross(f, [0, 0, 1])
+    r /= np.linalg.norm(r)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = r, np.cross(r, f), -f, eye
+    return Scene(Camera(lens=35, resolution_x=48, resolution_y=36, matrix_world=m),
+                 [Mesh("Plate", pv, pt, velocity=np.zeros_like(pv)),
+                  Mesh("Blade", b @ R.T + [0, 0, -0.1], bt, material=np.ones(12, int), velocity=Vb)],
+                 [Material(), Material("blade", albedo=np.array([0.8, 0.3, 0.2]))],
+                 point_lights=[PointLight("L", np.array([1.0, -1.0, 3.0]), 600.0)])
+
+
+def test_a_shadow_in_view_that_the_pilot_steps_over_still_converges_with_the_sample_count():
+    """The blade through the plate: its top edge's shadow is in view over the last 5.6 % of its
+    2.4 m only (the rest falls on the blade, hidden by it, or under the plate), between two of
+    the pilot's 8 points.  Before, such an edge got one sample at any spp: a spike on some seeds
+    (grad_total 0.77–3.1 off fd by seed in 4×4-block L2, the same at 128 and at 512 spp).
+    Now the edges the pilot did not see also get UNSEEN_SPP samples per spp: 0.11–0.15 at 128
+    spp, 0.11–0.12 at 512 (fd good to about 0.07).  Here: the shadow term's 4×4 block sums at
+    three seeds, 128 spp, within 0.15 of their mean (measured 0.016–0.035; they were 0.46–1.06 off it)."""
+    from core import boundary
+    from core.settings import Settings
+    from core.state import SceneState
+    st = SceneState(_blade_through_a_plate())
+
+    def blocks(g, b=4):
+        g = g.mean(2)
+        return g[:g.shape[0] // b * b, :g.shape[1] // b * b].reshape(g.shape[0] // b, b, g.shape[1] // b, b).sum((1, 3))
+    imgs = [blocks(boundary.shadow_boundary(st, Settings(spp=128, seed=s, threads=1))) for s in (3, 4, 5)]
+    mean = np.mean(imgs, axis=0)
+    spread = [float(np.linalg.norm(i - mean) / np.linalg.norm(mean)) for i in imgs]
+    assert max(spread) < 0.15, spread
