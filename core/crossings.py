@@ -188,7 +188,11 @@ def segments(state, pc: Piercings, tris: np.ndarray, camera_only: bool = True) -
     fa, fb, a, b = fa[rel], fb[rel], a[rel], b[rel]
     # a curve running along an edge of one triangle is found from both triangles of that edge
     scale = max(float(np.ptp(g.vertices, axis=0).max()), 1e-12)
-    ends = np.round(np.sort(np.stack([a, b], axis=1) / scale * 1e9, axis=1).reshape(len(a), 6))
+    # (the two ends in lexicographic order: sorting each coordinate on its own took a segment
+    # and its mirror image, (x0, y0)–(x1, y1) and (x0, y1)–(x1, y0), for one)
+    qa, qb = np.round(a / scale * 1e9), np.round(b / scale * 1e9)
+    first_b = (qb[:, 0] < qa[:, 0]) | ((qb[:, 0] == qa[:, 0]) & ((qb[:, 1] < qa[:, 1]) | ((qb[:, 1] == qa[:, 1]) & (qb[:, 2] < qa[:, 2]))))
+    ends = np.where(first_b[:, None], np.column_stack([qb, qa]), np.column_stack([qa, qb]))
     _, first = np.unique(ends, axis=0, return_index=True)
     first = np.sort(first)
     return Segments(a[first], b[first], fa[first], fb[first], dropped=int(len(a) - len(first)))

@@ -336,3 +336,21 @@ def test_the_report_does_not_say_the_camera_sees_a_crossing_of_a_mesh_hidden_fro
         said = any("as the camera sees it ('Cube' and 'Floor')" in c for c in cov["covered"])
         assert said == (not hidden), (hidden, cov["covered"])
         assert any("the shadow cast by the curve" in c for c in cov["not_covered"])
+
+
+def test_mirror_image_crossings_are_not_taken_for_duplicates():
+    """Two single-triangle plates (two meshes) sunk into a one-triangle floor along its
+    diagonals, an X: each crosses the floor in one segment, the mirror image of the other's.
+    The duplicate check (of a curve found from both triangles of an edge) sorted each coordinate
+    of the two ends on its own, which maps (x0, y0)–(x1, y1) and (x0, y1)–(x1, y0) to one key: the
+    second plate's whole crossing was dropped (1.8 m of 3.6).  Now the ends are ordered as points."""
+    def plate(name, d):
+        d = np.asarray(d, float) / np.linalg.norm(d)
+        return Mesh(name, np.array([-1.2 * d + [0, 0, -0.3], 1.2 * d + [0, 0, -0.3], [0, 0, 0.9]]), [[0, 1, 2]],
+                    velocity=np.tile([0.0, 0.0, 0.3], (3, 1)))
+    floor = Mesh("Floor", [[-5, -3, 0], [5, -3, 0], [0, 5, 0]], [[0, 1, 2]], velocity=np.zeros((3, 3)))
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 0, -1, -6], [0, 1, 0, 1], [0, 0, 0, 1.0]]))
+    st = SceneState(Scene(camera=cam, meshes=[floor, plate("P1", [1, 1, 0]), plate("P2", [1, -1, 0])], materials=[Material()]))
+    seg = _segments(st)
+    assert seg.dropped == 0 and len(seg) == 2
+    assert abs(np.linalg.norm(seg.b - seg.a, axis=1).sum() - 3.6) < 1e-9
