@@ -191,7 +191,8 @@ def segments(state, pc: Piercings, tris: np.ndarray, camera_only: bool = True) -
     # (the two ends in lexicographic order: sorting each coordinate on its own took a segment
     # and its mirror image, (x0, y0)–(x1, y1) and (x0, y1)–(x1, y0), for one)
     qa, qb = np.round(a / scale * 1e9), np.round(b / scale * 1e9)
-    first_b = (qb[:, 0] < qa[:, 0]) | ((qb[:, 0] == qa[:, 0]) & ((qb[:, 1] < qa[:, 1]) | ((qb[:, 1] == qa[:, 1]) & (qb[:, 2] < qa[:, 2]))))
+    diff = qb - qa
+    first_b = diff[np.arange(len(diff)), np.argmax(diff != 0, axis=1)] < 0     # b before a
     ends = np.where(first_b[:, None], np.column_stack([qb, qa]), np.column_stack([qa, qb]))
     _, first = np.unique(ends, axis=0, return_index=True)
     first = np.sort(first)
