@@ -302,7 +302,7 @@ def test_environment_image_is_importance_sampled_without_bias():
 
 def test_a_float32_world_image_stays_float32_and_lights_as_its_float64_copy():
     """An environment image from Blender (float32 pixels) is kept float32 and its lookups widen
-    what they read: the light it gives is the float64 image's exactly, and building its
+    what they read: the light it gives is the float64 image's to rounding, and building its
     sampling tables holds no shifted copies of the image (a 4096×2048 world: 1127 → 615 MB
     resident, 1.24 → 0.86 s a state; each worker builds its own)."""
     import tracemalloc
@@ -328,7 +328,9 @@ def test_a_float32_world_image_stays_float32_and_lights_as_its_float64_copy():
         out[dtype] = render_passes(state, Settings(spp=4, seed=0, threads=1, max_bounces=1), ("radiance", "grad_interior"))
     for name in out[np.float64]:
         assert np.abs(out[np.float64][name]).max() > 0
-        assert np.array_equal(out[np.float32][name], out[np.float64][name]), name
+        # to rounding (float32 arithmetic would be ~1e-7 off; the same sums can differ in
+        # their last bit with where the arrays lie in memory: the test failed once in the suite)
+        np.testing.assert_allclose(out[np.float32][name], out[np.float64][name], rtol=1e-12, atol=0, err_msg=name)
 
 
 # ------------------------------------------------------------------ densities and MIS
