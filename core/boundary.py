@@ -892,7 +892,7 @@ def boundary_term(job) -> np.ndarray:
     stats["coverage"] = boundary_coverage(state, settings)
     for c in stats["coverage"]["not_covered"]:
         # the gaps that depend on the scene's geometry, not on its settings: said as warnings
-        if "pushed into each other" in c:
+        if "pushed into each other" in c or "grazing angle" in c:
             job.warnings.append(f"grad_boundary leaves out {c}: fd shows the gap")
     job.sections["boundary"] = stats
     return img

@@ -37,6 +37,9 @@ MAX_LAYERS = 8
 MIN_SLANT = 1e-3
 #: 1 − ⟨n_A, n_B⟩² below this: planes too close to parallel for a crossing curve to be placed
 MIN_SIN2 = 1e-6
+#: a slant between this and MIN_SLANT is a real crossing at a grazing angle (0.0006°–0.06°),
+#: not sampled but named in the report; below it, float32 noise of a contact
+GRAZING_SLANT = 1e-5
 #: a piercing point's barycentrics in the triangle hit may be this far below 0: Embree hits in
 #: float32, so an edge through another mesh's edge or corner (a wall over a floor's grid line,
 #: the floor's corners 2e-8 off it) is reported on either triangle there at −2e-8 (dropped at
@@ -52,6 +55,7 @@ class Piercings:
     hit: np.ndarray      # (K,) the triangle pierced
     x: np.ndarray        # (K,3) where
     rel: np.ndarray      # (K,) bool: the two move relative to each other there
+    grazing: np.ndarray = None   # (G,2) triangle pairs crossing at a grazing angle (not sampled)
 
 
 @dataclass
@@ -88,18 +92,21 @@ def piercings(state, tris: np.ndarray) -> Piercings:
         out.append(_pierce(state, mine, which))
     if not out:
         z = np.zeros(0, np.int64)
-        return Piercings(z, z, np.zeros((0, 3)), np.zeros(0, bool))
-    f, hp, x = (np.concatenate([o[k] for o in out]) for k in range(3))
+        return Piercings(z, z, np.zeros((0, 3)), np.zeros(0, bool), np.zeros((0, 2), np.int64))
+    f, hp, x, gf, gh, gx = (np.concatenate([o[k] for o in out]) for k in range(6))
     bary = g.barycentric(hp, x)
     keep = bary.min(axis=1) > -BARY_TOL
     f, hp, x = f[keep], hp[keep], x[keep]
     rel = np.linalg.norm(velocity_at(g, f, x) - velocity_at(g, hp, x), axis=1) > 1e-12
-    return Piercings(f, hp, x, rel)
+    inside = g.barycentric(gh, gx).min(axis=1) > -BARY_TOL
+    moving = np.linalg.norm(velocity_at(g, gf, gx) - velocity_at(g, gh, gx), axis=1) > 1e-12
+    return Piercings(f, hp, x, rel, np.column_stack([gf, gh])[inside & moving])
 
 
 def _pierce(state, tris, which):
     """``(face, hit, x)`` of the edges of ``tris`` traced as segments against the BVH
-    ``which``: every hit along each edge at a slant of at least :data:`MIN_SLANT`."""
+    ``which``: every hit along each edge at a slant of at least :data:`MIN_SLANT`; and the same
+    three of the hits at a grazing slant (:data:`GRAZING_SLANT`)."""
     g, tracer = state.geom, state.tracer
     tri = g.triangles[tris]
     a = np.concatenate([g.vertices[tri[:, k]] for k in range(3)])
@@ -122,15 +129,18 @@ def _pierce(state, tris, which):
             break
         e, prim, t = live[hit], h.prim[hit], h.t[hit]
         slant = np.abs(vec.dot(d[e], g.face_normal[prim]))
-        found.append((e[slant > MIN_SLANT], prim[slant > MIN_SLANT], t[slant > MIN_SLANT]))
+        kind = np.where(slant > MIN_SLANT, 0, np.where(slant > GRAZING_SLANT, 1, 2))
+        found.append((e, prim, t, kind))
         # on past the pierced (or grazed) triangle: its offset along the edge, at least
         live = e
         tnear[e] = np.maximum(t, tnear[e]) + margin[e] + tracer.face_offset[prim] / np.maximum(slant, MIN_SLANT)
+    z = np.zeros(0, np.int64)
     if not found:
-        z = np.zeros(0, np.int64)
-        return z, z, np.zeros((0, 3))
-    e, prim, t = (np.concatenate([f[k] for f in found]) for k in range(3))
-    return face[e], prim, a[e] + t[:, None] * d[e]
+        return z, z, np.zeros((0, 3)), z, z, np.zeros((0, 3))
+    e, prim, t, kind = (np.concatenate([f[k] for f in found]) for k in range(4))
+    x = a[e] + t[:, None] * d[e]
+    c, gr = kind == 0, kind == 1
+    return face[e[c]], prim[c], x[c], face[e[gr]], prim[gr], x[gr]
 
 
 def velocity_at(g, prim: np.ndarray, x: np.ndarray) -> np.ndarray:

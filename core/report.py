@@ -97,6 +97,17 @@ def intersecting_meshes(state, limit: int = 5) -> list:
     return sorted(crossing | pushed)[:limit]
 
 
+def grazing_crossings(state) -> set:
+    """Mesh-name pairs crossing at ``p0`` at a grazing angle while they move relative to each
+    other (:data:`core.crossings.GRAZING_SLANT`): a curve too close to parallel planes to be
+    placed, which no term samples."""
+    pc = crossings.piercings_of(state)
+    if pc is None or pc.grazing is None or not len(pc.grazing):
+        return set()
+    g = state.geom
+    return {tuple(sorted((g.names[i], g.names[j]))) for i, j in g.owner[pc.grazing]}
+
+
 def crossing_and_pushed(state) -> tuple:
     """``(crossing, pushed)``: sets of mesh-name pairs whose surfaces cross at ``p0`` while they
     move relative to each other, and of those that only touch at ``p0`` and are pushed into each
@@ -241,6 +252,10 @@ def boundary_coverage(state, settings) -> dict:
     if pushed:
         out.append(f"surfaces touching at p0 and pushed into each other, the curve where they pass through each"
                    f" other starting at p0 ({_pairs(pushed)}): one-sided there")
+    grazing = grazing_crossings(state) - crossing
+    if grazing:
+        out.append(f"the curve where two surfaces pass through each other at a grazing angle (under 0.06°:"
+                   f" {_pairs(grazing)}): not sampled")
     out += ["the moving curve where a clipping plane cuts a moving surface",
             "the cone edge of a spot light of blend 0", "the shadow-edge shift of the terminator offset"]
     sph = [f for f in lights.families if f.kind == "sphere"]

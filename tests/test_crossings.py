@@ -354,3 +354,29 @@ def test_mirror_image_crossings_are_not_taken_for_duplicates():
     seg = _segments(st)
     assert seg.dropped == 0 and len(seg) == 2
     assert abs(np.linalg.norm(seg.b - seg.a, axis=1).sum() - 3.6) < 1e-9
+
+
+def _tilted_square(degrees, p=0.0):
+    """A 2 m square tilted ``degrees`` about x through a floor, sinking."""
+    th = np.radians(degrees)
+    sq = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0.0]])
+    R = np.array([[1, 0, 0], [0, np.cos(th), -np.sin(th)], [0, np.sin(th), np.cos(th)]])
+    V = np.tile([0.0, 0.0, -0.02], (4, 1))
+    square = Mesh("Square", sq @ R.T + [0.05, 0.3, 0.0] + p * V, [[0, 1, 2], [0, 2, 3]], velocity=V)
+    floor = Mesh("Floor", [(-3, -3, 0), (3, -3, 0), (3, 3, 0), (-3, 3, 0)], [(0, 1, 2), (0, 2, 3)],
+                 velocity=np.zeros((4, 3)))
+    cam = Camera(matrix_world=np.array([[1, 0, 0, 0], [0, 0, -1, -6], [0, 1, 0, 1], [0, 0, 0, 1.0]]))
+    return Scene(camera=cam, meshes=[floor, square], materials=[Material()])
+
+
+def test_a_crossing_at_a_grazing_angle_is_named_as_not_sampled():
+    """A square tilted 0.05° through a floor: the planes are too close to parallel for the curve
+    to be placed (a review measured grad_total 0.998 off fd there), so the report names the pair
+    as not covered and warns; at 1° the curve is sampled and nothing is said."""
+    from core.pipeline import compute
+    for degrees, named in ((0.05, True), (1.0, False)):
+        r = compute(_tilted_square(degrees), estimators=("TOTAL",), spp=1, seed=1, sample_split="SPP")
+        cov = r.report["boundary"]["coverage"]
+        said = any("grazing angle" in c and "'Floor' and 'Square'" in c for c in cov["not_covered"])
+        assert said == named and any("grazing angle" in w for w in r.report["warnings"]) == named, (degrees, cov)
+        assert any("as the camera sees it" in c for c in cov["covered"]) != named
