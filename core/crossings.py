@@ -154,7 +154,7 @@ def piercings_of(state) -> Piercings | None:
     """:func:`piercings` of the triangles near a moving mesh (:func:`near_moving`), found once
     per scene state (None when nothing moves or nothing lies near what moves)."""
     if "piercings" not in state.tables:
-        near = near_moving(state.geom)
+        near = near_moving_of(state)
         state.tables["piercings"] = None if near is None else piercings(state, near[1])
     return state.tables["piercings"]
 
@@ -165,7 +165,7 @@ def segments_of(state, camera_only: bool = True) -> Segments | None:
     key = ("crossing_segments", camera_only)
     if key not in state.tables:
         pc = piercings_of(state)
-        state.tables[key] = None if pc is None else segments(state, pc, near_moving(state.geom)[1], camera_only)
+        state.tables[key] = None if pc is None else segments(state, pc, near_moving_of(state)[1], camera_only)
     return state.tables[key]
 
 
@@ -300,6 +300,14 @@ def curve_velocity(g, fa: np.ndarray, fb: np.ndarray, x: np.ndarray) -> np.ndarr
     alpha = (ra - c * rb) / det
     beta = (rb - c * ra) / det
     return alpha[:, None] * na + beta[:, None] * nb
+
+
+def near_moving_of(state):
+    """:func:`near_moving` of the scene state's geometry, found once per state (the crossings,
+    the report's coverage and its sliding contacts all start from it)."""
+    if "near_moving" not in state.tables:
+        state.tables["near_moving"] = near_moving(state.geom)
+    return state.tables["near_moving"]
 
 
 def near_moving(g):

@@ -117,7 +117,7 @@ def crossing_and_pushed(state) -> tuple:
     moving mesh's box are looked at, and of those only the triangles inside a partner's box:
     surfaces that cross or touch lie in each other's boxes (800 k triangles, one moving mesh
     clear of the rest: 1.3 s → 0.06 s)."""
-    near = crossings.near_moving(state.geom)
+    near = crossings.near_moving_of(state)
     if near is None:
         return set(), set()
     eps, _, meshes = near
@@ -138,7 +138,7 @@ def sliding_contacts(state, limit: int = 5) -> list:
     (measured: a room with a box sliding on its floor, one bounce, ``grad_total`` 146 % off a
     finite difference at 256 spp; 3.9 % with the box 5 cm above the floor)."""
     g = state.geom
-    near = crossings.near_moving(g)
+    near = crossings.near_moving_of(state)
     if near is None:
         return []
     eps, tris, _ = near
