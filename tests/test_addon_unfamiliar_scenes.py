@@ -10,8 +10,6 @@ reference, ``blender_util.render_cycles_tent``, compared on the mean and on 8×8
 the core cannot honour is a warning, the user's scene is as it was after the run, and a refused
 run says what changed and what to do.
 """
-import math
-
 import numpy as np
 import pytest
 
@@ -236,7 +234,7 @@ def test_no_material_and_an_empty_slot_render_as_blenders_default_surface(tmp_pa
     defaults: roughness 0.5, IOR 1.5).  Before, both were diffuse grey 0.8 (radiance 3.6 % off
     Cycles' on the mean here, 14 % in the worst 8×8 block).  Now they are the default Principled
     (0.2 % and 5 %: the block figure is our 64 samples' noise on the highlights; 2 % at 1024)."""
-    sc = bu.reset_scene(RES)
+    bu.reset_scene(RES)
     bu.add_plane("Floor", 8.0)
     cube = bu.add_cube("Cube", 1.0, None, (0, 0, 0.5))
     cube.data.materials.append(None)
